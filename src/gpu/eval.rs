@@ -283,6 +283,55 @@ impl GpuEvaluator {
         inner.wait("evaluating a field on the device", last)
     }
 
+    /// Submits the samples of planes `x .. x + n` (all of y and z) into `buffer` from byte 0,
+    /// laid out as a [`GpuField`]'s layers; the returned submission writes the last of them.
+    /// Planes too many for one binding go in pieces that start at bindable offsets.
+    ///
+    /// # Errors
+    /// [`GpuError::TooLarge`] when even the smallest piece does not fit a binding; device
+    /// errors as values.
+    pub(crate) fn submit_planes(
+        &self,
+        x: u64,
+        n: u64,
+        buffer: &wgpu::Buffer,
+    ) -> Result<wgpu::SubmissionIndex, GpuError> {
+        let inner = &self.engine.inner;
+        let cfg = &inner.config;
+        let shape = self.domain.shape();
+        let layer = shape[1] * shape[2].div_ceil(4) * 16;
+        let align = cfg.storage_align as u64;
+        let step = align / plan::gcd(layer, align);
+        let piece = |x: u64, n: u64| Tile {
+            start: [x, 0, 0],
+            size: [n, shape[1], shape[2]],
+        };
+        let mut thick = n.max(1);
+        loop {
+            let fits = (0..n)
+                .step_by(thick as usize)
+                .map(|s| TileLayout::new(piece(x + s, thick.min(n - s)), &self.program.model, cfg))
+                .try_fold(true, |ok, l| {
+                    Ok::<_, GpuError>(ok && l?.check(cfg, cfg.max_binding).is_ok())
+                })?;
+            if fits {
+                break;
+            }
+            if thick <= step {
+                TileLayout::new(piece(x, step.min(n)), &self.program.model, cfg)?.check(cfg, cfg.max_binding)?;
+                return Err(GpuError::model("no slab of planes fits this device (please report it)"));
+            }
+            thick = (thick / 2).div_ceil(step) * step;
+        }
+        let mut scratch = lock(&inner.scratch);
+        let mut last = None;
+        for s in (0..n).step_by(thick as usize) {
+            let tile = piece(x + s, thick.min(n - s));
+            last = Some(self.submit(&mut scratch, &tile, Target::Field(buffer, s * layer))?.0);
+        }
+        last.ok_or_else(|| GpuError::model("no planes to sample (please report it)"))
+    }
+
     /// Computes the tables of `tile`, uploads them and submits the dispatches.
     fn submit(
         &self,

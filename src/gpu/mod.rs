@@ -43,11 +43,14 @@ mod engine;
 mod error;
 mod eval;
 mod layout;
+mod mc;
 pub mod plan;
 pub(crate) mod readback;
+mod scan;
 pub mod shaders;
 mod tables;
 
 pub use engine::{adapters_report, quiet_loader, Engine, EngineOptions};
 pub use error::GpuError;
 pub use eval::{GpuEvaluator, GpuField};
+pub use mc::{GpuMarcher, SlabField};

@@ -270,7 +270,7 @@ pub fn rows_per_window(cfg: &KernelConfig, vec4_per_row: u32) -> Result<u32, Gpu
     Ok(rows.min(u32::MAX as u64) as u32)
 }
 
-fn gcd(a: u64, b: u64) -> u64 {
+pub(crate) fn gcd(a: u64, b: u64) -> u64 {
     if b == 0 {
         a
     } else {

@@ -473,19 +473,7 @@ impl Ctx<'_> {
         let Some(g) = gradient else {
             return (r, [0.0; 3]);
         };
-        // The physical gradient: ∂φ/∂(r·cell) = ∂φ/∂r / cell.
-        let g = g.at(r);
-        let n = [0, 1, 2].map(|a| g[a] / p.cell[a]);
-        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-        let normal = if len > 0.0 && len.is_finite() {
-            n.map(|x| (x / len) as f32)
-        } else {
-            // A critical point of the field: the edge's own direction, out of the inside.
-            let mut d = [0.0f32; 3];
-            d[axis] = if self.inside[q] != 0 { 1.0 } else { -1.0 };
-            d
-        };
-        (r, normal)
+        (r, edge_normal(g, r, p.cell, axis, self.inside[q] != 0))
     }
 
     /// A cap corner: the sample itself, its normal the outward normal of the boundary planes
@@ -493,18 +481,40 @@ impl Ctx<'_> {
     fn corner(&self, idx: [u64; 3]) -> ([f64; 3], [f32; 3]) {
         let p = self.p;
         let r = [0, 1, 2].map(|a| idx[a] as f64 / p.res[a] as f64);
-        let n: [f64; 3] = [0, 1, 2].map(|a| {
-            if idx[a] == 0 {
-                -1.0
-            } else if idx[a] == p.shape[a] {
-                1.0
-            } else {
-                0.0
-            }
-        });
-        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(1.0);
-        (r, n.map(|x| (x / len) as f32))
+        (r, corner_normal(idx, p.shape))
     }
+}
+
+/// The unit normal of an edge vertex at `r` (cell units) on an edge along `axis`: the physical
+/// gradient (∂φ/∂(r·cell) = ∂φ/∂r / cell), normalised. At a critical point of the field it is
+/// the edge's own direction, out of the inside end (`inside`: the edge's low sample is inside).
+pub(crate) fn edge_normal(g: &dyn Gradient, r: [f64; 3], cell: [f64; 3], axis: usize, inside: bool) -> [f32; 3] {
+    let g = g.at(r);
+    let n = [0, 1, 2].map(|a| g[a] / cell[a]);
+    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if len > 0.0 && len.is_finite() {
+        n.map(|x| (x / len) as f32)
+    } else {
+        let mut d = [0.0f32; 3];
+        d[axis] = if inside { 1.0 } else { -1.0 };
+        d
+    }
+}
+
+/// The normal of a cap corner (lattice point `idx` on the boundary of a domain of `shape`):
+/// the outward normal of the boundary planes it lies on.
+pub(crate) fn corner_normal(idx: [u64; 3], shape: [u64; 3]) -> [f32; 3] {
+    let n: [f64; 3] = [0, 1, 2].map(|a| {
+        if idx[a] == 0 {
+            -1.0
+        } else if idx[a] == shape[a] {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(1.0);
+    n.map(|x| (x / len) as f32)
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -4,6 +4,7 @@ use super::mc::{self, Gradient, Scratch, Slab, TileMesh};
 use super::sample::{check_source, is_periodic, Normals, Planes, SheetSource};
 use super::{Mesh, MeshError, MeshInfo, MeshKind, MeshOptions, MeshSink, MeshTile, Side};
 use crate::cpu::Evaluator;
+use crate::gpu::{Engine, GpuEvaluator, GpuMarcher, SlabField};
 use crate::grid::Domain;
 use crate::model::Model;
 use crate::stream::TileSource;
@@ -23,6 +24,15 @@ pub struct Mesher {
     wrap: bool,
     source: Box<dyn TileSource>,
     normals: Normals,
+    model: Model,
+    gpu: Option<Gpu>,
+}
+
+/// Marching cubes on the device, and the field's evaluator there (none for a sheet, whose
+/// distance field is sampled on the host and uploaded).
+struct Gpu {
+    marcher: GpuMarcher,
+    evaluator: Option<GpuEvaluator>,
 }
 
 impl Mesher {
@@ -65,7 +75,34 @@ impl Mesher {
             wrap,
             source,
             normals,
+            model: model.clone(),
+            gpu: None,
         })
+    }
+
+    /// Runs marching cubes on `engine`'s device, fused with sampling there: the field of a
+    /// surface or solid is evaluated on the device and never comes to the host; a sheet's
+    /// distance field is sampled on the host (its source) and uploaded. The mesh is the one
+    /// the CPU path makes: the same vertices in the same order, positions within 1e-5 cell
+    /// units, the same triangles. Slabs are as thick as the device's bindings allow.
+    ///
+    /// # Errors
+    /// Device errors, and expressions the GPU engine cannot sample.
+    pub fn on_gpu(mut self, engine: &Engine) -> Result<Self, Error> {
+        let marcher = GpuMarcher::new(engine)?;
+        let evaluator = match self.options.kind {
+            MeshKind::Sheet(_) => None,
+            _ => Some(engine.evaluator(&self.model.field(), &self.model.surfaces, self.source_domain())?),
+        };
+        self.gpu = Some(Gpu { marcher, evaluator });
+        Ok(self)
+    }
+
+    /// The adapter marching cubes runs on, when [`on_gpu`](Self::on_gpu) was asked for.
+    pub fn gpu_adapter(&self) -> Option<String> {
+        self.gpu
+            .as_ref()
+            .map(|g| g.marcher.engine().adapter_info().name.clone())
     }
 
     /// The domain a replacement source must sample (see [`with_source`](Self::with_source)):
@@ -145,6 +182,9 @@ impl Mesher {
     /// Cubes along x per slab, from the sample budget.
     fn slab_cubes(&self) -> u64 {
         let shape = self.domain.shape();
+        if let Some(g) = &self.gpu {
+            return g.marcher.max_planes(shape).saturating_sub(1).clamp(1, shape[0]);
+        }
         let per_plane = plane_len(shape) as u64;
         (self.options.tile_samples / per_plane)
             .saturating_sub(1)
@@ -196,30 +236,53 @@ impl Mesher {
             for x0 in (0..shape[0]).step_by(step as usize) {
                 let x1 = (x0 + step).min(shape[0]);
                 let planes = (x1 - x0 + 1) as usize;
-                // The plane shared with the previous slab is carried over, not sampled again.
-                let carried = if x0 == 0 { 0 } else { 1 };
-                if carried == 1 {
-                    let last = values.len() - plane;
-                    values.copy_within(last.., 0);
-                }
-                values.resize(planes * plane, 0.0);
-                if let Err(e) = source.fill(
-                    x0 + carried as u64,
-                    planes - carried,
-                    &mut values[carried * plane..],
-                    &mut tmp,
-                ) {
-                    result = Err(e);
-                    break;
-                }
                 let mut tm = spare.try_recv().unwrap_or_default();
-                let slab = Slab {
-                    values: &values,
-                    x0,
-                    planes,
+                let meshed = match &self.gpu {
+                    Some(Gpu {
+                        marcher,
+                        evaluator: Some(evaluator),
+                    }) => {
+                        let field = SlabField::Device {
+                            evaluator,
+                            wrap: self.wrap,
+                        };
+                        marcher
+                            .extract(field, x0, planes, &params, gradient, &mut tm)
+                            .map_err(Error::from)
+                    }
+                    gpu => {
+                        // The plane shared with the previous slab is carried over, not sampled again.
+                        let carried = if x0 == 0 { 0 } else { 1 };
+                        if carried == 1 {
+                            let last = values.len() - plane;
+                            values.copy_within(last.., 0);
+                        }
+                        values.resize(planes * plane, 0.0);
+                        source
+                            .fill(
+                                x0 + carried as u64,
+                                planes - carried,
+                                &mut values[carried * plane..],
+                                &mut tmp,
+                            )
+                            .and_then(|()| match gpu {
+                                Some(g) => g
+                                    .marcher
+                                    .extract(SlabField::Host(&values), x0, planes, &params, gradient, &mut tm)
+                                    .map_err(Error::from),
+                                None => {
+                                    let slab = Slab {
+                                        values: &values,
+                                        x0,
+                                        planes,
+                                    };
+                                    mc::extract(&slab, &params, gradient, &mut scratch, &mut tm).map_err(Error::from)
+                                }
+                            })
+                    }
                 };
-                if let Err(e) = mc::extract(&slab, &params, gradient, &mut scratch, &mut tm) {
-                    result = Err(e.into());
+                if let Err(e) = meshed {
+                    result = Err(e);
                     break;
                 }
                 let added = (tm.positions.len() - tm.shared) as u64;

@@ -1,0 +1,467 @@
+//! Marching cubes on the device (`wgsl/mc.wgsl`): the passes, tables, edge ownership and
+//! vertex order of the CPU reference [`crate::mesh::mc`], so that for the same samples both
+//! give the same triangles with the same vertex indices.
+//!
+//! Per slab of lattice planes: the field is sampled into a device buffer by a
+//! [`GpuEvaluator`] (or uploaded, for fields computed on the host such as a sheet's distance),
+//! `count` totals each row's vertices and triangles, [`super::scan`] turns the counts into
+//! offsets, the totals come back (4 bytes each) to size the output buffers, and
+//! `emit_vertices` / `emit_triangles` write the indexed mesh, which is read back. The field
+//! never leaves the device. Vertex normals are computed on the host from the analytic
+//! gradient, by the same code as the CPU path ([`crate::mesh::mc::Gradient`]).
+
+use std::sync::Mutex;
+
+use rayon::prelude::*;
+use wgpu::util::DeviceExt;
+
+use super::engine::{lock, Engine, Inner};
+use super::error::GpuError;
+use super::readback::read_mapped;
+use super::scan::{grid, Scanner};
+use super::GpuEvaluator;
+use crate::mesh::mc::{corner_normal, edge_normal, Gradient, Params, TileMesh};
+use crate::mesh::tables::{CAP_COUNT, CAP_TRIS, EDGE_LOW, FACE_CORNERS, MAX_CAP_TRIS, MAX_TRIS, TRI_COUNT, TRI_EDGES};
+use crate::mesh::{Key, Side};
+
+const SOURCE: &str = include_str!("../../wgsl/mc.wgsl");
+
+/// Bytes of device memory per lattice point of a slab: four vertex slots of 4 bytes.
+const SLOT_BYTES: u64 = 16;
+
+/// Where a slab's samples come from.
+#[derive(Clone, Copy)]
+pub enum SlabField<'a> {
+    /// Lattice planes in host memory, `(ny + 1) · (nz + 1)` values each, as
+    /// [`crate::mesh::mc::Slab`] holds them.
+    Host(&'a [f32]),
+    /// Sampled on the device. `wrap`: the field is periodic over the evaluator's domain, whose
+    /// shape is the mesh's, and lattice point `shape` is sample 0; otherwise the evaluator's
+    /// domain reaches one sample past the mesh's shape on every axis.
+    Device {
+        /// The field's evaluator.
+        evaluator: &'a GpuEvaluator,
+        /// Periodic field, wrapped onto sample 0.
+        wrap: bool,
+    },
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Uniform {
+    planes: u32,
+    ny1: u32,
+    nz1: u32,
+    wg_x: u32,
+    sy: u32,
+    pitch: u32,
+    wrap: u32,
+    caps: u32,
+    x0: u32,
+    shape0: u32,
+    n_v: u32,
+    rows: u32,
+    res: [f32; 3],
+    level: f32,
+    cell: [f32; 3],
+    sign: f32,
+}
+
+/// Grow-only device buffers, reused from slab to slab.
+#[derive(Default)]
+struct Buffers {
+    field: Option<wgpu::Buffer>,
+    plane0: Option<wgpu::Buffer>,
+    counts: Option<wgpu::Buffer>,
+    slots: Option<wgpu::Buffer>,
+    positions: Option<wgpu::Buffer>,
+    owners: Option<wgpu::Buffer>,
+    triangles: Option<wgpu::Buffer>,
+    staging: Option<wgpu::Buffer>,
+    totals: Option<wgpu::Buffer>,
+}
+
+fn grow(
+    slot: &mut Option<wgpu::Buffer>,
+    device: &wgpu::Device,
+    label: &'static str,
+    usage: wgpu::BufferUsages,
+    size: u64,
+) -> wgpu::Buffer {
+    let size = size.max(16).next_multiple_of(16);
+    match slot {
+        Some(b) if b.size() >= size => b.clone(),
+        _ => {
+            let b = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage,
+                mapped_at_creation: false,
+            });
+            *slot = Some(b.clone());
+            b
+        }
+    }
+}
+
+/// Marching cubes on one engine: the compiled passes, the uploaded tables and the buffers.
+pub struct GpuMarcher {
+    engine: Engine,
+    count: wgpu::ComputePipeline,
+    vertices: wgpu::ComputePipeline,
+    triangles: wgpu::ComputePipeline,
+    tables: wgpu::Buffer,
+    scanner: Scanner,
+    buffers: Mutex<Buffers>,
+}
+
+impl std::fmt::Debug for GpuMarcher {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuMarcher")
+            .field("engine", &self.engine)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The tables of [`crate::mesh::tables`] in the order `wgsl/mc.wgsl` reads them.
+fn table_words() -> Vec<u32> {
+    let pack = |t: &[u8; 3]| t[0] as u32 | (t[1] as u32) << 8 | (t[2] as u32) << 16;
+    let mut w: Vec<u32> = TRI_COUNT.iter().map(|&c| c as u32).collect();
+    w.extend(TRI_EDGES.iter().flat_map(|ts| ts.iter().map(pack)));
+    debug_assert_eq!((w.len(), MAX_TRIS), (1536, 5));
+    w.extend(CAP_COUNT.iter().flatten().map(|&c| c as u32));
+    w.extend(CAP_TRIS.iter().flatten().flat_map(|ts| ts.iter().map(pack)));
+    debug_assert_eq!((w.len(), MAX_CAP_TRIS), (1920, 3));
+    w.extend(
+        FACE_CORNERS
+            .iter()
+            .map(|c| c.iter().enumerate().map(|(m, &c)| (c as u32) << (8 * m)).sum::<u32>()),
+    );
+    w.extend(EDGE_LOW.iter().map(|&e| e as u32));
+    debug_assert_eq!(w.len(), 1938);
+    w
+}
+
+impl GpuMarcher {
+    /// Compiles the passes and uploads the case tables.
+    ///
+    /// # Errors
+    /// Device errors as values.
+    pub fn new(engine: &Engine) -> Result<Self, GpuError> {
+        let inner = &engine.inner;
+        let scanner = Scanner::new(inner)?;
+        let storage = |read_only| wgpu::BufferBindingType::Storage { read_only };
+        let mut bindings = vec![wgpu::BufferBindingType::Uniform, storage(true), storage(true)];
+        bindings.extend([storage(false); 5]);
+        let mut p = inner.compute_pipelines(
+            "the marching-cubes kernels",
+            SOURCE,
+            &bindings,
+            &["count", "emit_vertices", "emit_triangles"],
+        )?;
+        let (triangles, vertices, count) = (
+            p.pop().expect("three pipelines"),
+            p.pop().expect("three pipelines"),
+            p.pop().expect("three pipelines"),
+        );
+        let tables = inner.scoped("uploading the marching-cubes tables", 8192, || {
+            inner.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("cand-gpu marching-cubes tables"),
+                contents: bytemuck::cast_slice(&table_words()),
+                usage: wgpu::BufferUsages::STORAGE,
+            })
+        })?;
+        Ok(GpuMarcher {
+            engine: engine.clone(),
+            count,
+            vertices,
+            triangles,
+            tables,
+            scanner,
+            buffers: Mutex::new(Buffers::default()),
+        })
+    }
+
+    /// The engine it runs on.
+    pub fn engine(&self) -> &Engine {
+        &self.engine
+    }
+
+    /// The most lattice planes one slab of a domain of `shape` samples may hold on this device
+    /// (at least 2; see [`extract`](Self::extract) for what happens when even 2 do not fit).
+    pub fn max_planes(&self, shape: [u64; 3]) -> u64 {
+        let cfg = &self.engine.inner.config;
+        let plane = (shape[1] + 1) * (shape[2] + 1);
+        let by_slots = cfg.max_binding / (plane * SLOT_BYTES).max(1);
+        let by_field = cfg.max_binding / (plane * 4 + 64).max(1);
+        by_slots.min(by_field).clamp(2, shape[0] + 1)
+    }
+
+    /// Meshes lattice planes `x0 .. x0 + planes` into `out` exactly as
+    /// [`crate::mesh::mc::extract`] does for the same samples: the same vertices in the same
+    /// order (positions within 1e-5 cell units, computed in f32), the same triangles.
+    ///
+    /// # Errors
+    /// [`GpuError::TooLarge`] when the slab's buffers exceed the device's limits (fewer planes
+    /// per slab, or a smaller cross-section, then), [`GpuError::Model`] for a slab that does
+    /// not match the field, device errors as values.
+    pub fn extract(
+        &self,
+        field: SlabField,
+        x0: u64,
+        planes: usize,
+        p: &Params,
+        gradient: Option<&dyn Gradient>,
+        out: &mut TileMesh,
+    ) -> Result<(), GpuError> {
+        let inner: &Inner = &self.engine.inner;
+        let device = &inner.device;
+        let shape = p.shape;
+        let (ny1, nz1) = (shape[1] + 1, shape[2] + 1);
+        let points = planes as u64 * ny1 * nz1;
+        let slot_bytes = points * SLOT_BYTES;
+        if planes < 2 || slot_bytes > inner.config.max_binding || x0 + planes as u64 > shape[0] + 1 {
+            return Err(GpuError::TooLarge {
+                what: format!("a marching-cubes slab of {planes} planes of {ny1}×{nz1} lattice points"),
+                bytes: slot_bytes,
+                limit: inner.config.max_binding,
+                kind: "binding",
+            });
+        }
+        let mut b = lock(&self.buffers);
+        let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
+        let what = format!("marching cubes over planes {x0}..{} of {shape:?}", x0 + planes as u64);
+
+        // 1. The samples.
+        let (sy, pitch, wrap, field_buf) = match field {
+            SlabField::Host(values) => {
+                if values.len() as u64 != points {
+                    return Err(GpuError::model(format!(
+                        "a slab of {planes} planes needs {points} samples, got {} (please report it)",
+                        values.len()
+                    )));
+                }
+                let buf = inner.scoped(&what, points * 4, || {
+                    let buf = grow(&mut b.field, device, "cand-gpu mesh field", storage, points * 4);
+                    inner.queue.write_buffer(&buf, 0, bytemuck::cast_slice(values));
+                    buf
+                })?;
+                (ny1, nz1, false, buf)
+            }
+            SlabField::Device { evaluator, wrap } => {
+                let d = evaluator.domain().shape();
+                let want = if wrap { shape } else { shape.map(|n| n + 1) };
+                if (0..3).any(|a| d[a] < want[a]) || (wrap && d != shape) {
+                    return Err(GpuError::model(format!(
+                        "the evaluator samples {d:?} but this mesh needs {want:?} (please report it)"
+                    )));
+                }
+                let pitch = d[2].div_ceil(4) * 4;
+                let layer = d[1] * pitch * 4;
+                let buf = inner.scoped(&what, planes as u64 * layer, || {
+                    grow(
+                        &mut b.field,
+                        device,
+                        "cand-gpu mesh field",
+                        storage,
+                        planes as u64 * layer,
+                    )
+                })?;
+                // Lattice plane shape[0] of a periodic field is sample plane 0.
+                let wraps = wrap && x0 + planes as u64 == shape[0] + 1;
+                let direct = planes as u64 - wraps as u64;
+                evaluator.submit_planes(x0, direct, &buf)?;
+                if wraps {
+                    let plane0 = inner.scoped(&what, layer, || {
+                        grow(&mut b.plane0, device, "cand-gpu mesh plane 0", storage, layer)
+                    })?;
+                    evaluator.submit_planes(0, 1, &plane0)?;
+                    inner.scoped(&what, layer, || {
+                        let mut e = device.create_command_encoder(&Default::default());
+                        e.copy_buffer_to_buffer(&plane0, 0, &buf, direct * layer, layer);
+                        inner.queue.submit([e.finish()]);
+                    })?;
+                }
+                (d[1], pitch, wrap, buf)
+            }
+        };
+
+        // 2. Count and scan.
+        let n_v = 2 * planes as u64 * ny1;
+        let n_all = n_v + planes as u64 * ny1;
+        let max_dim = inner.limits.max_compute_workgroups_per_dimension;
+        let uniform = |rows: u64| -> (wgpu::Buffer, [u32; 2]) {
+            let g = grid(rows as u32, max_dim);
+            let u = Uniform {
+                planes: planes as u32,
+                ny1: ny1 as u32,
+                nz1: nz1 as u32,
+                wg_x: g[0],
+                sy: sy as u32,
+                pitch: pitch as u32,
+                wrap: wrap as u32,
+                caps: p.caps as u32,
+                x0: x0 as u32,
+                shape0: shape[0] as u32,
+                n_v: n_v as u32,
+                rows: rows as u32,
+                res: p.res.map(|r| r as f32),
+                level: p.level as f32,
+                cell: p.cell.map(|c| c as f32),
+                sign: if p.side == Side::Below { 1.0 } else { -1.0 },
+            };
+            let buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("cand-gpu marching-cubes slab"),
+                contents: bytemuck::bytes_of(&u),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            (buf, g)
+        };
+        let bind = |pipeline: &wgpu::ComputePipeline, u: &wgpu::Buffer, buffers: [&wgpu::Buffer; 6]| {
+            let mut entries = vec![
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: u.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: self.tables.as_entire_binding(),
+                },
+            ];
+            entries.extend(buffers.iter().enumerate().map(|(n, buf)| wgpu::BindGroupEntry {
+                binding: n as u32 + 2,
+                resource: buf.as_entire_binding(),
+            }));
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("cand-gpu marching-cubes bind group"),
+                layout: &pipeline.get_bind_group_layout(0),
+                entries: &entries,
+            })
+        };
+        let map_read = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
+        let (counts, slots, totals, submission) = inner.scoped(&what, slot_bytes + n_all * 4, || {
+            let counts = grow(&mut b.counts, device, "cand-gpu mesh counts", storage, n_all * 4);
+            let slots = grow(&mut b.slots, device, "cand-gpu mesh vertex slots", storage, slot_bytes);
+            // Bound but unused by `count`: placeholders until the totals are known.
+            let positions = grow(&mut b.positions, device, "cand-gpu mesh positions", storage, 16);
+            let owners = grow(&mut b.owners, device, "cand-gpu mesh owners", storage, 16);
+            let triangles = grow(&mut b.triangles, device, "cand-gpu mesh triangles", storage, 16);
+            let totals = grow(&mut b.totals, device, "cand-gpu mesh totals", map_read, 16);
+            let (u, g) = uniform(planes as u64 * ny1);
+            let group = bind(
+                &self.count,
+                &u,
+                [&field_buf, &counts, &slots, &positions, &owners, &triangles],
+            );
+            let mut e = device.create_command_encoder(&Default::default());
+            {
+                let mut pass = e.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&self.count);
+                pass.set_bind_group(0, &group, &[]);
+                pass.dispatch_workgroups(g[0], g[1], 1);
+            }
+            let total = self.scanner.encode(inner, &mut e, &counts, n_all as u32);
+            // The in-plane vertices of plane 0 (shared with the previous slab), all vertices,
+            // and vertices plus triangles.
+            e.copy_buffer_to_buffer(&counts, ny1 * 4, &totals, 0, 4);
+            e.copy_buffer_to_buffer(&counts, n_v * 4, &totals, 4, 4);
+            e.copy_buffer_to_buffer(&total, 0, &totals, 8, 4);
+            (counts, slots, totals, inner.queue.submit([e.finish()]))
+        })?;
+        let [shared, nv, all] = read_mapped(inner, &totals, 12, submission, &what, |bytes| {
+            let w: &[u32] = bytemuck::cast_slice(bytes);
+            [w[0], w[1], w[2]]
+        })?;
+        let (nv, nt) = (nv as u64, (all - nv) as u64);
+
+        // 3. Emit, then read back.
+        let (pos_bytes, own_bytes, tri_bytes) = (nv * 12, nv * 4, nt * 12);
+        for (what_buf, bytes) in [("vertex positions", pos_bytes), ("triangles", tri_bytes)] {
+            if bytes > inner.config.max_binding {
+                return Err(GpuError::TooLarge {
+                    what: format!("the {what_buf} of one slab ({nv} vertices, {nt} triangles)"),
+                    bytes,
+                    limit: inner.config.max_binding,
+                    kind: "binding",
+                });
+            }
+        }
+        let (o_own, o_tri) = (
+            pos_bytes.next_multiple_of(16),
+            (pos_bytes.next_multiple_of(16) + own_bytes).next_multiple_of(16),
+        );
+        let staged = o_tri + tri_bytes;
+        let (staging, submission) = inner.scoped(&what, staged * 2, || {
+            let positions = grow(&mut b.positions, device, "cand-gpu mesh positions", storage, pos_bytes);
+            let owners = grow(&mut b.owners, device, "cand-gpu mesh owners", storage, own_bytes);
+            let triangles = grow(&mut b.triangles, device, "cand-gpu mesh triangles", storage, tri_bytes);
+            let staging = grow(&mut b.staging, device, "cand-gpu mesh readback", map_read, staged);
+            let buffers = [&field_buf, &counts, &slots, &positions, &owners, &triangles];
+            let (uv, gv) = uniform(planes as u64 * ny1);
+            let (ut, gt) = uniform((planes as u64 - 1) * (ny1 - 1));
+            let group_v = bind(&self.vertices, &uv, buffers);
+            let group_t = bind(&self.triangles, &ut, buffers);
+            let mut e = device.create_command_encoder(&Default::default());
+            {
+                let mut pass = e.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&self.vertices);
+                pass.set_bind_group(0, &group_v, &[]);
+                pass.dispatch_workgroups(gv[0], gv[1], 1);
+                pass.set_pipeline(&self.triangles);
+                pass.set_bind_group(0, &group_t, &[]);
+                pass.dispatch_workgroups(gt[0], gt[1], 1);
+            }
+            if pos_bytes > 0 {
+                e.copy_buffer_to_buffer(&positions, 0, &staging, 0, pos_bytes);
+                e.copy_buffer_to_buffer(&owners, 0, &staging, o_own, own_bytes);
+            }
+            if tri_bytes > 0 {
+                e.copy_buffer_to_buffer(&triangles, 0, &staging, o_tri, tri_bytes);
+            }
+            (staging, inner.queue.submit([e.finish()]))
+        })?;
+        let mut owners = Vec::new();
+        read_mapped(inner, &staging, staged.max(16), submission, &what, |bytes| {
+            out.positions.clear();
+            out.positions
+                .extend_from_slice(bytemuck::cast_slice(&bytes[..pos_bytes as usize]));
+            owners.extend_from_slice(bytemuck::cast_slice::<u8, u32>(
+                &bytes[o_own as usize..(o_own + own_bytes) as usize],
+            ));
+            out.triangles.clear();
+            out.triangles.extend_from_slice(bytemuck::cast_slice(
+                &bytes[o_tri as usize..(o_tri + tri_bytes) as usize],
+            ));
+        })?;
+        drop(b);
+
+        // 4. Keys and normals on the host, from each vertex's owner.
+        out.shared = if x0 == 0 { 0 } else { shared as usize };
+        let owner = |o: u32| {
+            let q = (o >> 3) as u64;
+            let idx = [x0 + q / (ny1 * nz1), q / nz1 % ny1, q % nz1];
+            (idx, ((o >> 1) & 3) as usize, o & 1 == 1)
+        };
+        out.keys.clear();
+        if p.keys {
+            out.keys.par_extend(owners.par_iter().map(|&o| {
+                let (idx, slot, _) = owner(o);
+                Key::new(idx, slot as u64, shape).0
+            }));
+        }
+        out.normals.clear();
+        if let Some(g) = gradient {
+            out.normals
+                .par_extend(owners.par_iter().zip(&out.positions).map(|(&o, pos)| {
+                    let (idx, slot, inside) = owner(o);
+                    if slot == 3 {
+                        return corner_normal(idx, shape);
+                    }
+                    let mut r = [0, 1, 2].map(|a| idx[a] as f64 / p.res[a] as f64);
+                    r[slot] = pos[slot] as f64 / p.cell[slot];
+                    edge_normal(g, r, p.cell, slot, inside)
+                }));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,217 @@
+//! Marching cubes on the GPU against the CPU reference on the same samples: the same vertices
+//! (keys) in the same order, positions within 1e-5 cell units, the same triangles, on fresh
+//! random models every run (seed printed on failure, or set with `CAND_TEST_SEED`), across
+//! slab seams, for surfaces, solids and sheets, periodic and not. `CAND_REQUIRE_GPU=1` (CI)
+//! makes a missing adapter a failure.
+
+use std::io::Write as _;
+use std::sync::OnceLock;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use cand_gpu::gpu::{Engine, EngineOptions, GpuError};
+use cand_gpu::mesh::{Mesh, MeshKind, MeshOptions, Mesher, Side};
+use cand_gpu::model::{presets, Binary, Extremum};
+use cand_gpu::{Domain, Expr, Model};
+
+fn engine() -> Option<&'static Engine> {
+    static ENGINE: OnceLock<Option<Engine>> = OnceLock::new();
+    ENGINE
+        .get_or_init(|| {
+            cand_gpu::gpu::quiet_loader();
+            let required = std::env::var("CAND_REQUIRE_GPU").is_ok_and(|v| v == "1");
+            match Engine::new(&EngineOptions::from_env()) {
+                Ok(e) => Some(e),
+                Err(e @ (GpuError::NoAdapter | GpuError::AdapterNotFound { .. })) if !required => {
+                    let _ = writeln!(
+                        std::io::stderr(),
+                        "\n!!!!!!!! SKIPPING GPU TESTS: {e}\n!!!!!!!! set CAND_REQUIRE_GPU=1 to make this a failure\n"
+                    );
+                    None
+                }
+                Err(e) => panic!("CAND_REQUIRE_GPU=1 (or a device error) and no usable GPU: {e}"),
+            }
+        })
+        .as_ref()
+}
+
+/// SplitMix64.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+}
+
+fn seed() -> u64 {
+    std::env::var("CAND_TEST_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| {
+            SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map_or(1, |d| d.as_nanos() as u64)
+        })
+}
+
+const SHAPES: [&str; 7] = ["P", "D", "G", "I-WP", "Neovius", "FKS", "Lidinoid"];
+
+/// A random model: one to three shifted presets combined by random operations, sometimes
+/// graded along x (not periodic), sometimes in an anisotropic cell.
+fn random_model(rng: &mut Rng) -> Model {
+    let n = 1 + rng.below(3) as usize;
+    let surfaces: Vec<_> = (0..n)
+        .map(|_| {
+            let (p, m) = presets::find(SHAPES[rng.below(SHAPES.len() as u64) as usize]).expect("a preset");
+            p.surface(m).shifted([rng.unit(), rng.unit(), rng.unit()])
+        })
+        .collect();
+    let mut phi = Expr::Surface(0);
+    for s in 1..n {
+        phi = match rng.below(4) {
+            0 => Expr::binary(Binary::Add, phi, Expr::Surface(s)),
+            1 => Expr::binary(Binary::UnionMin, phi, Expr::Surface(s)),
+            2 => Expr::Extremum(Extremum::Max, vec![phi, Expr::Surface(s)]),
+            _ => Expr::Modulate(Box::new(phi), Box::new(Expr::Surface(s)), rng.range(1.0, 5.0)),
+        };
+    }
+    if rng.below(4) == 0 {
+        phi = Expr::binary(
+            Binary::Sub,
+            phi,
+            Expr::binary(Binary::Mul, Expr::Num(0.5), Expr::Coord(0)),
+        );
+    }
+    let names = (0..n).map(|s| format!("s{s}")).collect();
+    let mut m = Model::new(names, surfaces, phi);
+    m.level = rng.range(-0.3, 0.3);
+    if rng.below(3) == 0 {
+        m.cell = [rng.range(0.5, 3.0), rng.range(0.5, 3.0), rng.range(0.5, 3.0)];
+    }
+    m
+}
+
+fn options(kind: MeshKind, level: f64, tile_samples: u64) -> MeshOptions {
+    let mut o = MeshOptions::new(kind);
+    o.level = level;
+    o.keys = true;
+    o.tile_samples = tile_samples;
+    o
+}
+
+/// The reference: the field sampled on the device, marching cubes on the CPU in thin slabs.
+fn cpu_mesh(engine: &Engine, model: &Model, domain: Domain, o: MeshOptions) -> Mesh {
+    let mesher = Mesher::new(model, domain, o).expect("a mesher");
+    let mesher = match o.kind {
+        MeshKind::Sheet(_) => mesher,
+        _ => {
+            let lowered = cand_gpu::spectral::lower(model).expect("lowered");
+            let ev = engine
+                .evaluator(&lowered.field(), &lowered.surfaces, mesher.source_domain())
+                .expect("an evaluator");
+            mesher.with_source(Box::new(ev)).expect("a source")
+        }
+    };
+    mesher.mesh().expect("a CPU mesh")
+}
+
+fn gpu_mesh(engine: &Engine, model: &Model, domain: Domain, o: MeshOptions) -> Mesh {
+    let mesher = Mesher::new(model, domain, o)
+        .expect("a mesher")
+        .on_gpu(engine)
+        .expect("on the GPU");
+    mesher.mesh().expect("a GPU mesh")
+}
+
+fn assert_same(cpu: &Mesh, gpu: &Mesh, cell: [f64; 3], what: &str) {
+    assert_eq!(cpu.keys.len(), gpu.keys.len(), "{what}: vertex count");
+    assert!(cpu.keys == gpu.keys, "{what}: vertex keys differ");
+    assert_eq!(cpu.triangles.len(), gpu.triangles.len(), "{what}: triangle count");
+    assert!(cpu.triangles == gpu.triangles, "{what}: triangles differ");
+    for (n, (a, b)) in cpu.positions.iter().zip(&gpu.positions).enumerate() {
+        for c in 0..3 {
+            let d = (a[c] as f64 - b[c] as f64).abs() / cell[c];
+            assert!(d <= 1e-5, "{what}: vertex {n} at {a:?} on the CPU, {b:?} on the GPU");
+        }
+    }
+    assert_eq!(cpu.normals.len(), gpu.normals.len(), "{what}: normals");
+    for (n, (a, b)) in cpu.normals.iter().zip(&gpu.normals).enumerate() {
+        let d = (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0f32, f32::max);
+        // Normals are the same function at positions that agree to 1e-5 cell units; the
+        // gradient's change over that distance bounds the difference.
+        assert!(d <= 2e-3, "{what}: normal {n} {a:?} on the CPU, {b:?} on the GPU");
+    }
+}
+
+#[test]
+fn gpu_marching_cubes_equals_the_cpu_on_random_models() {
+    let Some(engine) = engine() else { return };
+    let seed = seed();
+    let mut rng = Rng(seed);
+    // An engine with small bindings as well, so that the GPU too meshes in many slabs.
+    let mut cfg = engine.kernel_config().clone();
+    cfg.max_binding = cfg.max_binding.min(1 << 17);
+    let thin = engine.with_kernel_config(cfg);
+    for case in 0..14 {
+        let model = random_model(&mut rng);
+        let res = [5 + rng.below(12), 5 + rng.below(12), 5 + rng.below(12)].map(|r| r as u32);
+        let cells = [1 + rng.below(2), 1 + rng.below(2), 1].map(|c| c as u32);
+        let domain = Domain::new(cells, res).expect("a domain");
+        let kind = match rng.below(4) {
+            0 => MeshKind::Surface,
+            1 => MeshKind::Solid(Side::Below),
+            2 => MeshKind::Solid(Side::Above),
+            _ => MeshKind::Sheet(rng.range(0.05, 0.3)),
+        };
+        let level = rng.range(-0.4, 0.4);
+        let layer = (domain.shape()[1] + 1) * (domain.shape()[2] + 1);
+        let o = options(kind, level, layer * (2 + rng.below(4)));
+        let what = format!(
+            "seed {seed} case {case}: {} over {domain}, {kind:?} at {level:.3}",
+            model.phi.to_source(&model.names)
+        );
+        let cpu = cpu_mesh(engine, &model, domain, o);
+        let e = if case % 2 == 0 { engine } else { &thin };
+        assert_same(&cpu, &gpu_mesh(e, &model, domain, o), model.cell, &what);
+    }
+}
+
+#[test]
+fn gpu_meshes_empty_full_and_whole_domain_fields() {
+    let Some(engine) = engine() else { return };
+    let model = Model::preset("G").expect("the gyroid");
+    let domain = Domain::new([2, 1, 1], [12, 13, 11]).expect("a domain");
+    // A level above the field's range: no surface; the solid below it is the whole box.
+    for (kind, level) in [
+        (MeshKind::Surface, 5.0),
+        (MeshKind::Solid(Side::Below), 5.0),
+        (MeshKind::Solid(Side::Above), 5.0),
+        (MeshKind::Surface, 0.0),
+    ] {
+        let o = options(kind, level, 1 << 20);
+        let cpu = cpu_mesh(engine, &model, domain, o);
+        let gpu = gpu_mesh(engine, &model, domain, o);
+        assert_same(&cpu, &gpu, model.cell, &format!("{kind:?} at {level}"));
+        match (kind, level) {
+            (MeshKind::Surface, 5.0) | (MeshKind::Solid(Side::Above), 5.0) => assert!(gpu.triangles.is_empty()),
+            _ => assert!(!gpu.triangles.is_empty(), "{kind:?} at {level}"),
+        }
+        if kind == MeshKind::Solid(Side::Below) {
+            assert!(gpu.is_watertight());
+            assert!((gpu.volume() - 2.0).abs() < 1e-4, "the whole box: {}", gpu.volume());
+        }
+    }
+}
