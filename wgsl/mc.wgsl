@@ -1,22 +1,34 @@
 // wgsl/mc.wgsl: marching cubes over one slab of lattice points, the passes of src/mesh/mc.rs
-// (see its module docs): `count` (per row of points: in-plane vertices, x-edge vertices and
-// the triangles of the row's cubes), then an exclusive scan of those counts (wgsl/scan.wgsl),
-// then `emit_vertices` and `emit_triangles`, which recount within their row and write at the
-// scanned offsets. The host (src/gpu/mc.rs) uploads the tables of src/mesh/tables.rs.
+// (see its module docs) on bit sets:
+//
+// * `classify`: each sample once (four per load), to one inside bit per lattice point, 32
+//   points of a row per word;
+// * `count`: per row of points, its in-plane vertices (y, z edges, cap corners), its x-edge
+//   vertices and the triangles of the row of cubes it starts, all from whole words (edge
+//   crossings are XORs of neighbouring rows' words; uniform cubes are skipped 32 at a time);
+// * an exclusive scan of those counts (wgsl/scan.wgsl) gives every row its offsets;
+// * `emit_vertices` and `emit_triangles` recount within their row and write at the offsets.
+//
+// One invocation walks one row, so no pass needs a barrier. The host (src/gpu/mc.rs) uploads
+// the tables of src/mesh/tables.rs.
 
 struct Mc {
     planes: u32,   // lattice planes in the slab (cubes along x + 1)
     ny1: u32,      // lattice points along y: shape y + 1
     nz1: u32,      // lattice points along z: shape z + 1
     wg_x: u32,     // workgroups along x of the dispatch grid
-    sy: u32,       // field samples along y per plane
-    pitch: u32,    // field values per (plane, y) row
+    sy: u32,       // field rows per plane
+    pitch4: u32,   // vec4s per field row
     wrap: u32,     // 1: lattice point shape along y and z is sample 0 (a periodic field)
     caps: u32,     // 1: close the solid on the domain boundary
     x0: u32,       // global x of the slab's first plane
     shape0: u32,   // the domain's shape along x
     n_v: u32,      // vertex counts in `counts` (2 · planes · ny1); triangle counts follow
-    rows: u32,     // rows this dispatch walks
+    items: u32,    // invocations this dispatch needs
+    words: u32,    // bit words per row: ⌈nz1 / 32⌉
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
     res: vec3<f32>,
     level: f32,
     cell: vec3<f32>,
@@ -36,18 +48,21 @@ const WG: u32 = 64u;
 
 @group(0) @binding(0) var<uniform> mc: Mc;
 @group(0) @binding(1) var<storage, read> tables: array<u32>;
-@group(0) @binding(2) var<storage, read> field: array<f32>;
+@group(0) @binding(2) var<storage, read> field: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> counts: array<u32>;
 // Per lattice point and slot (x, y, z edge, corner): the vertex there, where one is.
 @group(0) @binding(4) var<storage, read_write> slots: array<u32>;
-@group(0) @binding(5) var<storage, read_write> positions: array<f32>;
-// Per vertex: ((point · 4 + slot) << 1) | inside(point), for keys and normals on the host.
-@group(0) @binding(6) var<storage, read_write> owners: array<u32>;
-@group(0) @binding(7) var<storage, read_write> triangles: array<u32>;
+// Per vertex: the position, and in w the bits of ((point · 4 + slot) << 1) | inside(point),
+// for keys and normals on the host. One store per vertex: on CPU adapters each store is paid
+// lane by lane.
+@group(0) @binding(5) var<storage, read_write> vertices: array<vec4<f32>>;
+// Per triangle: its three vertices (w unused), one store each.
+@group(0) @binding(6) var<storage, read_write> triangles: array<vec4<u32>>;
+@group(0) @binding(7) var<storage, read_write> inside_bits: array<u32>;
 
-var<workgroup> acc: array<atomic<u32>, 3>;
-var<workgroup> scan0: array<u32, WG>;
-var<workgroup> scan1: array<u32, WG>;
+fn item(gid: vec3<u32>) -> u32 {
+    return gid.x + gid.y * mc.wg_x * WG;
+}
 
 fn value(i: u32, j: u32, k: u32) -> f32 {
     var jj = j;
@@ -60,41 +75,153 @@ fn value(i: u32, j: u32, k: u32) -> f32 {
             kk = 0u;
         }
     }
-    return field[(i * mc.sy + jj) * mc.pitch + kk];
+    return field[(i * mc.sy + jj) * mc.pitch4 + kk / 4u][kk % 4u];
 }
 
-// One sign test, as the CPU reference: NaN compares false, so it is outside.
+// Bits of lattice points k < n within word w.
+fn below(w: u32, n: u32) -> u32 {
+    let k0 = w * 32u;
+    if (n >= k0 + 32u) {
+        return 0xffffffffu;
+    }
+    if (n <= k0) {
+        return 0u;
+    }
+    return (1u << (n - k0)) - 1u;
+}
+
+@compute @workgroup_size(WG)
+fn classify(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let id = item(gid);
+    if (id >= mc.items) {
+        return;
+    }
+    let w = id % mc.words;
+    let row = id / mc.words;
+    let i = row / mc.ny1;
+    var j = row % mc.ny1;
+    if (mc.wrap != 0u && j + 1u == mc.ny1) {
+        j = 0u;
+    }
+    let base = (i * mc.sy + j) * mc.pitch4;
+    let last = mc.nz1 - 1u;
+    var bits = 0u;
+    for (var q = 0u; q < 8u; q++) {
+        let k = w * 32u + 4u * q;
+        if (k >= mc.nz1) {
+            break;
+        }
+        var v = vec4<f32>(0.0);
+        if (k / 4u < mc.pitch4) {
+            v = field[base + k / 4u];
+        }
+        // The far lattice point of a periodic row is its sample 0.
+        if (mc.wrap != 0u && last >= k && last < k + 4u) {
+            v[last - k] = field[base].x;
+        }
+        // One sign test, as the CPU reference: NaN compares false, so it is outside.
+        let ins = select(vec4<u32>(0u), vec4<u32>(1u), mc.sign * v <= vec4<f32>(mc.sign * mc.level));
+        bits |= (ins.x | (ins.y << 1u) | (ins.z << 2u) | (ins.w << 3u)) << (4u * q);
+    }
+    inside_bits[id] = bits & below(w, mc.nz1);
+}
+
+fn word(i: u32, j: u32, w: u32) -> u32 {
+    if (w >= mc.words) {
+        return 0u;
+    }
+    return inside_bits[(i * mc.ny1 + j) * mc.words + w];
+}
+
 fn inside(i: u32, j: u32, k: u32) -> u32 {
-    return select(0u, 1u, mc.sign * value(i, j, k) <= mc.sign * mc.level);
+    return (word(i, j, k / 32u) >> (k % 32u)) & 1u;
 }
 
-// Slot bits: 1 x edge, 2 y edge, 4 z edge, 8 cap corner (mesh::mc::X_EDGE …).
-fn mask(i: u32, j: u32, k: u32) -> u32 {
-    let a = inside(i, j, k);
-    var m = 0u;
+// Bit k of the set is bit k + 1 of `a` (carried in from the next word).
+fn up(a: u32, next: u32) -> u32 {
+    return (a >> 1u) | (next << 31u);
+}
+
+// Slot words of row (i, j), word w: x, y, z edges crossing and cap corners.
+struct Slots {
+    x: u32,
+    y: u32,
+    z: u32,
+    c: u32,
+}
+
+fn slot_words(i: u32, j: u32, w: u32) -> Slots {
+    let a = word(i, j, w);
+    var s: Slots;
+    s.x = 0u;
+    s.y = 0u;
     if (i + 1u < mc.planes) {
-        m |= a ^ inside(i + 1u, j, k);
+        s.x = a ^ word(i + 1u, j, w);
     }
     if (j + 1u < mc.ny1) {
-        m |= (a ^ inside(i, j + 1u, k)) << 1u;
+        s.y = a ^ word(i, j + 1u, w);
     }
-    if (k + 1u < mc.nz1) {
-        m |= (a ^ inside(i, j, k + 1u)) << 2u;
-    }
-    if (mc.caps != 0u && a != 0u) {
+    s.z = (a ^ up(a, word(i, j, w + 1u) & 1u)) & below(w, mc.nz1 - 1u);
+    s.c = 0u;
+    if (mc.caps != 0u) {
         let gx = mc.x0 + i;
-        if (gx == 0u || gx == mc.shape0 || j == 0u || j + 1u == mc.ny1 || k == 0u || k + 1u == mc.nz1) {
-            m |= 8u;
+        if (gx == 0u || gx == mc.shape0 || j == 0u || j + 1u == mc.ny1) {
+            s.c = a;
+        } else {
+            let ends = below(w, 1u) | (below(w, mc.nz1) & ~below(w, mc.nz1 - 1u));
+            s.c = a & ends;
         }
     }
-    return m;
+    return s;
 }
 
-// Corner c = dx + 2 dy + 4 dz.
-fn cube_case(i: u32, j: u32, k: u32) -> u32 {
+// The four rows of cube row (i, j) at word w and the first bit of their next word, indexed by
+// dx + 2 dy as corners are.
+struct Quad {
+    r: array<u32, 4>,
+    next: array<u32, 4>,
+}
+
+fn quad(i: u32, j: u32, w: u32) -> Quad {
+    var q: Quad;
+    for (var n = 0u; n < 4u; n++) {
+        q.r[n] = word(i + (n & 1u), j + (n >> 1u), w);
+        q.next[n] = word(i + (n & 1u), j + (n >> 1u), w + 1u) & 1u;
+    }
+    return q;
+}
+
+// Cubes of the word that may make triangles: not uniform, or (capping) on the boundary.
+fn live_cubes(i: u32, j: u32, w: u32, q: Quad) -> u32 {
+    let every = q.r[0] & q.r[1] & q.r[2] & q.r[3];
+    let some = q.r[0] | q.r[1] | q.r[2] | q.r[3];
+    let every_next = q.next[0] & q.next[1] & q.next[2] & q.next[3];
+    let some_next = q.next[0] | q.next[1] | q.next[2] | q.next[3];
+    let full = every & up(every, every_next);
+    let empty = ~(some | up(some, some_next));
+    let cubes = below(w, mc.nz1 - 1u);
+    var act = cubes & ~(full | empty);
+    if (mc.caps != 0u) {
+        let gx = mc.x0 + i;
+        if (gx == 0u || gx + 1u == mc.shape0 || j == 0u || j + 2u == mc.ny1) {
+            act = cubes;
+        } else {
+            act |= cubes & (below(w, 1u) | ~below(w, mc.nz1 - 2u));
+        }
+    }
+    return act;
+}
+
+// Corner c = dx + 2 dy + 4 dz of cube b of the word.
+fn cube_case(q: Quad, b: u32) -> u32 {
     var c = 0u;
-    for (var n = 0u; n < 8u; n++) {
-        c |= inside(i + (n & 1u), j + ((n >> 1u) & 1u), k + ((n >> 2u) & 1u)) << n;
+    for (var n = 0u; n < 4u; n++) {
+        c |= ((q.r[n] >> b) & 1u) << n;
+        var hi = q.next[n];
+        if (b < 31u) {
+            hi = (q.r[n] >> (b + 1u)) & 1u;
+        }
+        c |= hi << (n + 4u);
     }
     return c;
 }
@@ -127,64 +254,35 @@ fn cube_triangles(i: u32, j: u32, k: u32, c: u32) -> u32 {
     return n;
 }
 
-fn row_of(wid: vec3<u32>) -> u32 {
-    return wid.x + wid.y * mc.wg_x;
-}
-
 @compute @workgroup_size(WG)
-fn count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
-    let row = row_of(wid);
-    if (row >= mc.rows) {
+fn count(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let row = item(gid);
+    if (row >= mc.items) {
         return;
     }
     let i = row / mc.ny1;
     let j = row % mc.ny1;
-    if (lane < 3u) {
-        atomicStore(&acc[lane], 0u);
-    }
-    workgroupBarrier();
     let cubes = i + 1u < mc.planes && j + 1u < mc.ny1;
     var n0 = 0u;
     var n1 = 0u;
     var nt = 0u;
-    for (var k = lane; k < mc.nz1; k += WG) {
-        let m = mask(i, j, k);
-        n0 += countOneBits(m & 14u);
-        n1 += m & 1u;
-        if (cubes && k + 1u < mc.nz1) {
-            let c = cube_case(i, j, k);
-            // All inside or all outside, away from the boundary: nothing to count.
-            if ((c != 0u && c != 255u) || mc.caps != 0u) {
-                nt += cube_triangles(i, j, k, c);
+    for (var w = 0u; w < mc.words; w++) {
+        let s = slot_words(i, j, w);
+        n0 += countOneBits(s.y) + countOneBits(s.z) + countOneBits(s.c);
+        n1 += countOneBits(s.x);
+        if (cubes) {
+            let q = quad(i, j, w);
+            var act = live_cubes(i, j, w, q);
+            while (act != 0u) {
+                let b = firstTrailingBit(act);
+                act &= act - 1u;
+                nt += cube_triangles(i, j, w * 32u + b, cube_case(q, b));
             }
         }
     }
-    atomicAdd(&acc[0], n0);
-    atomicAdd(&acc[1], n1);
-    atomicAdd(&acc[2], nt);
-    workgroupBarrier();
-    if (lane == 0u) {
-        counts[(2u * i) * mc.ny1 + j] = atomicLoad(&acc[0]);
-        counts[(2u * i + 1u) * mc.ny1 + j] = atomicLoad(&acc[1]);
-        counts[mc.n_v + i * mc.ny1 + j] = atomicLoad(&acc[2]);
-    }
-}
-
-// Inclusive scans of scan0 and scan1 over the workgroup's lanes (Hillis–Steele).
-fn scan_lanes(lane: u32) {
-    workgroupBarrier();
-    for (var off = 1u; off < WG; off <<= 1u) {
-        var a = 0u;
-        var b = 0u;
-        if (lane >= off) {
-            a = scan0[lane - off];
-            b = scan1[lane - off];
-        }
-        workgroupBarrier();
-        scan0[lane] += a;
-        scan1[lane] += b;
-        workgroupBarrier();
-    }
+    counts[(2u * i) * mc.ny1 + j] = n0;
+    counts[(2u * i + 1u) * mc.ny1 + j] = n1;
+    counts[mc.n_v + i * mc.ny1 + j] = nt;
 }
 
 fn point(i: u32, j: u32, k: u32) -> u32 {
@@ -193,10 +291,7 @@ fn point(i: u32, j: u32, k: u32) -> u32 {
 
 fn put(v: u32, q: u32, slot: u32, r: vec3<f32>, a: u32) {
     let p = r / mc.res * mc.cell;
-    positions[3u * v] = p.x;
-    positions[3u * v + 1u] = p.y;
-    positions[3u * v + 2u] = p.z;
-    owners[v] = ((q * 4u + slot) << 1u) | a;
+    vertices[v] = vec4<f32>(p, bitcast<f32>(((q * 4u + slot) << 1u) | a));
     slots[q * 4u + slot] = v;
 }
 
@@ -219,104 +314,93 @@ fn edge_point(i: u32, j: u32, k: u32, axis: u32) -> vec3<f32> {
 }
 
 @compute @workgroup_size(WG)
-fn emit_vertices(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
-    let row = row_of(wid);
-    if (row >= mc.rows) {
+fn emit_vertices(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let row = item(gid);
+    if (row >= mc.items) {
         return;
     }
     let i = row / mc.ny1;
     let j = row % mc.ny1;
-    // Exclusive offsets of this row's in-plane slots and of its x edges.
-    var base0 = counts[(2u * i) * mc.ny1 + j];
-    var base1 = counts[(2u * i + 1u) * mc.ny1 + j];
-    let chunks = (mc.nz1 + WG - 1u) / WG;
-    for (var c = 0u; c < chunks; c++) {
-        let k = c * WG + lane;
-        var m = 0u;
-        if (k < mc.nz1) {
-            m = mask(i, j, k);
-        }
-        let a0 = countOneBits(m & 14u);
-        let a1 = m & 1u;
-        scan0[lane] = a0;
-        scan1[lane] = a1;
-        scan_lanes(lane);
-        var v0 = base0 + scan0[lane] - a0;
-        let v1 = base1 + scan1[lane] - a1;
-        base0 += scan0[WG - 1u];
-        base1 += scan1[WG - 1u];
-        workgroupBarrier();
-        if (m != 0u) {
+    // In key order: the row's in-plane slots (y edge, z edge, corner per point), and apart
+    // from them its x edges.
+    var v0 = counts[(2u * i) * mc.ny1 + j];
+    var v1 = counts[(2u * i + 1u) * mc.ny1 + j];
+    for (var w = 0u; w < mc.words; w++) {
+        let s = slot_words(i, j, w);
+        let a = word(i, j, w);
+        var pending = s.y | s.z | s.c;
+        while (pending != 0u) {
+            let b = firstTrailingBit(pending);
+            pending &= pending - 1u;
+            let k = w * 32u + b;
             let q = point(i, j, k);
-            let a = inside(i, j, k);
-            // In-plane slots in key order: y edge, z edge, corner; then the x edge.
-            if ((m & 2u) != 0u) {
-                put(v0, q, 1u, edge_point(i, j, k, 1u), a);
+            let ins = (a >> b) & 1u;
+            if (((s.y >> b) & 1u) != 0u) {
+                put(v0, q, 1u, edge_point(i, j, k, 1u), ins);
                 v0 += 1u;
             }
-            if ((m & 4u) != 0u) {
-                put(v0, q, 2u, edge_point(i, j, k, 2u), a);
+            if (((s.z >> b) & 1u) != 0u) {
+                put(v0, q, 2u, edge_point(i, j, k, 2u), ins);
                 v0 += 1u;
             }
-            if ((m & 8u) != 0u) {
-                put(v0, q, 3u, vec3<f32>(f32(mc.x0 + i), f32(j), f32(k)), a);
+            if (((s.c >> b) & 1u) != 0u) {
+                put(v0, q, 3u, vec3<f32>(f32(mc.x0 + i), f32(j), f32(k)), ins);
+                v0 += 1u;
             }
-            if ((m & 1u) != 0u) {
-                put(v1, q, 0u, edge_point(i, j, k, 0u), a);
-            }
+        }
+        var xs = s.x;
+        while (xs != 0u) {
+            let b = firstTrailingBit(xs);
+            xs &= xs - 1u;
+            let k = w * 32u + b;
+            put(v1, point(i, j, k), 0u, edge_point(i, j, k, 0u), (a >> b) & 1u);
+            v1 += 1u;
         }
     }
 }
 
-// The vertex of cube (i, j, k)'s edge or corner `item`: the slot of the owning point.
-fn vertex(i: u32, j: u32, k: u32, item: u32) -> u32 {
+// The vertex of cube (i, j, k)'s edge or corner `it`: the slot of the owning point.
+fn vertex(i: u32, j: u32, k: u32, it: u32) -> u32 {
     var c = 0u;
     var slot = 3u;
-    if (item >= CORNER_ITEM) {
-        c = item - CORNER_ITEM;
+    if (it >= CORNER_ITEM) {
+        c = it - CORNER_ITEM;
     } else {
-        c = tables[EDGE_LOW + item];
-        slot = item / 4u;
+        c = tables[EDGE_LOW + it];
+        slot = it / 4u;
     }
     return slots[point(i + (c & 1u), j + ((c >> 1u) & 1u), k + ((c >> 2u) & 1u)) * 4u + slot];
 }
 
 fn put_triangle(t: u32, i: u32, j: u32, k: u32, packed: u32) {
-    triangles[3u * t] = vertex(i, j, k, packed & 255u);
-    triangles[3u * t + 1u] = vertex(i, j, k, (packed >> 8u) & 255u);
-    triangles[3u * t + 2u] = vertex(i, j, k, (packed >> 16u) & 255u);
+    triangles[t] = vec4<u32>(
+        vertex(i, j, k, packed & 255u),
+        vertex(i, j, k, (packed >> 8u) & 255u),
+        vertex(i, j, k, (packed >> 16u) & 255u),
+        0u,
+    );
 }
 
 @compute @workgroup_size(WG)
-fn emit_triangles(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
-    let row = row_of(wid);
-    if (row >= mc.rows) {
+fn emit_triangles(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let row = item(gid);
+    if (row >= mc.items) {
         return;
     }
     // Rows of cubes: planes − 1 by ny1 − 1.
     let i = row / (mc.ny1 - 1u);
     let j = row % (mc.ny1 - 1u);
-    var base = counts[mc.n_v + i * mc.ny1 + j] - counts[mc.n_v];
-    let chunks = (mc.nz1 - 1u + WG - 1u) / WG;
-    for (var ch = 0u; ch < chunks; ch++) {
-        let k = ch * WG + lane;
-        var c = 0u;
-        var n = 0u;
-        if (k + 1u < mc.nz1) {
-            c = cube_case(i, j, k);
-            if ((c != 0u && c != 255u) || mc.caps != 0u) {
-                n = cube_triangles(i, j, k, c);
-            }
-        }
-        scan0[lane] = n;
-        scan1[lane] = 0u;
-        scan_lanes(lane);
-        var t = base + scan0[lane] - n;
-        base += scan0[WG - 1u];
-        workgroupBarrier();
-        if (n != 0u) {
-            let count = tables[TRI_COUNT + c];
-            for (var e = 0u; e < count; e++) {
+    var t = counts[mc.n_v + i * mc.ny1 + j] - counts[mc.n_v];
+    for (var w = 0u; w < mc.words; w++) {
+        let q = quad(i, j, w);
+        var act = live_cubes(i, j, w, q);
+        while (act != 0u) {
+            let b = firstTrailingBit(act);
+            act &= act - 1u;
+            let k = w * 32u + b;
+            let c = cube_case(q, b);
+            let n = tables[TRI_COUNT + c];
+            for (var e = 0u; e < n; e++) {
                 put_triangle(t, i, j, k, tables[TRI_EDGES + c * 5u + e]);
                 t += 1u;
             }

@@ -51,16 +51,21 @@ pub fn engine(common: &Common) -> anyhow::Result<Option<Engine>> {
     }
 }
 
-/// The evaluator `--backend` asks for. `auto` samples on a hardware GPU when there is one;
-/// a software adapter such as lavapipe runs on the same cores as the CPU path and measures
-/// slower than it (BENCHMARKS.md), so `auto` keeps fields on the CPU there (`gpu` forces it).
+/// The engine that computes, where `--backend` asks for the GPU: `auto` uses a hardware GPU
+/// when there is one; a software adapter such as lavapipe runs on the same cores as the CPU
+/// path and measures slower than it (BENCHMARKS.md), so `auto` stays on the CPU there (`gpu`
+/// forces it).
+pub fn compute_engine(common: &Common) -> anyhow::Result<Option<Engine>> {
+    Ok(engine(common)?.filter(|e| {
+        common.backend == BackendArg::Gpu || e.adapter_info().device_type != cand_gpu::wgpu::DeviceType::Cpu
+    }))
+}
+
+/// The evaluator `--backend` asks for (see [`compute_engine`]).
 pub fn evaluator(common: &Common, model: &Model, domain: Domain) -> anyhow::Result<Box<dyn Named>> {
     // Convolutions become cosine sums first, so that every backend samples cosine sums only.
     let model = &cand_gpu::spectral::lower(model)?;
-    let engine = engine(common)?.filter(|e| {
-        common.backend == BackendArg::Gpu || e.adapter_info().device_type != cand_gpu::wgpu::DeviceType::Cpu
-    });
-    match engine {
+    match compute_engine(common)? {
         Some(engine) => Ok(Box::new(engine.evaluator(&model.field(), &model.surfaces, domain)?)),
         None => Ok(Box::new(cpu::Evaluator::new(&model.field(), &model.surfaces, domain)?)),
     }

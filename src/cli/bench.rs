@@ -38,6 +38,9 @@ pub enum What {
         #[arg(long, default_value_t = 5)]
         runs: usize,
     },
+    /// Meshing the gyroid: (a) GPU evaluation + marching cubes into an indexed mesh in host
+    /// memory, (b) the same streamed into a binary STL, (c) the CPU path, both ways.
+    Mesh(super::bench_mesh::Args),
 }
 
 const BCC: &str = "[surfaces]\nP = { preset = \"P\" }\n[model]\nphi = \"P\"\ncell = 2.87\n\
@@ -47,16 +50,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.what {
         What::Atoms { cells, runs } => atoms(cells, runs.max(1)),
         What::Eval { sizes, runs, common } => eval(&sizes, runs.max(1), &common),
+        What::Mesh(args) => super::bench_mesh::run(&args),
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+pub(super) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
 
 /// The median wall time of `runs` calls of `f`, after one untimed warm-up call.
-fn time(runs: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyhow::Result<f64> {
+pub(super) fn time(runs: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyhow::Result<f64> {
     f()?;
     let mut t = Vec::with_capacity(runs);
     for _ in 0..runs {

@@ -6,8 +6,7 @@ use cand_gpu::mesh::{
     create_sink, MeshInfo, MeshKind, MeshMeta, MeshOptions, MeshSink, MeshTile, Mesher, Side, Unit,
     MESH_BYTES_PER_SAMPLE,
 };
-use cand_gpu::stream::TileSource;
-use cand_gpu::{Domain, Model, Tile};
+use cand_gpu::{Domain, Model};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -59,19 +58,6 @@ fn unit(s: &str) -> Result<Unit, String> {
     s.parse()
 }
 
-/// The backend's evaluator, as a plain tile source.
-struct Backed(Box<dyn backend::Named>);
-
-impl TileSource for Backed {
-    fn domain(&self) -> Domain {
-        self.0.domain()
-    }
-
-    fn eval_tile(&self, tile: &Tile, out: &mut [f32]) -> Result<(), cand_gpu::Error> {
-        self.0.eval_tile(tile, out)
-    }
-}
-
 /// Counts what passes on to the file.
 struct Counted<'a> {
     inner: &'a mut dyn MeshSink,
@@ -112,12 +98,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     options.level = args.level;
     options.tile_samples = (args.tile_mib.max(1) << 20) / MESH_BYTES_PER_SAMPLE;
     let mut mesher = Mesher::new(&model, domain, options)?;
-    let mut ran_on = "the CPU".to_string();
-    if !matches!(kind, MeshKind::Sheet(_)) {
-        let source = backend::evaluator(&args.common, &model, mesher.source_domain())?;
-        ran_on = source.name();
-        mesher = mesher.with_source(Box::new(Backed(source)))?;
+    if let Some(engine) = backend::compute_engine(&args.common)? {
+        mesher = mesher.on_gpu(&engine)?;
     }
+    let ran_on = mesher.gpu_adapter().unwrap_or_else(|| "the CPU".to_string());
     let meta = MeshMeta {
         comment: format!("mesh {}", args.file.display()),
         unit: args.unit,
@@ -135,7 +119,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     bar.finish_and_clear();
     if !args.common.quiet {
         eprintln!(
-            "wrote {}: {} triangles, {} vertices ({domain}) in {:.2} s, sampled on {ran_on}",
+            "wrote {}: {} triangles, {} vertices ({domain}) in {:.2} s, meshed on {ran_on}",
             args.output.display(),
             sink.triangles,
             sink.vertices,

@@ -5,6 +5,7 @@ mod args;
 mod atoms;
 mod backend;
 mod bench;
+mod bench_mesh;
 mod check;
 mod eval;
 mod fit;

@@ -29,6 +29,9 @@ const SOURCE: &str = include_str!("../../wgsl/mc.wgsl");
 /// Bytes of device memory per lattice point of a slab: four vertex slots of 4 bytes.
 const SLOT_BYTES: u64 = 16;
 
+/// Invocations per workgroup (`WG` in the kernel).
+const WG: u32 = 64;
+
 /// Where a slab's samples come from.
 #[derive(Clone, Copy)]
 pub enum SlabField<'a> {
@@ -54,13 +57,15 @@ struct Uniform {
     nz1: u32,
     wg_x: u32,
     sy: u32,
-    pitch: u32,
+    pitch4: u32,
     wrap: u32,
     caps: u32,
     x0: u32,
     shape0: u32,
     n_v: u32,
-    rows: u32,
+    items: u32,
+    words: u32,
+    pad: [u32; 3],
     res: [f32; 3],
     level: f32,
     cell: [f32; 3],
@@ -71,11 +76,12 @@ struct Uniform {
 #[derive(Default)]
 struct Buffers {
     field: Option<wgpu::Buffer>,
+    bits: Option<wgpu::Buffer>,
+    padded: Vec<f32>,
     plane0: Option<wgpu::Buffer>,
     counts: Option<wgpu::Buffer>,
     slots: Option<wgpu::Buffer>,
-    positions: Option<wgpu::Buffer>,
-    owners: Option<wgpu::Buffer>,
+    vertices: Option<wgpu::Buffer>,
     triangles: Option<wgpu::Buffer>,
     staging: Option<wgpu::Buffer>,
     totals: Option<wgpu::Buffer>,
@@ -107,6 +113,7 @@ fn grow(
 /// Marching cubes on one engine: the compiled passes, the uploaded tables and the buffers.
 pub struct GpuMarcher {
     engine: Engine,
+    classify: wgpu::ComputePipeline,
     count: wgpu::ComputePipeline,
     vertices: wgpu::ComputePipeline,
     triangles: wgpu::ComputePipeline,
@@ -157,13 +164,10 @@ impl GpuMarcher {
             "the marching-cubes kernels",
             SOURCE,
             &bindings,
-            &["count", "emit_vertices", "emit_triangles"],
+            &["classify", "count", "emit_vertices", "emit_triangles"],
         )?;
-        let (triangles, vertices, count) = (
-            p.pop().expect("three pipelines"),
-            p.pop().expect("three pipelines"),
-            p.pop().expect("three pipelines"),
-        );
+        let mut next = || p.remove(0);
+        let (classify, count, vertices, triangles) = (next(), next(), next(), next());
         let tables = inner.scoped("uploading the marching-cubes tables", 8192, || {
             inner.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("cand-gpu marching-cubes tables"),
@@ -173,6 +177,7 @@ impl GpuMarcher {
         })?;
         Ok(GpuMarcher {
             engine: engine.clone(),
+            classify,
             count,
             vertices,
             triangles,
@@ -214,6 +219,56 @@ impl GpuMarcher {
         gradient: Option<&dyn Gradient>,
         out: &mut TileMesh,
     ) -> Result<(), GpuError> {
+        if self.extract_once(field, x0, planes, p, gradient, out)? {
+            return Ok(());
+        }
+        // The mesh of the slab is too big for one binding: mesh its halves, which share the
+        // middle plane, and join them as the CPU would have made them in one.
+        let cubes = planes - 1;
+        if cubes < 2 {
+            return Err(GpuError::TooLarge {
+                what: format!(
+                    "the mesh of one layer of cubes ({} lattice points)",
+                    (p.shape[1] + 1) * (p.shape[2] + 1)
+                ),
+                bytes: u64::MAX,
+                limit: self.engine.inner.config.max_binding,
+                kind: "binding",
+            });
+        }
+        let h = cubes / 2;
+        let plane = ((p.shape[1] + 1) * (p.shape[2] + 1)) as usize;
+        let part = |from: usize, n: usize| match field {
+            SlabField::Host(v) => SlabField::Host(&v[from * plane..(from + n) * plane]),
+            device => device,
+        };
+        self.extract(part(0, h + 1), x0, h + 1, p, gradient, out)?;
+        let mut rest = TileMesh::default();
+        self.extract(part(h, planes - h), x0 + h as u64, planes - h, p, gradient, &mut rest)?;
+        let offset = (out.positions.len() - rest.shared) as u32;
+        out.positions.extend_from_slice(&rest.positions[rest.shared..]);
+        if !out.normals.is_empty() {
+            out.normals.extend_from_slice(&rest.normals[rest.shared..]);
+        }
+        if !out.keys.is_empty() {
+            out.keys.extend_from_slice(&rest.keys[rest.shared..]);
+        }
+        out.triangles
+            .extend(rest.triangles.iter().map(|t| t.map(|v| v + offset)));
+        Ok(())
+    }
+
+    /// [`extract`](Self::extract) in one go; `false` when the slab's mesh does not fit one
+    /// binding.
+    fn extract_once(
+        &self,
+        field: SlabField,
+        x0: u64,
+        planes: usize,
+        p: &Params,
+        gradient: Option<&dyn Gradient>,
+        out: &mut TileMesh,
+    ) -> Result<bool, GpuError> {
         let inner: &Inner = &self.engine.inner;
         let device = &inner.device;
         let shape = p.shape;
@@ -233,7 +288,7 @@ impl GpuMarcher {
         let what = format!("marching cubes over planes {x0}..{} of {shape:?}", x0 + planes as u64);
 
         // 1. The samples.
-        let (sy, pitch, wrap, field_buf) = match field {
+        let (sy, pitch4, wrap, field_buf) = match field {
             SlabField::Host(values) => {
                 if values.len() as u64 != points {
                     return Err(GpuError::model(format!(
@@ -241,12 +296,23 @@ impl GpuMarcher {
                         values.len()
                     )));
                 }
-                let buf = inner.scoped(&what, points * 4, || {
-                    let buf = grow(&mut b.field, device, "cand-gpu mesh field", storage, points * 4);
-                    inner.queue.write_buffer(&buf, 0, bytemuck::cast_slice(values));
+                // Rows padded to whole vec4s, as the kernel reads them.
+                let pitch4 = nz1.div_ceil(4);
+                let mut padded = std::mem::take(&mut b.padded);
+                padded.clear();
+                padded.resize((planes as u64 * ny1 * pitch4 * 4) as usize, 0.0);
+                padded
+                    .par_chunks_mut(pitch4 as usize * 4)
+                    .zip(values.par_chunks(nz1 as usize))
+                    .for_each(|(d, s)| d[..s.len()].copy_from_slice(s));
+                let bytes = padded.len() as u64 * 4;
+                let buf = inner.scoped(&what, bytes, || {
+                    let buf = grow(&mut b.field, device, "cand-gpu mesh field", storage, bytes);
+                    inner.queue.write_buffer(&buf, 0, bytemuck::cast_slice(&padded));
                     buf
                 })?;
-                (ny1, nz1, false, buf)
+                b.padded = padded;
+                (ny1, pitch4, false, buf)
             }
             SlabField::Device { evaluator, wrap } => {
                 let d = evaluator.domain().shape();
@@ -256,8 +322,8 @@ impl GpuMarcher {
                         "the evaluator samples {d:?} but this mesh needs {want:?} (please report it)"
                     )));
                 }
-                let pitch = d[2].div_ceil(4) * 4;
-                let layer = d[1] * pitch * 4;
+                let pitch4 = d[2].div_ceil(4);
+                let layer = d[1] * pitch4 * 16;
                 let buf = inner.scoped(&what, planes as u64 * layer, || {
                     grow(
                         &mut b.field,
@@ -282,29 +348,35 @@ impl GpuMarcher {
                         inner.queue.submit([e.finish()]);
                     })?;
                 }
-                (d[1], pitch, wrap, buf)
+                (d[1], pitch4, wrap, buf)
             }
         };
 
+        let t0 = std::time::Instant::now();
+        inner.wait(&what, None)?;
+        let t_eval = t0.elapsed();
         // 2. Count and scan.
         let n_v = 2 * planes as u64 * ny1;
         let n_all = n_v + planes as u64 * ny1;
         let max_dim = inner.limits.max_compute_workgroups_per_dimension;
-        let uniform = |rows: u64| -> (wgpu::Buffer, [u32; 2]) {
-            let g = grid(rows as u32, max_dim);
+        let words = nz1.div_ceil(32);
+        let uniform = |items: u64| -> (wgpu::Buffer, [u32; 2]) {
+            let g = grid((items as u32).div_ceil(WG), max_dim);
             let u = Uniform {
                 planes: planes as u32,
                 ny1: ny1 as u32,
                 nz1: nz1 as u32,
                 wg_x: g[0],
                 sy: sy as u32,
-                pitch: pitch as u32,
+                pitch4: pitch4 as u32,
                 wrap: wrap as u32,
                 caps: p.caps as u32,
                 x0: x0 as u32,
                 shape0: shape[0] as u32,
                 n_v: n_v as u32,
-                rows: rows as u32,
+                items: items as u32,
+                words: words as u32,
+                pad: [0; 3],
                 res: p.res.map(|r| r as f32),
                 level: p.level as f32,
                 cell: p.cell.map(|c| c as f32),
@@ -339,23 +411,31 @@ impl GpuMarcher {
             })
         };
         let map_read = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
-        let (counts, slots, totals, submission) = inner.scoped(&what, slot_bytes + n_all * 4, || {
+        let (counts, slots, bits, totals, submission) = inner.scoped(&what, slot_bytes + n_all * 4, || {
             let counts = grow(&mut b.counts, device, "cand-gpu mesh counts", storage, n_all * 4);
+            let bits = grow(
+                &mut b.bits,
+                device,
+                "cand-gpu mesh inside bits",
+                storage,
+                planes as u64 * ny1 * words * 4,
+            );
             let slots = grow(&mut b.slots, device, "cand-gpu mesh vertex slots", storage, slot_bytes);
             // Bound but unused by `count`: placeholders until the totals are known.
-            let positions = grow(&mut b.positions, device, "cand-gpu mesh positions", storage, 16);
-            let owners = grow(&mut b.owners, device, "cand-gpu mesh owners", storage, 16);
+            let vertices = grow(&mut b.vertices, device, "cand-gpu mesh vertices", storage, 16);
             let triangles = grow(&mut b.triangles, device, "cand-gpu mesh triangles", storage, 16);
             let totals = grow(&mut b.totals, device, "cand-gpu mesh totals", map_read, 16);
+            let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits];
+            let (uc, gc) = uniform(planes as u64 * ny1 * words);
             let (u, g) = uniform(planes as u64 * ny1);
-            let group = bind(
-                &self.count,
-                &u,
-                [&field_buf, &counts, &slots, &positions, &owners, &triangles],
-            );
+            let group_c = bind(&self.classify, &uc, buffers);
+            let group = bind(&self.count, &u, buffers);
             let mut e = device.create_command_encoder(&Default::default());
             {
                 let mut pass = e.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&self.classify);
+                pass.set_bind_group(0, &group_c, &[]);
+                pass.dispatch_workgroups(gc[0], gc[1], 1);
                 pass.set_pipeline(&self.count);
                 pass.set_bind_group(0, &group, &[]);
                 pass.dispatch_workgroups(g[0], g[1], 1);
@@ -366,37 +446,27 @@ impl GpuMarcher {
             e.copy_buffer_to_buffer(&counts, ny1 * 4, &totals, 0, 4);
             e.copy_buffer_to_buffer(&counts, n_v * 4, &totals, 4, 4);
             e.copy_buffer_to_buffer(&total, 0, &totals, 8, 4);
-            (counts, slots, totals, inner.queue.submit([e.finish()]))
+            (counts, slots, bits, totals, inner.queue.submit([e.finish()]))
         })?;
         let [shared, nv, all] = read_mapped(inner, &totals, 12, submission, &what, |bytes| {
             let w: &[u32] = bytemuck::cast_slice(bytes);
             [w[0], w[1], w[2]]
         })?;
         let (nv, nt) = (nv as u64, (all - nv) as u64);
+        let t_count = t0.elapsed();
 
         // 3. Emit, then read back.
-        let (pos_bytes, own_bytes, tri_bytes) = (nv * 12, nv * 4, nt * 12);
-        for (what_buf, bytes) in [("vertex positions", pos_bytes), ("triangles", tri_bytes)] {
-            if bytes > inner.config.max_binding {
-                return Err(GpuError::TooLarge {
-                    what: format!("the {what_buf} of one slab ({nv} vertices, {nt} triangles)"),
-                    bytes,
-                    limit: inner.config.max_binding,
-                    kind: "binding",
-                });
-            }
+        let (vert_bytes, tri_bytes) = (nv * 16, nt * 16);
+        if vert_bytes.max(tri_bytes) > inner.config.max_binding {
+            return Ok(false);
         }
-        let (o_own, o_tri) = (
-            pos_bytes.next_multiple_of(16),
-            (pos_bytes.next_multiple_of(16) + own_bytes).next_multiple_of(16),
-        );
+        let o_tri = vert_bytes.next_multiple_of(16);
         let staged = o_tri + tri_bytes;
         let (staging, submission) = inner.scoped(&what, staged * 2, || {
-            let positions = grow(&mut b.positions, device, "cand-gpu mesh positions", storage, pos_bytes);
-            let owners = grow(&mut b.owners, device, "cand-gpu mesh owners", storage, own_bytes);
+            let vertices = grow(&mut b.vertices, device, "cand-gpu mesh vertices", storage, vert_bytes);
             let triangles = grow(&mut b.triangles, device, "cand-gpu mesh triangles", storage, tri_bytes);
             let staging = grow(&mut b.staging, device, "cand-gpu mesh readback", map_read, staged);
-            let buffers = [&field_buf, &counts, &slots, &positions, &owners, &triangles];
+            let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits];
             let (uv, gv) = uniform(planes as u64 * ny1);
             let (ut, gt) = uniform((planes as u64 - 1) * (ny1 - 1));
             let group_v = bind(&self.vertices, &uv, buffers);
@@ -411,9 +481,8 @@ impl GpuMarcher {
                 pass.set_bind_group(0, &group_t, &[]);
                 pass.dispatch_workgroups(gt[0], gt[1], 1);
             }
-            if pos_bytes > 0 {
-                e.copy_buffer_to_buffer(&positions, 0, &staging, 0, pos_bytes);
-                e.copy_buffer_to_buffer(&owners, 0, &staging, o_own, own_bytes);
+            if vert_bytes > 0 {
+                e.copy_buffer_to_buffer(&vertices, 0, &staging, 0, vert_bytes);
             }
             if tri_bytes > 0 {
                 e.copy_buffer_to_buffer(&triangles, 0, &staging, o_tri, tri_bytes);
@@ -422,18 +491,20 @@ impl GpuMarcher {
         })?;
         let mut owners = Vec::new();
         read_mapped(inner, &staging, staged.max(16), submission, &what, |bytes| {
+            let verts: &[[f32; 4]] = bytemuck::cast_slice(&bytes[..vert_bytes as usize]);
             out.positions.clear();
-            out.positions
-                .extend_from_slice(bytemuck::cast_slice(&bytes[..pos_bytes as usize]));
-            owners.extend_from_slice(bytemuck::cast_slice::<u8, u32>(
-                &bytes[o_own as usize..(o_own + own_bytes) as usize],
-            ));
+            out.positions.par_extend(verts.par_iter().map(|v| [v[0], v[1], v[2]]));
+            owners.clear();
+            owners.par_extend(verts.par_iter().map(|v| v[3].to_bits()));
+            let tris: &[[u32; 4]] = bytemuck::cast_slice(&bytes[o_tri as usize..(o_tri + tri_bytes) as usize]);
             out.triangles.clear();
-            out.triangles.extend_from_slice(bytemuck::cast_slice(
-                &bytes[o_tri as usize..(o_tri + tri_bytes) as usize],
-            ));
+            out.triangles.par_extend(tris.par_iter().map(|t| [t[0], t[1], t[2]]));
         })?;
         drop(b);
+        let t_emit = t0.elapsed();
+        if std::env::var_os("CAND_MC_TIMING").is_some() {
+            eprintln!("slab {x0}+{planes}: eval {t_eval:?} count {t_count:?} emit {t_emit:?}");
+        }
 
         // 4. Keys and normals on the host, from each vertex's owner.
         out.shared = if x0 == 0 { 0 } else { shared as usize };
@@ -462,6 +533,6 @@ impl GpuMarcher {
                     edge_normal(g, r, p.cell, slot, inside)
                 }));
         }
-        Ok(())
+        Ok(true)
     }
 }
