@@ -156,3 +156,44 @@ fn printing_a_model_expression_parses_back() {
     assert_eq!(again.phi, m.phi, "{src}");
     assert!(matches!(m.phi, Expr::Binary(..)));
 }
+
+#[test]
+fn atom_sets_from_array_tables() {
+    let head = "[surfaces]\nA = { preset = \"P\" }\nX1 = { preset = \"X1\" }\nX2 = { preset = \"X2\" }\n[model]\nphi = \"A\"\n";
+    let m = Model::from_toml(
+        &format!(
+            "{head}[[atoms]]\nmethod = \"foci\"\nspecies = {{ max = \"Cs\" }}\n\
+             [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"A\", \"X1\", \"X2\"]\nspecies = \"Si\"\n"
+        ),
+        "m.toml",
+    )
+    .unwrap();
+    assert_eq!(
+        m.atoms,
+        Some(AtomsSpec::Sets(vec![
+            AtomsSpec::Foci {
+                field: cand_gpu::model::FociField::Laplacian,
+                max: Some("Cs".into()),
+                min: None
+            },
+            AtomsSpec::Intersect {
+                surfaces: [0, 1, 2],
+                levels: [0.0; 3],
+                species: "Si".into()
+            }
+        ]))
+    );
+    // Top-level keys come before the first table header.
+    let e = errors(&format!("atoms = []\n{head}"));
+    assert!(e.contains("`atoms` is an empty array"), "{e}");
+    let e = errors(&format!("atoms = [1]\n{head}"));
+    assert!(e.contains("[[atoms]] entry 1 must be a table"), "{e}");
+    // A mistake in the second set is reported at its own line.
+    let e = errors(&format!(
+        "{head}[[atoms]]\nmethod = \"foci\"\nspecies = {{ max = \"Cs\" }}\n[[atoms]]\nmethod = \"grow\"\n"
+    ));
+    assert!(
+        e.contains("unknown [atoms] method `grow`") && e.contains("m.toml:11:"),
+        "{e}"
+    );
+}

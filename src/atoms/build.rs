@@ -20,6 +20,16 @@ pub enum BuildError {
     Eval(#[from] crate::cpu::EvalError),
     #[error("the search found no sites: raise --res, or check the levels and surfaces in [atoms]")]
     Empty,
+    #[error(
+        "[[atoms]] sets {first} and {second} both put a site at ({:.4}, {:.4}, {:.4}) of the cell: \
+         change the surfaces or levels of one so their sites differ",
+        frac[0], frac[1], frac[2]
+    )]
+    Overlap {
+        first: usize,
+        second: usize,
+        frac: [f64; 3],
+    },
 }
 
 /// What the search found, for the user.
@@ -89,6 +99,11 @@ pub fn crystal(model: &Model, res: u32) -> Result<(Crystal, Report), BuildError>
                 period[1],
                 period[2]
             ));
+            c
+        }
+        AtomsSpec::Sets(sets) => {
+            let (c, r) = super::sets::merge(model, sets, res)?;
+            report = r;
             c
         }
         AtomsSpec::Modulation {

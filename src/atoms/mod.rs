@@ -8,6 +8,7 @@ pub mod elements;
 pub mod foci;
 pub mod format;
 pub mod loci;
+pub mod sets;
 pub mod symmetry;
 pub mod write;
 pub mod write_curves;

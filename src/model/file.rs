@@ -16,6 +16,11 @@
 //! A surface is a preset (with optional `shift`, `scale`, `level`, `amplitude`) or an
 //! explicit periodic vector `A`, `H`, `P`, `L` (P defaults to zeros, L to ones), or a string:
 //! an expression over the other entries. Every mistake is reported with its line and column.
+//!
+//! Atoms come from one `[atoms]` table (`method` = `foci`, `intersect` or `modulation`), or
+//! from several `[[atoms]]` tables, each the same as an `[atoms]` table, whose sites are merged
+//! into one crystal: e.g. two classes of loci on one surface, each its own element (and so its
+//! own size when rendered).
 
 use super::diagnostic::{Diagnostic, ModelError};
 use super::expr::{Binary, Expr};
@@ -58,6 +63,9 @@ pub enum AtomsSpec {
         levels: [f64; 3],
         species: String,
     },
+    /// Several sets of sites in one crystal, from `[[atoms]]` tables (each one of the other
+    /// methods): e.g. two classes of loci on one surface, each its own element and size.
+    Sets(Vec<AtomsSpec>),
 }
 
 /// A parsed, validated model.
@@ -379,9 +387,11 @@ impl<'t> Loader<'t> {
             let _ = self.resolve(&name);
         }
         if let Some(a) = root.get("atoms") {
-            if let Some(t) = self.table(a, "[atoms]") {
-                model.atoms = self.atoms(t, a.span());
-            }
+            model.atoms = match a.get_ref() {
+                // `[[atoms]]`: several sets of sites, merged into one crystal.
+                DeValue::Array(sets) => self.atom_sets(sets, a.span()),
+                _ => self.table(a, "[atoms]").and_then(|t| self.atoms(t, a.span())),
+            };
         }
         model.names = std::mem::take(&mut self.names);
         model.surfaces = std::mem::take(&mut self.surfaces);
@@ -607,6 +617,26 @@ impl<'t> Loader<'t> {
                 Err(format!("unknown surface `{name}` (the surfaces are: {list})"))
             }
         }
+    }
+
+    /// `[[atoms]]` tables, each parsed as an `[atoms]` section; none may be missing.
+    fn atom_sets(&mut self, sets: &[Val], span: Range<usize>) -> Option<AtomsSpec> {
+        if sets.is_empty() {
+            self.err(
+                span,
+                "`atoms` is an empty array",
+                "give one `[atoms]` table, or several `[[atoms]]` tables with a `method` each",
+            );
+            return None;
+        }
+        let mut out = Vec::with_capacity(sets.len());
+        for (n, v) in sets.iter().enumerate() {
+            let what = format!("[[atoms]] entry {}", n + 1);
+            let spec = self.table(v, &what).and_then(|t| self.atoms(t, v.span()));
+            out.push(spec);
+        }
+        // Every entry's own mistakes are reported above; any of them voids the whole.
+        out.into_iter().collect::<Option<Vec<_>>>().map(AtomsSpec::Sets)
     }
 
     fn atoms(&mut self, t: &DeTable, span: Range<usize>) -> Option<AtomsSpec> {

@@ -1,0 +1,133 @@
+//! Several `[[atoms]]` sets in one crystal: each set is built on its own, then all are put in
+//! the smallest cell that holds a whole period of every set.
+
+use super::build::{crystal, BuildError, Report};
+use super::crystal::{wrap, Crystal};
+use crate::model::{AtomsSpec, Model};
+
+/// Two sites closer than this (in cell fractions, per axis) are the same site.
+const SAME_SITE: f64 = 1e-6;
+
+/// The crystal of every set in `sets`, in a cell of the least common multiple of their
+/// periods; the report lists each set's classes in turn. Curves of modulation sets are not
+/// kept (their periods may differ).
+///
+/// # Errors
+/// Whatever a set's own search reports, or [`BuildError::Overlap`] when two sets put a site
+/// at the same place.
+pub fn merge(model: &Model, sets: &[AtomsSpec], res: u32) -> Result<(Crystal, Report), BuildError> {
+    let mut built = Vec::with_capacity(sets.len());
+    for set in sets {
+        let one = Model {
+            atoms: Some(set.clone()),
+            ..model.clone()
+        };
+        built.push(crystal(&one, res)?);
+    }
+    // Each set's crystal is orthorhombic over a whole number of the model's cells.
+    let period = |c: &Crystal| [0, 1, 2].map(|a| (c.cell[a][a] / model.cell[a]).round().max(1.0) as u64);
+    let mut total = [1u64; 3];
+    for (c, _) in &built {
+        let p = period(c);
+        for a in 0..3 {
+            total[a] = lcm(total[a], p[a]);
+        }
+    }
+    let mut out = Crystal::orthorhombic([0, 1, 2].map(|a| model.cell[a] * total[a] as f64));
+    let mut owner: Vec<usize> = Vec::new();
+    let mut report = Report::default();
+    for (n, (c, r)) in built.iter().enumerate() {
+        report
+            .classes
+            .extend(r.classes.iter().map(|l| format!("set {}: {l}", n + 1)));
+        let p = period(c);
+        let copies = [0, 1, 2].map(|a| total[a] / p[a]);
+        let first_new = out.sites.len();
+        for s in &c.sites {
+            for i in 0..copies[0] {
+                for j in 0..copies[1] {
+                    for k in 0..copies[2] {
+                        let shift = [i, j, k];
+                        let f = [0, 1, 2].map(|a| wrap((s.frac[a] + shift[a] as f64) / copies[a] as f64));
+                        if let Some(m) = out.sites[..first_new].iter().position(|o| same(o.frac, f)) {
+                            return Err(BuildError::Overlap {
+                                first: owner[m] + 1,
+                                second: n + 1,
+                                frac: f,
+                            });
+                        }
+                        out.push(&c.kinds[s.kind], f);
+                        owner.push(n);
+                    }
+                }
+            }
+        }
+    }
+    Ok((out, report))
+}
+
+fn same(a: [f64; 3], b: [f64; 3]) -> bool {
+    (0..3).all(|i| {
+        let d = (a[i] - b[i]).rem_euclid(1.0);
+        d.min(1.0 - d) < SAME_SITE
+    })
+}
+
+fn lcm(a: u64, b: u64) -> u64 {
+    let gcd = |mut x: u64, mut y: u64| {
+        while y != 0 {
+            (x, y) = (y, x % y);
+        }
+        x
+    };
+    a / gcd(a, b) * b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model(atoms: &str) -> Model {
+        let text = format!(
+            "[surfaces]\nP = {{ preset = \"P\" }}\nCX = {{ A = [1], H = [[1, 0, 0]] }}\nCY = {{ A = [1], H = [[0, 1, 0]] }}\n\
+             X1 = {{ preset = \"X1\" }}\nR = {{ A = [1, 1, 1], H = [[2, 0, 0], [0, 2, 0], [0, 0, 2]] }}\n\
+             [model]\nphi = \"P\"\ncell = 10\n{atoms}"
+        );
+        Model::from_toml(&text, "m.toml").unwrap()
+    }
+
+    const TWO: &str = "[[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"CX\", \"CY\"]\nspecies = \"K\"\n\
+                       [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"X1\", \"R\"]\nlevels = [0, 0, 1]\nspecies = \"Si\"\n";
+
+    #[test]
+    fn two_sets_on_the_p_surface_give_two_species_all_on_it() {
+        let m = model(TWO);
+        let (c, report) = crystal(&m, 32).unwrap();
+        assert_eq!(c.kinds.len(), 2, "{:?}", c.kinds);
+        let counts = c.counts();
+        // 8 sites (¼ ¼ ¼) where P meets cos x = cos y = 0; 12 sites (0 ¼ ½) on P from the second set.
+        let k = |s: &str| counts[c.kinds.iter().position(|k| k == s).unwrap()];
+        assert_eq!((k("K"), k("Si")), (8, 12), "{report:?}");
+        for s in &c.sites {
+            let x = s.frac.map(|f| f * std::f64::consts::TAU);
+            let p = x[0].cos() + x[1].cos() + x[2].cos();
+            assert!(p.abs() < 1e-6, "site {:?} is off the P surface ({p})", s.frac);
+        }
+        assert!(report.classes.iter().any(|l| l.starts_with("set 2:")), "{report:?}");
+    }
+
+    #[test]
+    fn sets_that_share_a_site_are_refused() {
+        let dup = "[[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"CX\", \"CY\"]\nspecies = \"K\"\n\
+                   [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"CY\", \"CX\"]\nspecies = \"Na\"\n";
+        let e = crystal(&model(dup), 32).unwrap_err().to_string();
+        assert!(e.contains("sets 1 and 2 both put a site"), "{e}");
+    }
+
+    #[test]
+    fn least_common_multiples() {
+        assert_eq!(lcm(1, 2), 2);
+        assert_eq!(lcm(4, 6), 12);
+        assert_eq!(lcm(3, 3), 3);
+    }
+}
