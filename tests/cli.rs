@@ -164,3 +164,69 @@ fn conv_is_lowered_and_evaluated() {
         assert!((*v as f64 - 0.5 * b.eval(r)).abs() < 1e-5, "sample {n}");
     }
 }
+
+#[test]
+fn render_bonds_draw_and_bad_cutoffs_fail_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fig14_bcc_from_p.toml");
+    let model = model.to_str().unwrap();
+    let render = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "render",
+            model,
+            "--cells",
+            "2",
+            "--no-surface",
+            "--size",
+            "160x120",
+            "-q",
+            "-o",
+        ];
+        args.push(out.to_str().unwrap());
+        args.extend_from_slice(extra);
+        (cand(&args), out)
+    };
+    let (o, plain) = render("plain.png", &[]);
+    assert!(o.status.success(), "{}", text(&o));
+    // BCC iron's nearest neighbours are 2.49 Å apart.
+    let (o, bonded) = render("bonds.png", &["--bonds", "2.6"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let (a, b) = (
+        image::open(&plain).unwrap().to_rgb8(),
+        image::open(&bonded).unwrap().to_rgb8(),
+    );
+    let changed = a.pixels().zip(b.pixels()).filter(|(p, q)| p != q).count();
+    assert!(changed > 200, "bonds changed only {changed} pixels");
+    for (cutoff, says) in [
+        ("0", "positive cutoff"),
+        ("-2", "positive cutoff"),
+        ("nan", "positive cutoff"),
+        ("1e4", "give a cutoff a little over the nearest-neighbour distance"),
+    ] {
+        let (o, out) = render("bad.png", &["--bonds", cutoff]);
+        assert_eq!(o.status.code(), Some(1), "--bonds {cutoff}: {}", text(&o));
+        assert!(
+            text(&o).contains(says) && !text(&o).contains("panicked"),
+            "{}",
+            text(&o)
+        );
+        assert!(!out.exists(), "--bonds {cutoff} left a file");
+    }
+    let gyroid = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/gyroid.toml");
+    let out = dir.path().join("g.png");
+    let o = cand(&[
+        "render",
+        gyroid.to_str().unwrap(),
+        "--bonds",
+        "2",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("no [atoms] section"),
+        "{}",
+        text(&o)
+    );
+    assert!(!out.exists());
+}

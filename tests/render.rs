@@ -691,3 +691,64 @@ fn style_overrides_change_colours_and_radii() {
     assert!(count_like(&img, [0x20, 0x60, 0xff]) > 100);
     assert_eq!(count_like(&img, [0x57, 0x17, 0x8f]), 0, "Cs keeps its override colour");
 }
+
+#[test]
+fn bonds_from_a_cutoff_draw_cylinders_like_the_reference() {
+    // Fig. 11's crystal (K and Cl on one P surface), bonds where K meets Cl at 2.47 Å, as
+    // `cand-gpu render --bonds 2.6` finds them.
+    let mut r = renderer_or_skip!();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fig11_tiled_p_crystal.toml");
+    let model = cand_gpu::Model::load(&path).unwrap();
+    let (crystal, _) = cand_gpu::atoms::build::crystal(&model, 32).unwrap();
+    let bonds = render::bonds::lattice_bonds(&crystal, 2.6, 1 << 20).unwrap();
+    assert!(!bonds.is_empty());
+    // One cell: few atoms in front of the bonds.
+    let mut lattice = Lattice::new(crystal, [1; 3]);
+    lattice.bonds = bonds.clone();
+    let mut scene = Scene {
+        lattice: Some(lattice),
+        meshes: Vec::new(),
+        style: Style {
+            // Small atoms, so few hide the bonds behind them.
+            depth_cue: DepthCue::None,
+            radius_scale: 0.25,
+            bond_radius: 0.2,
+            ..Style::default()
+        },
+    };
+    let (w, h) = (240, 200);
+    let settings = RenderSettings::new(w, h);
+    let camera = scene
+        .camera(&View::parse("4 3 2").unwrap(), Projection::Orthographic, w, h)
+        .unwrap();
+    assert_matches_reference(&mut r, &scene, &camera, &settings, "bonds_reference");
+    let gpu_scene = r.upload(&scene).unwrap();
+    let with = r.render(&gpu_scene, &camera, &settings).unwrap().0;
+    scene.lattice.as_mut().unwrap().bonds.clear();
+    let gpu_scene = r.upload(&scene).unwrap();
+    let without = r.render(&gpu_scene, &camera, &settings).unwrap().0;
+    save(&difference(&with, &without), "bonds_vs_none");
+    // Where a bond's midpoint lies, the picture changed (unless something in front hides
+    // it): three in four or more show.
+    let c = scene.lattice.as_ref().unwrap().crystal.clone();
+    let (mut inside, mut changed) = (0, 0);
+    for b in &bonds {
+        // A bond whose far end lies outside the lattice is not drawn.
+        let far: [f64; 3] = [0, 1, 2].map(|a| c.sites[b.j].frac[a] + b.shift[a] as f64);
+        if far.iter().any(|&m| !(0.0..1.0).contains(&m)) {
+            continue;
+        }
+        let mid: [f64; 3] = [0, 1, 2].map(|a| (c.sites[b.i].frac[a] + far[a]) / 2.0);
+        inside += 1;
+        let p = camera.project(c.to_cartesian(mid), w as f64 / h as f64);
+        let (x, y) = ((p[0] + 1.0) / 2.0 * w as f64, (1.0 - p[1]) / 2.0 * h as f64);
+        if with.pixel(x as u32, y as u32) != without.pixel(x as u32, y as u32) {
+            changed += 1;
+        }
+    }
+    eprintln!("{changed} of {inside} bond midpoints changed the picture");
+    assert!(
+        inside > 0 && 4 * changed >= 3 * inside,
+        "{changed} of {inside} bond midpoints changed the picture"
+    );
+}

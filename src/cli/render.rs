@@ -1,10 +1,12 @@
 //! `cand-gpu render`: a model (or, with no file, the default scene) as a PNG, offscreen.
 
 use super::args::{triple, Common};
+use super::progress::Stage;
 use cand_gpu::mesh::{MeshKind, MeshOptions, Mesher};
+use cand_gpu::render::bonds::{lattice_bonds, max_bonds_per_cell, MAX_BONDS_CPU};
 use cand_gpu::render::{
-    default_camera, default_scene, Background, Color, Lattice, MeshItem, Projection, RenderSettings, Renderer, Scene,
-    SurfaceMesh, View, DEFAULT_CELLS, DEFAULT_MODEL, DEFAULT_VIEW,
+    default_camera, default_scene, Background, ClipBox, Color, Lattice, MeshItem, Projection, RenderSettings, Renderer,
+    Scene, SurfaceMesh, View, DEFAULT_CELLS, DEFAULT_MODEL, DEFAULT_VIEW,
 };
 use cand_gpu::{Domain, Model};
 use std::path::PathBuf;
@@ -39,11 +41,18 @@ pub struct Args {
     /// Leave the surface out (for a model with an [atoms] section).
     #[arg(long)]
     pub no_surface: bool,
+    /// Cells of the surface drawn with an [atoms] lattice, from the lattice's corner (default:
+    /// one); e.g. the same as --cells to show the surface through every atom it carries.
+    #[arg(long, value_parser = triple, value_name = "N|N1,N2,N3", conflicts_with = "no_surface")]
+    pub surface_cells: Option<[u32; 3]>,
+    /// Draw bonds as cylinders between atoms closer than CUTOFF Å (as `cand-gpu atoms --bonds`).
+    #[arg(long, value_name = "CUTOFF", allow_negative_numbers = true)]
+    pub bonds: Option<f64>,
     #[command(flatten)]
     pub common: Common,
 }
 
-fn size(s: &str) -> Result<(u32, u32), String> {
+pub(super) fn size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s
         .split_once(['x', 'X'])
         .ok_or("give the size as WIDTHxHEIGHT, e.g. 1920x1080")?;
@@ -78,7 +87,7 @@ fn background(s: &str) -> Result<Background, String> {
 }
 
 /// One cell (or `cells`) of the model's surface as a render mesh, in Å.
-fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Result<Option<SurfaceMesh>> {
+pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Result<Option<SurfaceMesh>> {
     let m = Mesher::new(
         model,
         Domain::new(cells, [res; 3])?,
@@ -95,11 +104,10 @@ fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Result<Option<Su
     }))
 }
 
-pub fn run(args: Args) -> anyhow::Result<()> {
-    let start = Instant::now();
-    let (width, height) = args.size;
-    let view = View::parse(args.view.as_deref().unwrap_or(DEFAULT_VIEW))?;
-    let scene = match &args.file {
+/// The scene `args` describe: the default scene, a model's lattice (with one or
+/// `--surface-cells` cells of its surface) or a model's surface alone.
+fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
+    let mut scene = match &args.file {
         None => {
             let model = Model::from_toml(DEFAULT_MODEL, "the default scene")?;
             let mesh = if args.no_surface {
@@ -107,19 +115,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             } else {
                 surface(&model, [1; 3], args.res)?
             };
-            default_scene(args.cells.map_or(DEFAULT_CELLS, |c| c[0]), mesh, &view)?
+            default_scene(args.cells.map_or(DEFAULT_CELLS, |c| c[0]), mesh, view)?
         }
         Some(path) => {
             let model = cand_gpu::spectral::lower(&Model::load(path)?)?;
             match model.atoms {
                 Some(_) => {
                     let (crystal, _) = cand_gpu::atoms::build::crystal(&model, 32)?;
-                    let cell = crystal.cell;
                     let reps = args.cells.unwrap_or([3; 3]);
                     let meshes = match args.no_surface {
                         true => Vec::new(),
                         false => surface(&model, [1; 3], args.res)?
-                            .map(|m| vec![MeshItem::cell_mesh(m, cell, [0.0; 3])])
+                            .map(|m| vec![surface_item(m, &model, args.surface_cells.unwrap_or([1; 3]))])
                             .unwrap_or_default(),
                     };
                     Scene {
@@ -129,6 +136,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     }
                 }
                 None => {
+                    anyhow::ensure!(
+                        args.bonds.is_none(),
+                        "--bonds needs atoms, and `{}` has no [atoms] section: add one, or leave --bonds out",
+                        path.display()
+                    );
                     let mesh = surface(&model, args.cells.unwrap_or([1; 3]), args.res)?.ok_or_else(|| {
                         anyhow::anyhow!("the model's field has no zero set over these cells: nothing to draw")
                     })?;
@@ -140,6 +152,49 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
     };
+    if let (Some(cutoff), Some(lattice)) = (args.bonds, scene.lattice.as_mut()) {
+        lattice.bonds = lattice_bonds(&lattice.crystal, cutoff, bond_limit)?;
+        if lattice.bonds.is_empty() && !args.common.quiet {
+            eprintln!("no two atoms are closer than {cutoff} Å: no bonds drawn");
+        }
+    }
+    Ok(scene)
+}
+
+/// One model cell's surface repeated over `cells` cells from the origin, clipped to them.
+fn surface_item(mesh: SurfaceMesh, model: &Model, cells: [u32; 3]) -> MeshItem {
+    let c = model.cell;
+    let cell = [[c[0], 0.0, 0.0], [0.0, c[1], 0.0], [0.0, 0.0, c[2]]];
+    let edges = [0, 1, 2].map(|a| cell[a].map(|x| x * cells[a] as f64));
+    MeshItem {
+        repeat: cells,
+        clip: Some(ClipBox {
+            origin: [0.0; 3],
+            edges,
+        }),
+        ..MeshItem::cell_mesh(mesh, cell, [0.0; 3])
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let start = Instant::now();
+    let (width, height) = args.size;
+    let view = View::parse(args.view.as_deref().unwrap_or(DEFAULT_VIEW))?;
+    if let Some(cutoff) = args.bonds {
+        // Before any work, so a typo fails at once.
+        anyhow::ensure!(
+            cutoff.is_finite() && cutoff > 0.0,
+            "--bonds takes a positive cutoff in Å, not {cutoff}; give e.g. --bonds 3.0"
+        );
+    }
+    let engine = super::backend::engine(&args.common)?;
+    let bond_limit = engine.as_ref().map_or(MAX_BONDS_CPU, |e| {
+        max_bonds_per_cell(e.limits().max_storage_buffer_binding_size as u64)
+    });
+    let stage = Stage::start(&args.common, "building the scene (atoms, surface mesh, bonds)");
+    let scene = scene(&args, &view, bond_limit);
+    stage.done();
+    let scene = scene?;
     let scene_time = start.elapsed();
     let settings = RenderSettings {
         background: args.background,
@@ -154,22 +209,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None if !args.ortho => default_camera(&scene, &view, width, height)?,
         _ => scene.camera(&view, projection, width, height)?,
     };
-    let engine = super::backend::engine(&args.common)?;
     let (image, timings) = match &engine {
         Some(engine) => {
-            let mut renderer = Renderer::new(engine)?;
-            let gpu = renderer.upload(&scene)?;
-            let (image, t) = renderer.render(&gpu, &camera, &settings)?;
+            let stage = Stage::start(&args.common, "preparing the device (pipelines, upload)");
+            let prepared = Renderer::new(engine).and_then(|r| Ok((r.upload(&scene)?, r)));
+            stage.done();
+            let (gpu, mut renderer) = prepared?;
+            let stage = Stage::start(&args.common, "rendering");
+            renderer.set_progress(stage.reports());
+            let rendered = renderer.render(&gpu, &camera, &settings);
+            stage.done();
+            let (image, t) = rendered?;
             (image, Some(t))
         }
         None => {
             if !args.common.quiet {
                 eprintln!("rendering with the CPU reference ray caster (slow for large scenes)");
             }
-            (cand_gpu::render::reference::ray_cast(&scene, &camera, &settings), None)
+            let stage = Stage::start(&args.common, "ray casting on the CPU");
+            let image = cand_gpu::render::reference::ray_cast(&scene, &camera, &settings);
+            stage.done();
+            (image, None)
         }
     };
-    image.save_png(&args.output)?;
+    let stage = Stage::start(&args.common, "writing the PNG");
+    let saved = image.save_png(&args.output);
+    stage.done();
+    saved?;
     if !args.common.quiet {
         eprintln!(
             "wrote {} ({width}×{height}) in {:.2} s",
@@ -178,7 +244,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     if args.common.verbose {
-        eprintln!("  scene (model, atoms, mesh) {:.3} s", scene_time.as_secs_f64());
+        eprintln!(
+            "  device + scene (model, atoms, mesh, bonds) {:.3} s",
+            scene_time.as_secs_f64()
+        );
         if let Some(t) = timings {
             eprintln!("{t}");
         }

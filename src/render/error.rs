@@ -75,6 +75,10 @@ pub enum RenderError {
     #[error("the lattice cannot be drawn: {0}")]
     Lattice(String),
 
+    /// Bonds that cannot be drawn: a bad cutoff, or too many for the device.
+    #[error("cannot draw bonds: {0}")]
+    Bonds(String),
+
     /// The default scene's model or its atoms could not be built.
     #[error("cannot build the default scene: {0}")]
     Scene(String),

@@ -42,6 +42,7 @@
 //! the tests hold the per-pixel RMS difference under 2 of 255 levels, and 99% of pixels
 //! within 8 levels (edges differ by antialiasing: the GPU shades once per pixel).
 
+pub mod bonds;
 mod default;
 mod error;
 mod math;
