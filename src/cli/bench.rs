@@ -38,6 +38,8 @@ pub enum What {
         #[arg(long, default_value_t = 5)]
         runs: usize,
     },
+    /// The default scene, 1,024,000 atoms at 1920×1080, from start to finished PNG, per stage.
+    Render(super::bench_render::Args),
 }
 
 const BCC: &str = "[surfaces]\nP = { preset = \"P\" }\n[model]\nphi = \"P\"\ncell = 2.87\n\
@@ -47,6 +49,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.what {
         What::Atoms { cells, runs } => atoms(cells, runs.max(1)),
         What::Eval { sizes, runs, common } => eval(&sizes, runs.max(1), &common),
+        What::Render(a) => super::bench_render::run(a),
     }
 }
 

@@ -5,6 +5,7 @@ mod args;
 mod atoms;
 mod backend;
 mod bench;
+mod bench_render;
 mod check;
 mod eval;
 mod fit;

@@ -1,0 +1,181 @@
+//! `cand-gpu bench render`: the default scene (1,024,000 atoms) from start to finished PNG,
+//! per stage in this process and as a whole `cand-gpu render` process, beside the baselines.
+
+use cand_gpu::gpu::{Engine, EngineOptions};
+use cand_gpu::render::{bench_default, DEFAULT_MODEL};
+use cand_gpu::Model;
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Timed runs; the table shows the median and the minimum of each stage.
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
+    /// Image size in pixels, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1920x1080", value_parser = super::render::size)]
+    pub size: (u32, u32),
+    /// Cells along each axis (two atoms per cell).
+    #[arg(long, default_value_t = cand_gpu::render::DEFAULT_CELLS)]
+    pub cells: u32,
+    /// Samples per cell edge for the P surface's mesh (as `cand-gpu render --res`).
+    #[arg(long, default_value_t = 48)]
+    pub res: u32,
+    /// Pick the GPU adapter whose name contains this text (also: env CAND_ADAPTER).
+    #[arg(long, value_name = "SUBSTRING")]
+    pub adapter: Option<String>,
+}
+
+/// Whole-process times of other renderers for this scene on this kind of machine (2-core
+/// x86-64, software OpenGL through llvmpipe), seconds.
+const BASELINES: [(&str, f64); 3] = [
+    ("OVITO 3.17 Tachyon, no ambient occlusion", 7.6),
+    ("OVITO 3.17 OpenGL through llvmpipe", 34.0),
+    ("VTK sphere impostors through llvmpipe", 67.0),
+];
+/// The target for the whole process on lavapipe, seconds.
+const TARGET: f64 = 1.5;
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let runs = args.runs.max(1);
+    let dir = std::env::temp_dir().join(format!("cand-gpu-bench-render-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let out = dir.join("bench.png");
+    let result = report(&args, runs, &out);
+    std::fs::remove_dir_all(&dir)?;
+    result
+}
+
+fn report(args: &Args, runs: usize, out: &Path) -> anyhow::Result<()> {
+    let (w, h) = args.size;
+    let options = match &args.adapter {
+        Some(name) => EngineOptions {
+            adapter: Some(name.clone()),
+        },
+        None => EngineOptions::from_env(),
+    };
+    // One untimed run first: it fills the OS file cache and Mesa's shader cache, as any
+    // earlier run of the command would have.
+    // The machine's load says how far these times can be trusted on a shared machine.
+    let load = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|l| l.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "unknown".into());
+    let first = in_process(&options, args, out)?;
+    let mut per_run = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        per_run.push(in_process(&options, args, out)?);
+    }
+    let adapter = per_run[0].1.clone();
+    let mut whole = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        whole.push(spawned(args, out)?);
+    }
+    println!(
+        "default scene: {c}×{c}×{c} cells = {} atoms with one cell's P surface, {w}×{h}, median and min of {runs} \
+         runs after one untimed run ({:.2} s); GPU adapter: {adapter}; load average before: {load}",
+        2 * (args.cells as u64).pow(3),
+        first.0.iter().map(|(_, t)| t.as_secs_f64()).sum::<f64>(),
+        c = args.cells
+    );
+    println!("{:<34} {:>10} {:>10}", "stage", "median (s)", "min (s)");
+    let stages: Vec<&str> = per_run[0].0.iter().map(|(s, _)| *s).collect();
+    for stage in &stages {
+        let times: Vec<f64> = per_run.iter().map(|(r, _)| get(r, stage)).collect();
+        println!("{stage:<34} {:>10.3} {:>10.3}", median(&times), min(&times));
+    }
+    let totals: Vec<f64> = per_run
+        .iter()
+        .map(|(r, _)| r.iter().map(|(_, t)| t.as_secs_f64()).sum())
+        .collect();
+    println!(
+        "{:<34} {:>10.3} {:>10.3}",
+        "total, in this process",
+        median(&totals),
+        min(&totals)
+    );
+    let m = median(&whole);
+    println!(
+        "{:<34} {:>10.3} {:>10.3}",
+        "whole process (cand-gpu render)",
+        m,
+        min(&whole)
+    );
+    println!("baselines, whole process on this kind of machine (2-core x86-64, llvmpipe):");
+    for (name, t) in BASELINES {
+        println!("  {name:<44} {t:>6.1} s   {:>5.1}× the median above", t / m);
+    }
+    println!(
+        "  target on lavapipe                           ≤ {TARGET:.1} s   {}",
+        if m <= TARGET { "met" } else { "not met" }
+    );
+    Ok(())
+}
+
+/// One run in this process: device, the P surface's mesh, then [`bench_default`]'s stages
+/// (model, crystal and scene, pipelines, upload, render stages, PNG encode and rename).
+fn in_process(
+    options: &EngineOptions,
+    args: &Args,
+    out: &Path,
+) -> anyhow::Result<(Vec<(&'static str, Duration)>, String)> {
+    let mut stages = Vec::new();
+    let t = Instant::now();
+    let engine = Engine::new(options).map_err(|e| {
+        anyhow::anyhow!(
+            "{e}; `cand-gpu bench render` needs a GPU adapter (lavapipe: apt-get install mesa-vulkan-drivers)"
+        )
+    })?;
+    stages.push(("device (adapter, device)", t.elapsed()));
+    let t = Instant::now();
+    let model = Model::from_toml(DEFAULT_MODEL, "the default scene")?;
+    let mesh = super::render::surface(&model, [1; 3], args.res)?;
+    stages.push(("P surface mesh", t.elapsed()));
+    let timings = bench_default(&engine, args.size.0, args.size.1, args.cells, mesh, out)?;
+    stages.extend(timings.stages.iter().copied());
+    Ok((stages, timings.adapter))
+}
+
+/// Wall time of one `cand-gpu render` of the default scene, process start to exit.
+fn spawned(args: &Args, out: &Path) -> anyhow::Result<f64> {
+    let exe = std::env::current_exe()?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("render")
+        .arg("-q")
+        .arg("--backend")
+        .arg("gpu")
+        .args(["--size", &format!("{}x{}", args.size.0, args.size.1)])
+        .args(["--cells", &args.cells.to_string()])
+        .args(["--res", &args.res.to_string()])
+        .arg("-o")
+        .arg(out);
+    if let Some(a) = &args.adapter {
+        cmd.args(["--adapter", a]);
+    }
+    let t = Instant::now();
+    let status = cmd.status()?;
+    let secs = t.elapsed().as_secs_f64();
+    anyhow::ensure!(
+        status.success(),
+        "`cand-gpu render` of the default scene failed ({status})"
+    );
+    Ok(secs)
+}
+
+fn get(stages: &[(&str, Duration)], stage: &str) -> f64 {
+    stages
+        .iter()
+        .find(|(s, _)| *s == stage)
+        .map_or(0.0, |(_, t)| t.as_secs_f64())
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn min(v: &[f64]) -> f64 {
+    v.iter().copied().fold(f64::INFINITY, f64::min)
+}
