@@ -41,8 +41,9 @@ pub struct Args {
     /// Leave the surface out (for a model with an [atoms] section).
     #[arg(long)]
     pub no_surface: bool,
-    /// Cells of the surface drawn with an [atoms] lattice, from the lattice's corner (default:
-    /// one); e.g. the same as --cells to show the surface through every atom it carries.
+    /// Cells of the surface drawn with the lattice of a model file's [atoms] section, from the
+    /// lattice's corner (default: one); e.g. the same as --cells to show the surface through
+    /// every atom it carries.
     #[arg(long, value_parser = triple, value_name = "N|N1,N2,N3", conflicts_with = "no_surface")]
     pub surface_cells: Option<[u32; 3]>,
     /// Draw bonds as cylinders between atoms closer than CUTOFF Å (as `cand-gpu atoms --bonds`).
@@ -109,6 +110,11 @@ pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Resul
 fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
     let mut scene = match &args.file {
         None => {
+            anyhow::ensure!(
+                args.surface_cells.is_none(),
+                "--surface-cells is for a model file with an [atoms] section; the default scene shows one cell \
+                 of the P surface at the lattice's corner (leave --surface-cells out)"
+            );
             let model = Model::from_toml(DEFAULT_MODEL, "the default scene")?;
             let mesh = if args.no_surface {
                 None
@@ -136,6 +142,12 @@ fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
                     }
                 }
                 None => {
+                    anyhow::ensure!(
+                        args.surface_cells.is_none(),
+                        "--surface-cells is for a model with an [atoms] section; for the surface of `{}` alone, \
+                         give the cells with --cells",
+                        path.display()
+                    );
                     anyhow::ensure!(
                         args.bonds.is_none(),
                         "--bonds needs atoms, and `{}` has no [atoms] section: add one, or leave --bonds out",
