@@ -95,12 +95,19 @@ fn report(args: &Args, runs: usize, out: &Path) -> anyhow::Result<()> {
         median(&totals),
         min(&totals)
     );
-    let m = median(&whole);
+    let (wall, cpu): (Vec<f64>, Vec<f64>) = whole.into_iter().unzip();
+    let m = median(&wall);
     println!(
         "{:<34} {:>10.3} {:>10.3}",
         "whole process (cand-gpu render)",
         m,
-        min(&whole)
+        min(&wall)
+    );
+    println!(
+        "{:<34} {:>10.3} {:>10.3}",
+        "  its CPU time (user + system)",
+        median(&cpu),
+        min(&cpu)
     );
     println!("baselines, whole process on this kind of machine (2-core x86-64, llvmpipe):");
     for (name, t) in BASELINES {
@@ -137,8 +144,9 @@ fn in_process(
     Ok((stages, timings.adapter))
 }
 
-/// Wall time of one `cand-gpu render` of the default scene, process start to exit.
-fn spawned(args: &Args, out: &Path) -> anyhow::Result<f64> {
+/// Wall time and CPU time of one `cand-gpu render` of the default scene, process start to
+/// exit.
+fn spawned(args: &Args, out: &Path) -> anyhow::Result<(f64, f64)> {
     let exe = std::env::current_exe()?;
     let mut cmd = Command::new(exe);
     cmd.arg("render")
@@ -153,14 +161,27 @@ fn spawned(args: &Args, out: &Path) -> anyhow::Result<f64> {
     if let Some(a) = &args.adapter {
         cmd.args(["--adapter", a]);
     }
-    let t = Instant::now();
+    let (t, cpu) = (Instant::now(), children_cpu());
     let status = cmd.status()?;
     let secs = t.elapsed().as_secs_f64();
     anyhow::ensure!(
         status.success(),
         "`cand-gpu render` of the default scene failed ({status})"
     );
-    Ok(secs)
+    Ok((secs, children_cpu() - cpu))
+}
+
+/// User + system CPU seconds of this process's waited-for children (Linux `/proc`, in its
+/// fixed 100 ticks per second; 0 elsewhere). On a shared machine the wall time of a render
+/// that uses every core grows with the load; its CPU time much less.
+fn children_cpu() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // The fields after the command name, which is in parentheses and may hold spaces.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    // cutime and cstime are fields 16 and 17 of the line: 14th and 15th after the name.
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(13) + tick(14)) / 100.0
 }
 
 fn get(stages: &[(&str, Duration)], stage: &str) -> f64 {
