@@ -230,3 +230,40 @@ fn render_bonds_draw_and_bad_cutoffs_fail_cleanly() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn render_quiet_prints_nothing_and_verbose_prints_stages() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fig11_tiled_p_crystal.toml");
+    let out = dir.path().join("f11.png");
+    let args = |extra: &'static str| {
+        let mut a = vec![
+            "render",
+            model.to_str().unwrap(),
+            "--cells",
+            "2",
+            "--surface-cells",
+            "2",
+            "--size",
+            "160x120",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        a.push(extra);
+        a
+    };
+    let o = cand(&args("-q"));
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        o.stdout.is_empty() && o.stderr.is_empty(),
+        "--quiet printed: {}",
+        text(&o)
+    );
+    assert!(out.exists());
+    let o = cand(&args("-v"));
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("wrote") && t.contains("scene"), "{t}");
+    // No progress line is drawn when stderr is not a terminal.
+    assert!(!t.contains('\u{1b}'), "escape codes on a non-terminal: {t:?}");
+}

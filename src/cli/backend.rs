@@ -44,7 +44,9 @@ pub fn engine(common: &Common) -> anyhow::Result<Option<Engine>> {
     match Engine::new(&engine_options(common)) {
         Ok(e) => Ok(Some(e)),
         Err(GpuError::NoAdapter) if common.backend == BackendArg::Auto => {
-            eprintln!("no GPU adapter found: computing on the CPU (for Mesa's lavapipe on Debian: apt-get install mesa-vulkan-drivers)");
+            if !common.quiet {
+                eprintln!("no GPU adapter found: computing on the CPU (for Mesa's lavapipe on Debian: apt-get install mesa-vulkan-drivers)");
+            }
             Ok(None)
         }
         Err(e) => Err(e.into()),
