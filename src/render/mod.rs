@@ -11,6 +11,8 @@
 //!   [`Image::save_png`] writes atomically. Each render reports [`Timings`] per stage.
 //! * [`default_scene`]: the CsCl-type lattice from the P surface's foci with one cell's P
 //!   surface; [`bench_default`] times it from model file to PNG.
+//! * [`bonds`]: the bonds to draw for a cutoff, refused before the search when the device
+//!   could not hold them.
 //! * [`mod@reference`]: a CPU ray caster with the same camera, lighting and colours, the oracle
 //!   for the tests.
 //!
