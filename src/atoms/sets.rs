@@ -125,6 +125,28 @@ mod tests {
     }
 
     #[test]
+    fn sets_of_different_periods_share_the_least_common_cell() {
+        // cos(πx) has a period of two cells along x: that set spans 2×1×1 cells, and the
+        // period-1 set is repeated twice along x to fill the same cell.
+        let text = "[surfaces]\nP = { preset = \"P\" }\nCX = { A = [1], H = [[1, 0, 0]] }\n\
+                    CY = { A = [1], H = [[0, 1, 0]] }\nCX2 = { A = [1], H = [[1, 0, 0]], L = [2] }\n\
+                    [model]\nphi = \"P\"\ncell = 10\n\
+                    [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"CX\", \"CY\"]\nspecies = \"K\"\n\
+                    [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"CX2\", \"CY\"]\nspecies = \"Na\"\n";
+        let (c, _) = crystal(&Model::from_toml(text, "m.toml").unwrap(), 32).unwrap();
+        assert_eq!([c.cell[0][0], c.cell[1][1], c.cell[2][2]], [20.0, 10.0, 10.0]);
+        let counts = c.counts();
+        let k = |s: &str| counts[c.kinds.iter().position(|k| k == s).unwrap()];
+        // (x = ½ or 3⁄2 cells, y = ¼ or ¾, z = 0): four Na; eight K per cell, twice.
+        assert_eq!((k("K"), k("Na")), (16, 4));
+        for s in &c.sites {
+            let x = [2.0 * s.frac[0], s.frac[1], s.frac[2]].map(|f| f * std::f64::consts::TAU);
+            let p = x[0].cos() + x[1].cos() + x[2].cos();
+            assert!(p.abs() < 1e-6, "site {:?} is off the P surface ({p})", s.frac);
+        }
+    }
+
+    #[test]
     fn least_common_multiples() {
         assert_eq!(lcm(1, 2), 2);
         assert_eq!(lcm(4, 6), 12);
