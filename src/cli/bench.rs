@@ -41,6 +41,8 @@ pub enum What {
     /// Meshing the gyroid: (a) GPU evaluation + marching cubes into an indexed mesh in host
     /// memory, (b) the same streamed into a binary STL, (c) the CPU path, both ways.
     Mesh(super::bench_mesh::Args),
+    /// The default scene, 1,024,000 atoms at 1920×1080, from start to finished PNG, per stage.
+    Render(super::bench_render::Args),
 }
 
 const BCC: &str = "[surfaces]\nP = { preset = \"P\" }\n[model]\nphi = \"P\"\ncell = 2.87\n\
@@ -51,6 +53,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         What::Atoms { cells, runs } => atoms(cells, runs.max(1)),
         What::Eval { sizes, runs, common } => eval(&sizes, runs.max(1), &common),
         What::Mesh(args) => super::bench_mesh::run(&args),
+        What::Render(a) => super::bench_render::run(a),
     }
 }
 

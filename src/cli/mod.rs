@@ -6,6 +6,7 @@ mod atoms;
 mod backend;
 mod bench;
 mod bench_mesh;
+mod bench_render;
 mod check;
 mod eval;
 mod fit;
