@@ -26,7 +26,7 @@ struct Mc {
     n_v: u32,      // vertex counts in `counts` (2 · planes · ny1); triangle counts follow
     items: u32,    // invocations this dispatch needs
     words: u32,    // bit words per row: ⌈nz1 / 32⌉
-    _pad0: u32,
+    volume: u32,   // 1: `emit_triangles` sums each cube row's signed volume instead of writing
     _pad1: u32,
     _pad2: u32,
     res: vec3<f32>,
@@ -59,6 +59,8 @@ const WG: u32 = 64u;
 // Per triangle: its three vertices (w unused), one store each.
 @group(0) @binding(6) var<storage, read_write> triangles: array<vec4<u32>>;
 @group(0) @binding(7) var<storage, read_write> inside_bits: array<u32>;
+// Per row of cubes, in volume mode: the signed volume of its triangles (mesh::signed_volume).
+@group(0) @binding(8) var<storage, read_write> partials: array<f32>;
 
 fn item(gid: vec3<u32>) -> u32 {
     return gid.x + gid.y * mc.wg_x * WG;
@@ -372,13 +374,16 @@ fn vertex(i: u32, j: u32, k: u32, it: u32) -> u32 {
     return slots[point(i + (c & 1u), j + ((c >> 1u) & 1u), k + ((c >> 2u) & 1u)) * 4u + slot];
 }
 
-fn put_triangle(t: u32, i: u32, j: u32, k: u32, packed: u32) {
-    triangles[t] = vec4<u32>(
-        vertex(i, j, k, packed & 255u),
-        vertex(i, j, k, (packed >> 8u) & 255u),
-        vertex(i, j, k, (packed >> 16u) & 255u),
-        0u,
-    );
+// Writes triangle t, or in volume mode returns its signed volume (and writes nothing).
+fn put_triangle(t: u32, i: u32, j: u32, k: u32, packed: u32) -> f32 {
+    let a = vertex(i, j, k, packed & 255u);
+    let b = vertex(i, j, k, (packed >> 8u) & 255u);
+    let c = vertex(i, j, k, (packed >> 16u) & 255u);
+    if (mc.volume != 0u) {
+        return dot(vertices[a].xyz, cross(vertices[b].xyz, vertices[c].xyz)) / 6.0;
+    }
+    triangles[t] = vec4<u32>(a, b, c, 0u);
+    return 0.0;
 }
 
 @compute @workgroup_size(WG)
@@ -391,6 +396,7 @@ fn emit_triangles(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = row / (mc.ny1 - 1u);
     let j = row % (mc.ny1 - 1u);
     var t = counts[mc.n_v + i * mc.ny1 + j] - counts[mc.n_v];
+    var volume = 0.0;
     for (var w = 0u; w < mc.words; w++) {
         let q = quad(i, j, w);
         var act = live_cubes(i, j, w, q);
@@ -401,7 +407,7 @@ fn emit_triangles(@builtin(global_invocation_id) gid: vec3<u32>) {
             let c = cube_case(q, b);
             let n = tables[TRI_COUNT + c];
             for (var e = 0u; e < n; e++) {
-                put_triangle(t, i, j, k, tables[TRI_EDGES + c * 5u + e]);
+                volume += put_triangle(t, i, j, k, tables[TRI_EDGES + c * 5u + e]);
                 t += 1u;
             }
             if (mc.caps != 0u) {
@@ -410,12 +416,15 @@ fn emit_triangles(@builtin(global_invocation_id) gid: vec3<u32>) {
                     if (((faces >> f) & 1u) != 0u) {
                         let sq = f * 16u + square_case(c, f);
                         for (var e = 0u; e < tables[CAP_COUNT + sq]; e++) {
-                            put_triangle(t, i, j, k, tables[CAP_TRIS + sq * 3u + e]);
+                            volume += put_triangle(t, i, j, k, tables[CAP_TRIS + sq * 3u + e]);
                             t += 1u;
                         }
                     }
                 }
             }
         }
+    }
+    if (mc.volume != 0u) {
+        partials[row] = volume;
     }
 }

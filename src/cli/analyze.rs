@@ -1,6 +1,8 @@
 //! `cand-gpu analyze`: area, volume fractions and topology of a model's surface.
 
-use super::args::triple;
+use super::args::{triple, Common};
+use super::backend;
+use cand_gpu::gpu::GpuMarcher;
 use cand_gpu::mesh::Sampled;
 use cand_gpu::{Domain, Model};
 use std::io::Write;
@@ -28,6 +30,8 @@ pub struct Args {
     /// it, and measure there.
     #[arg(long, value_name = "F")]
     pub volume_fraction: Option<f64>,
+    #[command(flatten)]
+    pub common: Common,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -37,7 +41,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
     let level = match args.volume_fraction {
         Some(f) => {
-            let level = sampled.level_for_fraction(f)?;
+            // Every step of the bisection meshes the solid; with --backend gpu (or a hardware
+            // GPU) those meshes are made and measured on the device.
+            let level = match backend::compute_engine(&args.common)? {
+                Some(engine) => sampled.level_for_fraction_on(&GpuMarcher::new(&engine)?, f)?,
+                None => sampled.level_for_fraction(f)?,
+            };
             writeln!(out, "level for a volume fraction of {f} below it: {level:.9}")?;
             level
         }

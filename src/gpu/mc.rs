@@ -65,7 +65,8 @@ struct Uniform {
     n_v: u32,
     items: u32,
     words: u32,
-    pad: [u32; 3],
+    volume: u32,
+    pad: [u32; 2],
     res: [f32; 3],
     level: f32,
     cell: [f32; 3],
@@ -83,6 +84,7 @@ struct Buffers {
     slots: Option<wgpu::Buffer>,
     vertices: Option<wgpu::Buffer>,
     triangles: Option<wgpu::Buffer>,
+    partials: Option<wgpu::Buffer>,
     staging: Option<wgpu::Buffer>,
     totals: Option<wgpu::Buffer>,
 }
@@ -159,7 +161,7 @@ impl GpuMarcher {
         let scanner = Scanner::new(inner)?;
         let storage = |read_only| wgpu::BufferBindingType::Storage { read_only };
         let mut bindings = vec![wgpu::BufferBindingType::Uniform, storage(true), storage(true)];
-        bindings.extend([storage(false); 5]);
+        bindings.extend([storage(false); 6]);
         let mut p = inner.compute_pipelines(
             "the marching-cubes kernels",
             SOURCE,
@@ -219,32 +221,15 @@ impl GpuMarcher {
         gradient: Option<&dyn Gradient>,
         out: &mut TileMesh,
     ) -> Result<(), GpuError> {
-        if self.extract_once(field, x0, planes, p, gradient, out)? {
+        if self.extract_once(field, x0, planes, p, gradient, out, None)? {
             return Ok(());
         }
         // The mesh of the slab is too big for one binding: mesh its halves, which share the
         // middle plane, and join them as the CPU would have made them in one.
-        let cubes = planes - 1;
-        if cubes < 2 {
-            return Err(GpuError::TooLarge {
-                what: format!(
-                    "the mesh of one layer of cubes ({} lattice points)",
-                    (p.shape[1] + 1) * (p.shape[2] + 1)
-                ),
-                bytes: u64::MAX,
-                limit: self.engine.inner.config.max_binding,
-                kind: "binding",
-            });
-        }
-        let h = cubes / 2;
-        let plane = ((p.shape[1] + 1) * (p.shape[2] + 1)) as usize;
-        let part = |from: usize, n: usize| match field {
-            SlabField::Host(v) => SlabField::Host(&v[from * plane..(from + n) * plane]),
-            device => device,
-        };
-        self.extract(part(0, h + 1), x0, h + 1, p, gradient, out)?;
+        let (h, first, second) = self.halves(field, planes, p)?;
+        self.extract(first, x0, h + 1, p, gradient, out)?;
         let mut rest = TileMesh::default();
-        self.extract(part(h, planes - h), x0 + h as u64, planes - h, p, gradient, &mut rest)?;
+        self.extract(second, x0 + h as u64, planes - h, p, gradient, &mut rest)?;
         let offset = (out.positions.len() - rest.shared) as u32;
         out.positions.extend_from_slice(&rest.positions[rest.shared..]);
         if !out.normals.is_empty() {
@@ -258,6 +243,47 @@ impl GpuMarcher {
         Ok(())
     }
 
+    /// The signed volume enclosed by the mesh of lattice planes `x0 .. x0 + planes`
+    /// ([`crate::mesh::signed_volume`] summed over its triangles; with caps, the volume of the
+    /// slab's solid), computed where the triangles are made: no triangle leaves the device.
+    ///
+    /// # Errors
+    /// As [`extract`](Self::extract).
+    pub fn volume(&self, field: SlabField, x0: u64, planes: usize, p: &Params) -> Result<f64, GpuError> {
+        let mut v = 0.0;
+        let mut unused = TileMesh::default();
+        if self.extract_once(field, x0, planes, p, None, &mut unused, Some(&mut v))? {
+            return Ok(v);
+        }
+        let (h, first, second) = self.halves(field, planes, p)?;
+        Ok(self.volume(first, x0, h + 1, p)? + self.volume(second, x0 + h as u64, planes - h, p)?)
+    }
+
+    /// A slab cut in two that share its middle plane: the cubes in the first, and both fields.
+    fn halves<'a>(
+        &self,
+        field: SlabField<'a>,
+        planes: usize,
+        p: &Params,
+    ) -> Result<(usize, SlabField<'a>, SlabField<'a>), GpuError> {
+        let cubes = planes - 1;
+        let plane = ((p.shape[1] + 1) * (p.shape[2] + 1)) as usize;
+        if cubes < 2 {
+            return Err(GpuError::TooLarge {
+                what: format!("the mesh of one layer of cubes ({plane} lattice points)"),
+                bytes: u64::MAX,
+                limit: self.engine.inner.config.max_binding,
+                kind: "binding",
+            });
+        }
+        let h = cubes / 2;
+        let part = |from: usize, n: usize| match field {
+            SlabField::Host(v) => SlabField::Host(&v[from * plane..(from + n) * plane]),
+            device => device,
+        };
+        Ok((h, part(0, h + 1), part(h, planes - h)))
+    }
+
     /// [`extract`](Self::extract) in one go; `false` when the slab's mesh does not fit one
     /// binding.
     fn extract_once(
@@ -268,6 +294,7 @@ impl GpuMarcher {
         p: &Params,
         gradient: Option<&dyn Gradient>,
         out: &mut TileMesh,
+        volume: Option<&mut f64>,
     ) -> Result<bool, GpuError> {
         let inner: &Inner = &self.engine.inner;
         let device = &inner.device;
@@ -352,15 +379,12 @@ impl GpuMarcher {
             }
         };
 
-        let t0 = std::time::Instant::now();
-        inner.wait(&what, None)?;
-        let t_eval = t0.elapsed();
         // 2. Count and scan.
         let n_v = 2 * planes as u64 * ny1;
         let n_all = n_v + planes as u64 * ny1;
         let max_dim = inner.limits.max_compute_workgroups_per_dimension;
         let words = nz1.div_ceil(32);
-        let uniform = |items: u64| -> (wgpu::Buffer, [u32; 2]) {
+        let uniform = |items: u64, volume: bool| -> (wgpu::Buffer, [u32; 2]) {
             let g = grid((items as u32).div_ceil(WG), max_dim);
             let u = Uniform {
                 planes: planes as u32,
@@ -376,7 +400,8 @@ impl GpuMarcher {
                 n_v: n_v as u32,
                 items: items as u32,
                 words: words as u32,
-                pad: [0; 3],
+                volume: volume as u32,
+                pad: [0; 2],
                 res: p.res.map(|r| r as f32),
                 level: p.level as f32,
                 cell: p.cell.map(|c| c as f32),
@@ -389,7 +414,7 @@ impl GpuMarcher {
             });
             (buf, g)
         };
-        let bind = |pipeline: &wgpu::ComputePipeline, u: &wgpu::Buffer, buffers: [&wgpu::Buffer; 6]| {
+        let bind = |pipeline: &wgpu::ComputePipeline, u: &wgpu::Buffer, buffers: [&wgpu::Buffer; 7]| {
             let mut entries = vec![
                 wgpu::BindGroupEntry {
                     binding: 0,
@@ -424,10 +449,11 @@ impl GpuMarcher {
             // Bound but unused by `count`: placeholders until the totals are known.
             let vertices = grow(&mut b.vertices, device, "cand-gpu mesh vertices", storage, 16);
             let triangles = grow(&mut b.triangles, device, "cand-gpu mesh triangles", storage, 16);
+            let partials = grow(&mut b.partials, device, "cand-gpu mesh volumes", storage, 16);
             let totals = grow(&mut b.totals, device, "cand-gpu mesh totals", map_read, 16);
-            let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits];
-            let (uc, gc) = uniform(planes as u64 * ny1 * words);
-            let (u, g) = uniform(planes as u64 * ny1);
+            let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits, &partials];
+            let (uc, gc) = uniform(planes as u64 * ny1 * words, false);
+            let (u, g) = uniform(planes as u64 * ny1, false);
             let group_c = bind(&self.classify, &uc, buffers);
             let group = bind(&self.count, &u, buffers);
             let mut e = device.create_command_encoder(&Default::default());
@@ -453,22 +479,30 @@ impl GpuMarcher {
             [w[0], w[1], w[2]]
         })?;
         let (nv, nt) = (nv as u64, (all - nv) as u64);
-        let t_count = t0.elapsed();
 
         // 3. Emit, then read back.
-        let (vert_bytes, tri_bytes) = (nv * 16, nt * 16);
+        // In volume mode the triangles are summed where they are made, per row of cubes.
+        let cube_rows = (planes as u64 - 1) * (ny1 - 1);
+        let vert_bytes = nv * 16;
+        let tri_bytes = if volume.is_some() { 0 } else { nt * 16 };
         if vert_bytes.max(tri_bytes) > inner.config.max_binding {
             return Ok(false);
         }
-        let o_tri = vert_bytes.next_multiple_of(16);
-        let staged = o_tri + tri_bytes;
+        let o_tri = if volume.is_some() {
+            0
+        } else {
+            vert_bytes.next_multiple_of(16)
+        };
+        let part_bytes = if volume.is_some() { cube_rows * 4 } else { 0 };
+        let staged = o_tri + tri_bytes + part_bytes;
         let (staging, submission) = inner.scoped(&what, staged * 2, || {
             let vertices = grow(&mut b.vertices, device, "cand-gpu mesh vertices", storage, vert_bytes);
             let triangles = grow(&mut b.triangles, device, "cand-gpu mesh triangles", storage, tri_bytes);
+            let partials = grow(&mut b.partials, device, "cand-gpu mesh volumes", storage, part_bytes);
             let staging = grow(&mut b.staging, device, "cand-gpu mesh readback", map_read, staged);
-            let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits];
-            let (uv, gv) = uniform(planes as u64 * ny1);
-            let (ut, gt) = uniform((planes as u64 - 1) * (ny1 - 1));
+            let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits, &partials];
+            let (uv, gv) = uniform(planes as u64 * ny1, false);
+            let (ut, gt) = uniform(cube_rows, volume.is_some());
             let group_v = bind(&self.vertices, &uv, buffers);
             let group_t = bind(&self.triangles, &ut, buffers);
             let mut e = device.create_command_encoder(&Default::default());
@@ -481,7 +515,11 @@ impl GpuMarcher {
                 pass.set_bind_group(0, &group_t, &[]);
                 pass.dispatch_workgroups(gt[0], gt[1], 1);
             }
-            if vert_bytes > 0 {
+            if volume.is_some() {
+                if part_bytes > 0 {
+                    e.copy_buffer_to_buffer(&partials, 0, &staging, 0, part_bytes);
+                }
+            } else if vert_bytes > 0 {
                 e.copy_buffer_to_buffer(&vertices, 0, &staging, 0, vert_bytes);
             }
             if tri_bytes > 0 {
@@ -489,6 +527,13 @@ impl GpuMarcher {
             }
             (staging, inner.queue.submit([e.finish()]))
         })?;
+        if let Some(v) = volume {
+            *v = read_mapped(inner, &staging, staged.max(16), submission, &what, |bytes| {
+                let parts: &[f32] = bytemuck::cast_slice(&bytes[..part_bytes as usize]);
+                parts.iter().map(|&x| x as f64).sum::<f64>()
+            })?;
+            return Ok(true);
+        }
         let mut owners = Vec::new();
         read_mapped(inner, &staging, staged.max(16), submission, &what, |bytes| {
             let verts: &[[f32; 4]] = bytemuck::cast_slice(&bytes[..vert_bytes as usize]);
@@ -501,10 +546,6 @@ impl GpuMarcher {
             out.triangles.par_extend(tris.par_iter().map(|t| [t[0], t[1], t[2]]));
         })?;
         drop(b);
-        let t_emit = t0.elapsed();
-        if std::env::var_os("CAND_MC_TIMING").is_some() {
-            eprintln!("slab {x0}+{planes}: eval {t_eval:?} count {t_count:?} emit {t_emit:?}");
-        }
 
         // 4. Keys and normals on the host, from each vertex's owner.
         out.shared = if x0 == 0 { 0 } else { shared as usize };

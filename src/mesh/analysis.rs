@@ -22,6 +22,7 @@
 
 use super::mc::{self, Scratch, Slab, TileMesh};
 use super::{signed_volume, triangle_area, Key, MeshError, MeshKind, MeshOptions, Mesher, Side};
+use crate::gpu::{GpuMarcher, SlabField};
 use crate::grid::Domain;
 use crate::model::Model;
 use crate::Error;
@@ -189,33 +190,71 @@ impl Sampled {
     /// [`MeshError::Fraction`] outside (0, 1); [`MeshError::Unreachable`] when the samples
     /// cannot give it.
     pub fn level_for_fraction(&self, fraction: f64) -> Result<f64, Error> {
-        if !(fraction > 0.0 && fraction < 1.0) {
-            return Err(MeshError::Fraction { got: fraction }.into());
-        }
-        let (mut lo, mut hi) = self.range();
-        let (f_lo, f_hi) = (self.fraction_below(lo)?, self.fraction_below(hi)?);
-        if !(f_lo <= fraction && fraction <= f_hi) {
-            return Err(MeshError::Unreachable {
-                want: fraction,
-                lowest: f_lo,
-                highest: f_hi,
-            }
-            .into());
-        }
-        // The fraction grows with the level; 60 halvings reach f64 resolution of any range.
-        for _ in 0..60 {
-            let mid = 0.5 * (lo + hi);
-            if mid <= lo || mid >= hi {
-                break;
-            }
-            if self.fraction_below(mid)? < fraction {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        Ok(0.5 * (lo + hi))
+        bisect(self.range(), fraction, |level| self.fraction_below(level))
     }
+
+    /// The volume fraction of φ ≤ level with marching cubes on the device: the same meshes
+    /// as [`fraction_below`](Self::fraction_below), their volumes summed where they are made.
+    ///
+    /// # Errors
+    /// [`MeshError::Level`] for a level that is not finite; device errors.
+    pub fn fraction_below_on(&self, marcher: &GpuMarcher, level: f64) -> Result<f64, Error> {
+        if !level.is_finite() {
+            return Err(MeshError::Level { got: level }.into());
+        }
+        let mut params = self.mesher.params();
+        params.level = level;
+        params.keys = false;
+        let shape = params.shape;
+        let plane = ((shape[1] + 1) * (shape[2] + 1)) as usize;
+        let step = marcher.max_planes(shape).saturating_sub(1).max(1);
+        let mut volume = 0.0;
+        for x0 in (0..shape[0]).step_by(step as usize) {
+            let planes = ((x0 + step).min(shape[0]) - x0 + 1) as usize;
+            let values = &self.values[x0 as usize * plane..(x0 as usize + planes) * plane];
+            volume += marcher.volume(SlabField::Host(values), x0, planes, &params)?;
+        }
+        Ok(volume / self.box_volume())
+    }
+
+    /// [`level_for_fraction`](Self::level_for_fraction) with every step of the bisection on
+    /// the device ([`fraction_below_on`](Self::fraction_below_on)).
+    ///
+    /// # Errors
+    /// As [`level_for_fraction`](Self::level_for_fraction); device errors.
+    pub fn level_for_fraction_on(&self, marcher: &GpuMarcher, fraction: f64) -> Result<f64, Error> {
+        bisect(self.range(), fraction, |level| self.fraction_below_on(marcher, level))
+    }
+}
+
+/// The level in `range` at which the (growing) fraction `below(level)` reaches `fraction`.
+fn bisect(range: (f64, f64), fraction: f64, mut below: impl FnMut(f64) -> Result<f64, Error>) -> Result<f64, Error> {
+    if !(fraction > 0.0 && fraction < 1.0) {
+        return Err(MeshError::Fraction { got: fraction }.into());
+    }
+    let (mut lo, mut hi) = range;
+    let (f_lo, f_hi) = (below(lo)?, below(hi)?);
+    if !(f_lo <= fraction && fraction <= f_hi) {
+        return Err(MeshError::Unreachable {
+            want: fraction,
+            lowest: f_lo,
+            highest: f_hi,
+        }
+        .into());
+    }
+    // The fraction grows with the level; 60 halvings reach f64 resolution of any range.
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if below(mid)? < fraction {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Ok(0.5 * (lo + hi))
 }
 
 /// χ, components and closedness of the wall triangles welded by periodic keys.
