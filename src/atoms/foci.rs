@@ -41,12 +41,55 @@ pub enum FociError {
     Resolution(u32),
 }
 
-/// The function whose extrema are sought.
-enum Target {
-    /// A cosine sum: exact values and derivatives.
+/// What a foci search samples and how it refines: decided from the model alone, so that the
+/// CPU and the GPU paths share it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Search {
+    /// A cosine sum (ρ of a linear combination of surfaces, or such a φ): sampled as one
+    /// surface, refined by Newton steps with exact derivatives.
     Analytic(PeriodicSurface),
-    /// Anything else: a periodic grid (C order, `res` per edge).
-    Sampled(Vec<f64>),
+    /// Any other field: φ sampled, then (for ρ) its periodic finite-difference Laplacian;
+    /// refined by a parabola through each seed's neighbours.
+    Sampled {
+        expr: Expr,
+        surfaces: Vec<PeriodicSurface>,
+        /// Take the periodic Laplacian ([`periodic_laplacian`]) of the sampled φ.
+        laplacian: bool,
+    },
+}
+
+/// A sample that is an extremum of its 26 periodic neighbours: the seed of a focus.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Candidate {
+    /// Index of the sample in the C-order grid of `res`³ samples over one cell.
+    pub index: usize,
+    pub kind: Kind,
+    /// The sample and its six face neighbours (+x, −x, +y, −y, +z, −z, wrapped): all that
+    /// the parabola of a sampled field needs, so a device grid never comes back whole.
+    pub stencil: [f64; 7],
+}
+
+/// Checks that `model`'s field can be searched at `res` and decides how.
+///
+/// # Errors
+/// [`FociError`] when the field is not periodic over one cell or `res` is below 4.
+pub fn search(model: &Model, field: &FociField, res: u32) -> Result<Search, FociError> {
+    if res < 4 {
+        return Err(FociError::Resolution(res));
+    }
+    if model.field().any(&|e| matches!(e, Expr::Coord(_))) || model.surfaces.iter().any(|s| !s.is_cell_periodic()) {
+        return Err(FociError::NotCellPeriodic);
+    }
+    let expr = model.field();
+    Ok(match (expr.as_cosine_sum(&model.surfaces), field) {
+        (Some(sum), FociField::Laplacian) => Search::Analytic(laplacian_surface(&sum)),
+        (Some(sum), FociField::Phi) => Search::Analytic(sum),
+        (None, f) => Search::Sampled {
+            expr,
+            surfaces: model.surfaces.clone(),
+            laplacian: *f == FociField::Laplacian,
+        },
+    })
 }
 
 /// The foci of `model`'s field over one cell, searched on a grid of `res` samples per edge.
@@ -54,51 +97,52 @@ enum Target {
 /// # Errors
 /// [`FociError`] when the field is not periodic over one cell or cannot be sampled.
 pub fn foci(model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, FociError> {
-    if res < 4 {
-        return Err(FociError::Resolution(res));
-    }
-    if model.field().any(&|e| matches!(e, Expr::Coord(_))) || model.surfaces.iter().any(|s| !s.is_cell_periodic()) {
-        return Err(FociError::NotCellPeriodic);
-    }
-    let domain = Domain::cube(1, res).expect("res ≥ 4");
-    let expr = model.field();
-    let (target, grid) = match (expr.as_cosine_sum(&model.surfaces), field) {
-        (Some(sum), FociField::Laplacian) => {
-            let rho = laplacian_surface(&sum);
-            let grid = Evaluator::new(&Expr::Surface(0), std::slice::from_ref(&rho), domain)?.eval_all();
-            (Target::Analytic(rho), grid)
-        }
-        (Some(sum), FociField::Phi) => {
-            let grid = Evaluator::new(&Expr::Surface(0), std::slice::from_ref(&sum), domain)?.eval_all();
-            (Target::Analytic(sum), grid)
-        }
-        (None, f) => {
-            let phi: Vec<f64> = Evaluator::new(&expr, &model.surfaces, domain)?.eval_all();
-            let grid = match f {
-                FociField::Laplacian => periodic_laplacian(&phi, res as usize),
-                FociField::Phi => phi,
-            };
-            (Target::Sampled(grid.clone()), grid)
+    let search = search(model, field, res)?;
+    let n = res as usize;
+    let domain = Domain::cube(1, res).map_err(|_| FociError::Resolution(res))?;
+    let grid = match &search {
+        Search::Analytic(s) => Evaluator::new(&Expr::Surface(0), std::slice::from_ref(s), domain)?.eval_all(),
+        Search::Sampled {
+            expr,
+            surfaces,
+            laplacian,
+        } => {
+            let phi: Vec<f64> = Evaluator::new(expr, surfaces, domain)?.eval_all();
+            if *laplacian {
+                periodic_laplacian(&phi, n)
+            } else {
+                phi
+            }
         }
     };
-    let n = res as usize;
-    let mut found = Vec::new();
-    for (idx, kind) in extrema(&grid, n) {
-        let seed = [idx / (n * n), idx / n % n, idx % n];
-        let (frac, value) = match &target {
-            Target::Analytic(s) => newton(s, seed.map(|i| i as f64 / n as f64), kind, 1.0 / n as f64),
-            Target::Sampled(g) => parabola(g, n, seed),
+    Ok(refine(&search, &candidates(&grid, n), n))
+}
+
+/// Refines candidates found on a grid of `n` samples per edge into foci: Newton steps or a
+/// parabola by `search`, then merged modulo the cell and classed. The result does not depend
+/// on the candidates' order.
+pub fn refine(search: &Search, candidates: &[Candidate], n: usize) -> Vec<Focus> {
+    let mut sorted = candidates.to_vec();
+    // Merging keeps the first of equal values, so fix the order: device searches report
+    // candidates in whatever order their threads ran.
+    sorted.sort_by_key(|c| (c.index, c.kind));
+    let mut found = Vec::with_capacity(sorted.len());
+    for c in &sorted {
+        let seed = [c.index / (n * n), c.index / n % n, c.index % n];
+        let (frac, value) = match search {
+            Search::Analytic(s) => newton(s, seed.map(|i| i as f64 / n as f64), c.kind, 1.0 / n as f64),
+            Search::Sampled { .. } => parabola(&c.stencil, n, seed),
         };
         found.push(Focus {
             frac: frac.map(crate::atoms::crystal::wrap),
-            kind,
+            kind: c.kind,
             value,
             class: 0,
         });
     }
     let mut merged = merge(found, 0.5 / n as f64);
     classify(&mut merged);
-    Ok(merged)
+    merged
 }
 
 /// ∇² of a cosine sum: each term times −|k|²; the constant drops out.
@@ -141,8 +185,12 @@ pub fn periodic_laplacian(g: &[f64], n: usize) -> Vec<f64> {
     out
 }
 
-/// Indices of the samples that are ≥ (≤) all 26 periodic neighbours and > (<) at least one.
-fn extrema(g: &[f64], n: usize) -> Vec<(usize, Kind)> {
+/// The samples of a periodic grid (C order, `n` per edge) that are ≥ (≤) all 26 periodic
+/// neighbours and > (<) at least one, in index order: maxima (minima). A sample that is both
+/// (impossible unless all neighbours are equal, which the strict part excludes) counts as a
+/// maximum. `wgsl/foci_extrema.wgsl` applies the same rule.
+pub fn candidates(g: &[f64], n: usize) -> Vec<Candidate> {
+    let at = |i: usize, j: usize, k: usize| g[(i % n * n + j % n) * n + k % n];
     let mut out = Vec::new();
     for i in 0..n {
         for j in 0..n {
@@ -155,7 +203,7 @@ fn extrema(g: &[f64], n: usize) -> Vec<(usize, Kind)> {
                             if (di, dj, dk) == (0, 0, 0) {
                                 continue;
                             }
-                            let v = g[((i + di) % n * n + (j + dj) % n) * n + (k + dk) % n];
+                            let v = at(i + di, j + dj, k + dk);
                             ge &= c >= v;
                             le &= c <= v;
                             gt |= c > v;
@@ -163,11 +211,26 @@ fn extrema(g: &[f64], n: usize) -> Vec<(usize, Kind)> {
                         }
                     }
                 }
-                if ge && gt {
-                    out.push(((i * n + j) * n + k, Kind::Max));
+                let kind = if ge && gt {
+                    Kind::Max
                 } else if le && lt {
-                    out.push(((i * n + j) * n + k, Kind::Min));
-                }
+                    Kind::Min
+                } else {
+                    continue;
+                };
+                out.push(Candidate {
+                    index: (i * n + j) * n + k,
+                    kind,
+                    stencil: [
+                        c,
+                        at(i + 1, j, k),
+                        at(i + n - 1, j, k),
+                        at(i, j + 1, k),
+                        at(i, j + n - 1, k),
+                        at(i, j, k + 1),
+                        at(i, j, k + n - 1),
+                    ],
+                });
             }
         }
     }
@@ -220,17 +283,14 @@ fn newton(s: &PeriodicSurface, seed: [f64; 3], kind: Kind, h: f64) -> ([f64; 3],
     }
 }
 
-/// A parabola through each axis's neighbours: the sub-voxel offset of a sampled extremum.
-fn parabola(g: &[f64], n: usize, seed: [usize; 3]) -> ([f64; 3], f64) {
-    let at = |i: [usize; 3]| g[(i[0] % n * n + i[1] % n) * n + i[2] % n];
-    let c = at(seed);
+/// A parabola through each axis's neighbours: the sub-voxel offset of a sampled extremum,
+/// from the seed's stencil (see [`Candidate::stencil`]).
+fn parabola(stencil: &[f64; 7], n: usize, seed: [usize; 3]) -> ([f64; 3], f64) {
+    let c = stencil[0];
     let mut frac = [0.0; 3];
     let mut value = c;
     for a in 0..3 {
-        let (mut p, mut m) = (seed, seed);
-        p[a] += 1;
-        m[a] += n - 1;
-        let (vp, vm) = (at(p), at(m));
+        let (vp, vm) = (stencil[1 + 2 * a], stencil[2 + 2 * a]);
         let curv = vp - 2.0 * c + vm;
         let off = if curv.abs() > 1e-300 {
             (0.5 * (vm - vp) / curv).clamp(-0.5, 0.5)
