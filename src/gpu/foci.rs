@@ -1,0 +1,363 @@
+//! [`GpuFoci`]: the foci search (§5) on the device. ρ = ∇²φ of a cosine sum is itself a
+//! cosine sum and is sampled by the [`super::GpuEvaluator`]; any other field is sampled as φ
+//! and differentiated by a periodic finite-difference kernel (`wgsl/foci_laplacian.wgsl`).
+//! An extrema kernel (`wgsl/foci_extrema.wgsl`) then compacts the samples that beat their 26
+//! periodic neighbours into a small buffer. Only those candidates come back; refinement,
+//! merging and classes are [`crate::atoms::foci::refine`], shared with the CPU path.
+//!
+//! # Numerics
+//! The grid is f32, the CPU's f64. Candidates can differ only at near-ties, where a sample
+//! and a neighbour are within the grid's error of each other (1e-5 · M for sampled fields,
+//! times 12 n² for a finite-difference ρ); Newton refinement from either seed reaches the
+//! same focus. On the same grid the kernel and [`crate::atoms::foci::candidates`] agree
+//! exactly, ties included.
+
+use bytemuck::{Pod, Zeroable};
+
+use super::engine::Engine;
+use super::error::GpuError;
+use super::eval::GpuField;
+use super::kernels::{self, Kernel};
+use super::readback::read_mapped;
+use crate::atoms::foci::{self, Candidate, FociError, Focus, Kind, Search};
+use crate::grid::Domain;
+use crate::model::{Expr, FociField, Model};
+
+/// The extrema kernel.
+pub const EXTREMA: &str = include_str!("../../wgsl/foci_extrema.wgsl");
+/// The periodic finite-difference Laplacian kernel.
+pub const LAPLACIAN: &str = include_str!("../../wgsl/foci_laplacian.wgsl");
+
+/// The uniform of both kernels (WGSL `struct SearchParams`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct SearchParams {
+    /// Samples per cell edge.
+    pub n: u32,
+    /// f32 values per (i, j) row of the field.
+    pub pitch: u32,
+    /// Candidates the output buffer holds.
+    pub capacity: u32,
+    pub _pad: u32,
+}
+
+/// One candidate as the kernel writes it (WGSL `struct Candidate`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct RawCandidate {
+    pub index: u32,
+    /// 0: maximum, 1: minimum.
+    pub kind: u32,
+    pub stencil: [f32; 7],
+}
+
+/// Bytes of the counter in front of the candidates.
+const COUNT_BYTES: u64 = 4;
+
+/// Why a device search failed: the model cannot be searched, or the device failed.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum GpuFociError {
+    #[error(transparent)]
+    Search(#[from] FociError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+}
+
+/// The foci kernels compiled for one engine; reuse it for many searches.
+pub struct GpuFoci {
+    engine: Engine,
+    extrema: Kernel,
+    laplacian: Kernel,
+}
+
+impl std::fmt::Debug for GpuFoci {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuFoci")
+            .field("engine", &self.engine)
+            .finish_non_exhaustive()
+    }
+}
+
+impl GpuFoci {
+    /// Compiles the extrema and Laplacian kernels on `engine`.
+    ///
+    /// # Errors
+    /// [`GpuError::Codegen`] if a kernel does not validate, device errors as values.
+    pub fn new(engine: &Engine) -> Result<GpuFoci, GpuError> {
+        let inner = &engine.inner;
+        let wg = inner.config.workgroup;
+        let extrema = kernels::compile(inner, "foci extrema", &kernels::source(EXTREMA, wg), "extrema")?;
+        let laplacian = kernels::compile(inner, "foci laplacian", &kernels::source(LAPLACIAN, wg), "laplacian")?;
+        Ok(GpuFoci {
+            engine: engine.clone(),
+            extrema,
+            laplacian,
+        })
+    }
+
+    /// The foci of `model`'s field over one cell, searched on `res` samples per edge: the
+    /// same sites as [`crate::atoms::foci::foci`] (see the module's numerics).
+    ///
+    /// # Errors
+    /// [`GpuFociError::Search`] when the field cannot be searched (as on the CPU),
+    /// [`GpuFociError::Gpu`] for device failures and grids too big for one binding.
+    pub fn foci(&self, model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, GpuFociError> {
+        let search = foci::search(model, field, res)?;
+        let grid = self.sample(&search, res)?;
+        let found = self.candidates(&grid)?;
+        Ok(foci::refine(&search, &found, res as usize))
+    }
+
+    /// The grid whose extrema seed the foci of `search`, left on the device: the cosine sum,
+    /// or φ (and its periodic Laplacian) for other fields.
+    ///
+    /// # Errors
+    /// Device errors, fields too big for the device.
+    pub fn sample(&self, search: &Search, res: u32) -> Result<GpuField, GpuError> {
+        let domain =
+            Domain::cube(1, res).map_err(|e| GpuError::model(format!("a foci grid of {res} samples per edge: {e}")))?;
+        match search {
+            Search::Analytic(s) => self
+                .engine
+                .evaluator(&Expr::Surface(0), std::slice::from_ref(s), domain)?
+                .eval_to_device(),
+            Search::Sampled {
+                expr,
+                surfaces,
+                laplacian,
+            } => {
+                let phi = self.engine.evaluator(expr, surfaces, domain)?.eval_to_device()?;
+                if !laplacian {
+                    return Ok(phi);
+                }
+                let rho = GpuField::new(&self.engine, domain)?;
+                self.laplacian(&phi, &rho)?;
+                Ok(rho)
+            }
+        }
+    }
+
+    /// Writes the periodic 7-point Laplacian of `phi` into `rho` (same cubic domain), as
+    /// [`crate::atoms::foci::periodic_laplacian`] does on the CPU.
+    ///
+    /// # Errors
+    /// [`GpuError::Model`] for fields that are not one cube of the same size, device errors.
+    pub fn laplacian(&self, phi: &GpuField, rho: &GpuField) -> Result<(), GpuError> {
+        let n = self.cube(phi)?;
+        if rho.domain().shape() != phi.domain().shape() {
+            return Err(GpuError::model("the Laplacian's output must sample the same grid as φ"));
+        }
+        let inner = &self.engine.inner;
+        let params = SearchParams {
+            n,
+            pitch: phi.row_pitch() as u32,
+            capacity: 0,
+            _pad: 0,
+        };
+        let what = format!("the periodic Laplacian of a {n}³ grid");
+        let groups = kernels::grid(
+            (n as u64).pow(3),
+            inner.config.workgroup,
+            inner.config.max_groups_per_dim,
+        )?;
+        let submission = inner.scoped(&what, phi.buffer().size(), || {
+            let uniform = kernels::uniform(inner, "cand-gpu foci params", bytemuck::bytes_of(&params));
+            let bind = inner.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("cand-gpu foci laplacian bind group"),
+                layout: &self.laplacian.layout,
+                entries: &[
+                    kernels::entry(0, &uniform, None),
+                    kernels::entry(1, phi.buffer(), None),
+                    kernels::entry(2, rho.buffer(), None),
+                ],
+            });
+            let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cand-gpu foci laplacian encoder"),
+            });
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("cand-gpu foci laplacian pass"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&self.laplacian.pipeline);
+                pass.set_bind_group(0, &bind, &[]);
+                pass.dispatch_workgroups(groups[0], groups[1], 1);
+            }
+            inner.queue.submit([encoder.finish()])
+        })?;
+        inner.wait(&what, Some(submission))
+    }
+
+    /// The candidates of a cubic device grid (one periodic cell), in index order: the same
+    /// rule, wrap and stencils as [`crate::atoms::foci::candidates`]. The buffer starts at a
+    /// size that holds the usual handful; when more are found the search runs again with room
+    /// for exactly that many, so none is ever dropped.
+    ///
+    /// # Errors
+    /// [`GpuError::Model`] for a grid that is not a cube, [`GpuError::TooLarge`] when the
+    /// grid or the candidates exceed one binding, device errors as values.
+    pub fn candidates(&self, grid: &GpuField) -> Result<Vec<Candidate>, GpuError> {
+        let n = self.cube(grid)?;
+        let cells = (n as u64).pow(3);
+        let mut capacity = (cells / 64).clamp(256, 1 << 16);
+        loop {
+            match self.try_candidates(grid, n, capacity)? {
+                Ok(mut found) => {
+                    found.sort_by_key(|c| c.index);
+                    return Ok(found);
+                }
+                // The counter says how many there are: room for all of them next time.
+                Err(count) => capacity = count,
+            }
+        }
+    }
+
+    /// One search with room for `capacity` candidates: them, or how many there were.
+    fn try_candidates(&self, grid: &GpuField, n: u32, capacity: u64) -> Result<Result<Vec<Candidate>, u64>, GpuError> {
+        let inner = &self.engine.inner;
+        let record = std::mem::size_of::<RawCandidate>() as u64;
+        let bytes = COUNT_BYTES + capacity * record;
+        if bytes > inner.config.max_binding {
+            return Err(GpuError::TooLarge {
+                what: format!("{capacity} foci candidates"),
+                bytes,
+                limit: inner.config.max_binding,
+                kind: "binding",
+            });
+        }
+        let params = SearchParams {
+            n,
+            pitch: grid.row_pitch() as u32,
+            capacity: capacity as u32,
+            _pad: 0,
+        };
+        let what = format!("searching a {n}³ grid for extrema");
+        let groups = kernels::grid(
+            (n as u64).pow(3),
+            inner.config.workgroup,
+            inner.config.max_groups_per_dim,
+        )?;
+        let (found, submission) = inner.scoped(&what, bytes, || {
+            let uniform = kernels::uniform(inner, "cand-gpu foci params", bytemuck::bytes_of(&params));
+            let (found, staging) = kernels::readable(inner, "cand-gpu foci candidates", bytes);
+            inner.queue.write_buffer(&found, 0, &[0u8; COUNT_BYTES as usize]);
+            let bind = inner.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("cand-gpu foci extrema bind group"),
+                layout: &self.extrema.layout,
+                entries: &[
+                    kernels::entry(0, &uniform, None),
+                    kernels::entry(1, grid.buffer(), None),
+                    kernels::entry(2, &found, None),
+                ],
+            });
+            let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cand-gpu foci extrema encoder"),
+            });
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("cand-gpu foci extrema pass"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&self.extrema.pipeline);
+                pass.set_bind_group(0, &bind, &[]);
+                pass.dispatch_workgroups(groups[0], groups[1], 1);
+            }
+            if let Some(staging) = &staging {
+                encoder.copy_buffer_to_buffer(&found, 0, staging, 0, bytes.next_multiple_of(4));
+            }
+            (staging.unwrap_or(found), inner.queue.submit([encoder.finish()]))
+        })?;
+        read_mapped(inner, &found, bytes, submission, &what, |b| {
+            let count = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64;
+            if count > capacity {
+                return Err(count);
+            }
+            let records = &b[COUNT_BYTES as usize..][..(count * record) as usize];
+            Ok(records
+                .chunks_exact(record as usize)
+                .map(|r| {
+                    let c: RawCandidate = bytemuck::pod_read_unaligned(r);
+                    Candidate {
+                        index: c.index as usize,
+                        kind: if c.kind == 0 { Kind::Max } else { Kind::Min },
+                        stencil: c.stencil.map(f64::from),
+                    }
+                })
+                .collect())
+        })
+    }
+
+    /// The edge of a cubic grid that one binding holds.
+    fn cube(&self, field: &GpuField) -> Result<u32, GpuError> {
+        let s = field.domain().shape();
+        if s[0] != s[1] || s[1] != s[2] || s[0] < 3 {
+            return Err(GpuError::model(format!(
+                "foci are searched on a cube of at least 3 samples per edge, not {}×{}×{}",
+                s[0], s[1], s[2]
+            )));
+        }
+        let limit = self.engine.inner.config.max_binding;
+        if field.buffer().size() > limit {
+            return Err(GpuError::TooLarge {
+                what: format!("a foci grid of {}³ samples", s[0]),
+                bytes: field.buffer().size(),
+                limit,
+                kind: "binding",
+            });
+        }
+        Ok(s[0] as u32)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{offset_of, size_of};
+
+    fn members(source: &str, name: &str) -> (u32, Vec<(String, u32)>) {
+        let module = crate::gpu::shaders::validate(name, source).expect("the kernel validates");
+        let (_, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("struct {name}"));
+        let naga::TypeInner::Struct { members, span } = &ty.inner else {
+            panic!("{name} is a struct")
+        };
+        (
+            *span,
+            members
+                .iter()
+                .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
+                .collect(),
+        )
+    }
+
+    #[test]
+    fn host_structs_match_the_wgsl_layout() {
+        for body in [EXTREMA, LAPLACIAN] {
+            let (span, m) = members(&kernels::source(body, 8), "SearchParams");
+            assert_eq!(span as usize, size_of::<SearchParams>());
+            let want = [
+                ("n", offset_of!(SearchParams, n)),
+                ("pitch", offset_of!(SearchParams, pitch)),
+                ("capacity", offset_of!(SearchParams, capacity)),
+            ];
+            for (name, off) in want {
+                assert!(m.contains(&(name.to_string(), off as u32)), "{name} in {m:?}");
+            }
+        }
+        let (span, m) = members(&kernels::source(EXTREMA, 8), "Candidate");
+        assert_eq!(span as usize, size_of::<RawCandidate>());
+        assert_eq!(
+            m,
+            vec![
+                ("index".to_string(), offset_of!(RawCandidate, index) as u32),
+                ("kind".to_string(), offset_of!(RawCandidate, kind) as u32),
+                ("stencil".to_string(), offset_of!(RawCandidate, stencil) as u32),
+            ]
+        );
+        let (_, found) = members(&kernels::source(EXTREMA, 8), "Found");
+        assert_eq!(found[1].1 as u64, COUNT_BYTES, "candidates follow the counter");
+    }
+}
