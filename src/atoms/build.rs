@@ -3,12 +3,12 @@
 
 use super::crystal::Crystal;
 use super::curves::{curves, cuts, Polyline};
-use super::foci::{foci, FociError, Kind};
+use super::foci::{foci, FociError, Focus, Kind};
 use super::loci::{intersect, LociError};
-use crate::model::{AtomsSpec, Model};
+use crate::model::{AtomsSpec, FociField, Model};
 
 /// Why a model gives no crystal.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum BuildError {
     #[error("the model file has no [atoms] section: add one with `method = \"foci\"` or `method = \"intersect\"`")]
     NoAtoms,
@@ -18,8 +18,19 @@ pub enum BuildError {
     Loci(#[from] LociError),
     #[error(transparent)]
     Eval(#[from] crate::cpu::EvalError),
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
     #[error("the search found no sites: raise --res, or check the levels and surfaces in [atoms]")]
     Empty,
+}
+
+impl From<crate::gpu::GpuFociError> for BuildError {
+    fn from(e: crate::gpu::GpuFociError) -> Self {
+        match e {
+            crate::gpu::GpuFociError::Search(e) => BuildError::Foci(e),
+            crate::gpu::GpuFociError::Gpu(e) => BuildError::Gpu(e),
+        }
+    }
 }
 
 /// What the search found, for the user.
@@ -37,10 +48,22 @@ pub struct Report {
 /// # Errors
 /// [`BuildError`] when there is no `[atoms]` section or the search cannot run or finds nothing.
 pub fn crystal(model: &Model, res: u32) -> Result<(Crystal, Report), BuildError> {
+    crystal_with(model, res, &|m, f, r| Ok(foci(m, f, r)?))
+}
+
+/// How a foci search runs: (model, field, samples per edge) to foci, on the CPU or a device.
+pub type FociSearch<'a> = dyn Fn(&Model, &FociField, u32) -> Result<Vec<Focus>, BuildError> + 'a;
+
+/// As [`crystal`], with the foci searched by `search` (for example
+/// [`crate::gpu::GpuFoci::foci`]); loci are searched on the CPU.
+///
+/// # Errors
+/// As [`crystal`], and the search's own errors.
+pub fn crystal_with(model: &Model, res: u32, search: &FociSearch) -> Result<(Crystal, Report), BuildError> {
     let mut report = Report::default();
     let crystal = match model.atoms.as_ref().ok_or(BuildError::NoAtoms)? {
         AtomsSpec::Foci { field, max, min } => {
-            let found = foci(model, field, res)?;
+            let found = search(model, field, res)?;
             let mut c = Crystal::orthorhombic(model.cell);
             let mut per_class: Vec<(Kind, usize, f64, usize)> = Vec::new();
             for f in &found {

@@ -170,6 +170,18 @@ impl<'a> Supercell<'a> {
         [0, 1, 2].map(|i| c[i].map(|x| x * self.reps[i] as f64))
     }
 
+    /// The fractional positions of the sites of `kind`, in basis order (empty for an unknown
+    /// kind).
+    pub fn sites_of(&self, kind: usize) -> &[[f64; 3]] {
+        self.by_kind.get(kind).map_or(&[], Vec::as_slice)
+    }
+
+    /// The index of the first atom of `kind` (atoms are grouped by kind; `len()` past the
+    /// last kind).
+    pub fn first_of(&self, kind: usize) -> u64 {
+        self.starts.get(kind).copied().unwrap_or_else(|| self.len())
+    }
+
     /// Atom `n` (0-based, `n < len()`).
     #[inline]
     pub fn atom(&self, n: u64) -> Atom {

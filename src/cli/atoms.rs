@@ -1,7 +1,8 @@
 //! `cand-gpu atoms`: atoms from a model's foci or loci, replicated into a supercell and written.
 
-use super::args::{triple, Common};
+use super::args::{triple, BackendArg, Common};
 use cand_gpu::atoms::{bonds, build, symmetry, AtomFormat, Supercell};
+use cand_gpu::gpu::{Engine, GpuFoci, GpuSupercell};
 use cand_gpu::Model;
 use std::io::Write;
 use std::path::PathBuf;
@@ -58,7 +59,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--bridge takes an element symbol such as O, not `{b}`"
         );
     }
-    let (mut crystal, report) = build::crystal(&model, args.res)?;
+    let engine = device(&args.common)?;
+    let (mut crystal, report) = match &engine {
+        Some(e) => {
+            let search = GpuFoci::new(e)?;
+            build::crystal_with(&model, args.res, &|m, f, r| Ok(search.foci(m, f, r)?))?
+        }
+        None => build::crystal(&model, args.res)?,
+    };
     let mut err = std::io::stderr().lock();
     if !args.common.quiet {
         for line in &report.classes {
@@ -108,7 +116,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.file.display(),
         args.cells.map(|c| c.to_string()).join(",")
     );
-    cand_gpu::atoms::write::write_file(&args.output, Some(format), &cell, &comment)?;
+    match &engine {
+        Some(e) => {
+            let kernel = GpuSupercell::new(e)?;
+            let mut atoms = kernel.stream(&cell, 0)?;
+            cand_gpu::atoms::write::write_file_from(&args.output, Some(format), &cell, &comment, Some(&mut atoms))?;
+        }
+        None => cand_gpu::atoms::write::write_file(&args.output, Some(format), &cell, &comment)?,
+    }
     if !args.common.quiet {
         writeln!(
             err,
@@ -122,10 +137,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.common.verbose {
         writeln!(
             err,
-            "  search {:.3} s, write {:.3} s",
+            "  search {:.3} s, write {:.3} s, on {}",
             t_search.as_secs_f64(),
-            (t0.elapsed() - t_search).as_secs_f64()
+            (t0.elapsed() - t_search).as_secs_f64(),
+            engine
+                .as_ref()
+                .map_or("the CPU".to_string(), |e| e.adapter_info().name.clone())
         )?;
     }
     Ok(())
+}
+
+/// The device for the foci search and the supercell, by the rule of
+/// [`super::backend::evaluator`]: `gpu` takes any adapter, `auto` only a hardware one (a
+/// software adapter runs on the CPU's own cores, and measures slower there: BENCHMARKS.md),
+/// `cpu` none.
+fn device(common: &Common) -> anyhow::Result<Option<Engine>> {
+    Ok(super::backend::engine(common)?.filter(|e| {
+        common.backend == BackendArg::Gpu || e.adapter_info().device_type != cand_gpu::wgpu::DeviceType::Cpu
+    }))
 }

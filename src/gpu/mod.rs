@@ -48,9 +48,11 @@ mod layout;
 pub mod plan;
 pub(crate) mod readback;
 pub mod shaders;
+pub mod supercell;
 mod tables;
 
 pub use engine::{adapters_report, quiet_loader, Engine, EngineOptions};
 pub use error::GpuError;
 pub use eval::{GpuEvaluator, GpuField};
 pub use foci::{GpuFoci, GpuFociError};
+pub use supercell::{GpuAtoms, GpuSupercell};

@@ -1,11 +1,11 @@
 //! CIF in space group P1, every atom listed with a unique label.
 
-use super::{push_xyz, write_atoms};
+use super::{push_xyz, write_atoms, Source};
 use crate::atoms::crystal::Supercell;
 use crate::atoms::format::push_int;
 use std::io::Write;
 
-pub fn write(out: &mut impl Write, cell: &Supercell, comment: &str) -> std::io::Result<()> {
+pub fn write(out: &mut impl Write, cell: &Supercell, comment: &str, source: Source<'_>) -> std::io::Result<()> {
     let (len, ang) = super::super::crystal::Crystal {
         cell: cell.cell(),
         kinds: vec![],
@@ -37,7 +37,7 @@ pub fn write(out: &mut impl Write, cell: &Supercell, comment: &str) -> std::io::
             Some(v)
         })
         .collect();
-    write_atoms(out, cell, |buf, i, a| {
+    write_atoms(out, cell, source, |buf, i, a| {
         // Labels count within each species: Si1, Si2, … (atoms are grouped by species).
         buf.extend_from_slice(kinds[a.kind].as_bytes());
         push_int(buf, i - starts[a.kind] + 1);

@@ -1,6 +1,6 @@
 //! LAMMPS data files, atomic style: `read_data` reads them as written.
 
-use super::{push_xyz, write_atoms};
+use super::{push_xyz, write_atoms, Source};
 use crate::atoms::crystal::Supercell;
 use crate::atoms::elements;
 use crate::atoms::format::push_int;
@@ -19,7 +19,7 @@ pub fn lammps_cell(c: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
     [[ax, 0.0, 0.0], [bx, by, 0.0], [cx, cy, cz]]
 }
 
-pub fn write(out: &mut impl Write, cell: &Supercell, comment: &str) -> std::io::Result<()> {
+pub fn write(out: &mut impl Write, cell: &Supercell, comment: &str, source: Source<'_>) -> std::io::Result<()> {
     let m = lammps_cell(cell.cell());
     let kinds = &cell.crystal.kinds;
     writeln!(out, "# {}\n", comment.replace('\n', " "))?;
@@ -37,7 +37,7 @@ pub fn write(out: &mut impl Write, cell: &Supercell, comment: &str) -> std::io::
         writeln!(out, "{} {} # {k}", t + 1, elements::mass(k).unwrap_or(1.0))?;
     }
     writeln!(out, "\nAtoms # atomic\n")?;
-    write_atoms(out, cell, |buf, i, a| {
+    write_atoms(out, cell, source, |buf, i, a| {
         push_int(buf, i + 1);
         buf.push(b' ');
         push_int(buf, a.kind as u64 + 1);

@@ -71,12 +71,28 @@ impl AtomFormat {
     /// # Errors
     /// I/O errors, and structures the format cannot hold (PDB past its coordinate range).
     pub fn write(self, out: &mut impl Write, cell: &Supercell, comment: &str) -> Result<(), std::io::Error> {
+        self.write_from(out, cell, comment, None)
+    }
+
+    /// As [`AtomFormat::write`], with the atoms' positions from `source` when given (computed
+    /// on a device) instead of [`Supercell::atom`].
+    ///
+    /// # Errors
+    /// As [`AtomFormat::write`], and the source's errors; a source that ends early or late is
+    /// an error, never a short file.
+    pub fn write_from(
+        self,
+        out: &mut impl Write,
+        cell: &Supercell,
+        comment: &str,
+        source: Source<'_>,
+    ) -> Result<(), std::io::Error> {
         match self {
-            AtomFormat::Extxyz => xyz::write(out, cell, comment),
-            AtomFormat::Lammps => lammps::write(out, cell, comment),
-            AtomFormat::Cif => cif::write(out, cell, comment),
-            AtomFormat::Poscar => poscar::write(out, cell, comment),
-            AtomFormat::Pdb => pdb::write(out, cell, comment),
+            AtomFormat::Extxyz => xyz::write(out, cell, comment, source),
+            AtomFormat::Lammps => lammps::write(out, cell, comment, source),
+            AtomFormat::Cif => cif::write(out, cell, comment, source),
+            AtomFormat::Poscar => poscar::write(out, cell, comment, source),
+            AtomFormat::Pdb => pdb::write(out, cell, comment, source),
         }
     }
 }
@@ -92,6 +108,20 @@ pub fn write_file(
     cell: &Supercell,
     comment: &str,
 ) -> Result<(), AtomWriteError> {
+    write_file_from(path, format, cell, comment, None)
+}
+
+/// As [`write_file`], with positions from `source` when given (see [`AtomFormat::write_from`]).
+///
+/// # Errors
+/// As [`write_file`]; the source's errors as [`AtomWriteError::Io`].
+pub fn write_file_from(
+    path: &Path,
+    format: Option<AtomFormat>,
+    cell: &Supercell,
+    comment: &str,
+    source: Source<'_>,
+) -> Result<(), AtomWriteError> {
     let format = match format {
         Some(f) => f,
         None => AtomFormat::from_path(path)?,
@@ -103,7 +133,7 @@ pub fn write_file(
     };
     {
         let mut w = std::io::BufWriter::with_capacity(1 << 20, file.file());
-        format.write(&mut w, cell, comment).map_err(|e| {
+        format.write_from(&mut w, cell, comment, source).map_err(|e| {
             if e.kind() == std::io::ErrorKind::InvalidData {
                 AtomWriteError::Unrepresentable {
                     format: format.name(),
@@ -132,6 +162,20 @@ impl AtomFormat {
     }
 }
 
+/// Atoms computed elsewhere (on a device), handed to a writer in order, batch by batch.
+pub trait AtomBatches {
+    /// The next atoms of the supercell, continuing where the last batch ended; `None` after
+    /// the last one.
+    ///
+    /// # Errors
+    /// The source's failure, as an I/O error that carries it.
+    fn next_batch(&mut self) -> std::io::Result<Option<&[Atom]>>;
+}
+
+/// Where a writer takes its atoms from: `None` computes each from its index
+/// ([`Supercell::atom`]) in the formatting threads.
+pub type Source<'s> = Option<&'s mut (dyn AtomBatches + 's)>;
+
 const BLOCK: u64 = 1 << 15;
 
 /// Formats every atom with `line` (given its index and the atom) in parallel blocks and
@@ -139,9 +183,13 @@ const BLOCK: u64 = 1 << 15;
 fn write_atoms(
     out: &mut impl Write,
     cell: &Supercell,
+    source: Source<'_>,
     line: impl Fn(&mut Vec<u8>, u64, &Atom) -> bool + Sync,
 ) -> std::io::Result<()> {
     let n = cell.len();
+    if let Some(source) = source {
+        return write_batches(out, n, source, line);
+    }
     let blocks: Vec<u64> = (0..n.div_ceil(BLOCK)).collect();
     // A few blocks per thread at a time keeps memory bounded and both cores busy.
     for group in blocks.chunks(4 * rayon::current_num_threads().max(1)) {
@@ -168,6 +216,53 @@ fn write_atoms(
                 }
             }
         }
+    }
+    Ok(())
+}
+
+/// Formats the batches of `source` (atoms 0..n in order) in parallel blocks, in order.
+fn write_batches(
+    out: &mut impl Write,
+    n: u64,
+    source: &mut dyn AtomBatches,
+    line: impl Fn(&mut Vec<u8>, u64, &Atom) -> bool + Sync,
+) -> std::io::Result<()> {
+    let mut first = 0u64;
+    while let Some(batch) = source.next_batch()? {
+        if first + batch.len() as u64 > n {
+            break;
+        }
+        let texts: Vec<Option<Vec<u8>>> = batch
+            .par_chunks(BLOCK as usize)
+            .enumerate()
+            .map(|(b, atoms)| {
+                let mut buf = Vec::with_capacity(atoms.len() * 48);
+                let start = first + b as u64 * BLOCK;
+                for (j, a) in atoms.iter().enumerate() {
+                    if !line(&mut buf, start + j as u64, a) {
+                        return None;
+                    }
+                }
+                Some(buf)
+            })
+            .collect();
+        for t in texts {
+            match t {
+                Some(t) => out.write_all(&t)?,
+                None => {
+                    return Err(std::io::Error::new(
+                        std::io::ErrorKind::InvalidData,
+                        "an atom lies outside the format's coordinate range",
+                    ))
+                }
+            }
+        }
+        first += batch.len() as u64;
+    }
+    if first != n {
+        return Err(std::io::Error::other(format!(
+            "the atom source gave {first} or more atoms for a supercell of {n}"
+        )));
     }
     Ok(())
 }

@@ -1,11 +1,11 @@
 //! Protein Data Bank files with a CRYST1 record; serials past 99,999 in hybrid-36.
 
-use super::write_atoms;
+use super::{write_atoms, Source};
 use crate::atoms::crystal::{Crystal, Supercell};
 use crate::atoms::format::{hybrid36, push_fixed_width};
 use std::io::Write;
 
-pub fn write(out: &mut impl Write, cell: &Supercell, comment: &str) -> std::io::Result<()> {
+pub fn write(out: &mut impl Write, cell: &Supercell, comment: &str, source: Source<'_>) -> std::io::Result<()> {
     let (len, ang) = Crystal {
         cell: cell.cell(),
         kinds: vec![],
@@ -34,7 +34,7 @@ pub fn write(out: &mut impl Write, cell: &Supercell, comment: &str) -> std::io::
             (name, format!("{up:>2}"))
         })
         .collect();
-    write_atoms(out, cell, |buf, i, a| {
+    write_atoms(out, cell, source, |buf, i, a| {
         let Some(serial) = hybrid36(i + 1, 5) else { return false };
         if a.pos.iter().any(|&x| !(-999.9995..9999.9995).contains(&x)) {
             return false;

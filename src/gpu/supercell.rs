@@ -1,0 +1,393 @@
+//! [`GpuSupercell`]: the atoms of a [`Supercell`] computed on the device from their indices
+//! (`wgsl/supercell.wgsl`), in batches that stream to the atom writers while the device
+//! computes the next batch.
+//!
+//! # Numerics
+//! Positions are f32, computed as the cell offset i₀a + i₁b + i₂c plus the site's Cartesian
+//! position (rounded once from f64). Each of the few roundings is bounded by the partial sums,
+//! so for every atom and axis x
+//!
+//! |pos_gpu − pos_cpu| ≤ 2⁻²¹ · (Σₐ (iₐ + 1) · |cₐ,ₓ|)
+//!
+//! (8 units of f32 rounding of the atom's cell extent along x; about 1.1·10⁻⁴ Å at 230 Å, the
+//! far corner of 80³ cells of 2.87 Å), and |frac_gpu − frac_cpu| ≤ 2⁻²¹. Written with 6
+//! decimals, GPU files can therefore differ from CPU ones in the last digits; atom order,
+//! kinds and count are identical.
+
+use bytemuck::{Pod, Zeroable};
+
+use super::engine::Engine;
+use super::error::GpuError;
+use super::kernels::{self, Kernel};
+use super::readback::read_mapped;
+use crate::atoms::write::AtomBatches;
+use crate::atoms::{Atom, Supercell};
+
+/// The supercell kernel.
+pub const SUPERCELL: &str = include_str!("../../wgsl/supercell.wgsl");
+
+/// Atoms per batch unless the device's binding limit is smaller: 8 MiB of output, enough to
+/// keep the writers' threads busy on many blocks at once.
+pub const DEFAULT_BATCH: u64 = 1 << 18;
+
+/// The uniform of the kernel (WGSL `struct CellParams`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct CellParams {
+    pub a: [f32; 4],
+    pub b: [f32; 4],
+    pub c: [f32; 4],
+    /// n₁, n₂, n₃ and the number of kinds.
+    pub reps: [u32; 4],
+    pub first: u32,
+    pub count: u32,
+    pub _pad: [u32; 2],
+}
+
+/// Where a kind's atoms and sites start (WGSL `struct KindRange`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct KindRange {
+    pub start: u32,
+    pub sites: u32,
+    pub first_site: u32,
+    pub _pad: u32,
+}
+
+/// A basis site (WGSL `struct BasisSite`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct BasisSite {
+    pub cart: [f32; 4],
+    pub frac: [f32; 4],
+}
+
+/// One atom as the kernel writes it (WGSL `struct RawAtom`): the kind's bits in `pos[3]`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct RawAtom {
+    pub pos: [f32; 4],
+    pub frac: [f32; 4],
+}
+
+/// The supercell kernel compiled for one engine.
+pub struct GpuSupercell {
+    engine: Engine,
+    kernel: Kernel,
+}
+
+impl std::fmt::Debug for GpuSupercell {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuSupercell")
+            .field("engine", &self.engine)
+            .finish_non_exhaustive()
+    }
+}
+
+impl GpuSupercell {
+    /// Compiles the kernel on `engine`.
+    ///
+    /// # Errors
+    /// [`GpuError::Codegen`] if it does not validate, device errors as values.
+    pub fn new(engine: &Engine) -> Result<GpuSupercell, GpuError> {
+        let inner = &engine.inner;
+        let source = kernels::source(SUPERCELL, inner.config.workgroup);
+        Ok(GpuSupercell {
+            engine: engine.clone(),
+            kernel: kernels::compile(inner, "supercell", &source, "supercell")?,
+        })
+    }
+
+    /// The atoms of `cell` in order, `batch` at a time (0: [`DEFAULT_BATCH`]; capped by the
+    /// device's binding size), two batches in flight.
+    ///
+    /// # Errors
+    /// [`GpuError::TooLarge`] for supercells of 2³² atoms or more (indices are u32 on the
+    /// device), device errors as values.
+    pub fn stream<'a>(&'a self, cell: &'a Supercell<'a>, batch: u64) -> Result<GpuAtoms<'a>, GpuError> {
+        let inner = &self.engine.inner;
+        let len = cell.len();
+        if len > u32::MAX as u64 {
+            return Err(GpuError::TooLarge {
+                what: format!("a supercell of {len} atoms computed on the device"),
+                bytes: len * std::mem::size_of::<RawAtom>() as u64,
+                limit: u32::MAX as u64,
+                kind: "index range (atoms)",
+            });
+        }
+        let record = std::mem::size_of::<RawAtom>() as u64;
+        let cap = (inner.config.max_binding / record).max(1);
+        let batch = if batch == 0 { DEFAULT_BATCH } else { batch }.min(cap).min(len.max(1));
+        let crystal = cell.crystal;
+        let (mut kinds, mut basis) = (Vec::new(), Vec::new());
+        for k in 0..crystal.kinds.len().max(1) {
+            let sites = cell.sites_of(k);
+            kinds.push(KindRange {
+                start: cell.first_of(k) as u32,
+                sites: sites.len() as u32,
+                first_site: basis.len() as u32,
+                _pad: 0,
+            });
+            for f in sites {
+                let c = crystal.to_cartesian(*f);
+                basis.push(BasisSite {
+                    cart: [c[0] as f32, c[1] as f32, c[2] as f32, 0.0],
+                    frac: [below_one(f[0]), below_one(f[1]), below_one(f[2]), 0.0],
+                });
+            }
+        }
+        basis.resize(basis.len().max(1), BasisSite::default());
+        let row = |r: [f64; 3]| [r[0] as f32, r[1] as f32, r[2] as f32, 0.0];
+        let params = CellParams {
+            a: row(crystal.cell[0]),
+            b: row(crystal.cell[1]),
+            c: row(crystal.cell[2]),
+            reps: [cell.reps[0], cell.reps[1], cell.reps[2], kinds.len() as u32],
+            first: 0,
+            count: 0,
+            _pad: [0; 2],
+        };
+        let bytes = batch * record;
+        let slots = inner.scoped("preparing a supercell on the device", 2 * bytes, || {
+            let storage = |label: &str, data: &[u8]| {
+                let b = inner.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: (data.len() as u64).max(16).next_multiple_of(16),
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                inner.queue.write_buffer(&b, 0, data);
+                b
+            };
+            let kinds = storage("cand-gpu supercell kinds", bytemuck::cast_slice(&kinds));
+            let basis = storage("cand-gpu supercell basis", bytemuck::cast_slice(&basis));
+            [0, 1].map(|_| {
+                let uniform = kernels::uniform(inner, "cand-gpu supercell params", bytemuck::bytes_of(&params));
+                let (out, staging) = kernels::readable(inner, "cand-gpu supercell atoms", bytes);
+                let bind = inner.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("cand-gpu supercell bind group"),
+                    layout: &self.kernel.layout,
+                    entries: &[
+                        kernels::entry(0, &uniform, None),
+                        kernels::entry(1, &kinds, None),
+                        kernels::entry(2, &basis, None),
+                        kernels::entry(3, &out, None),
+                    ],
+                });
+                Slot {
+                    uniform,
+                    out,
+                    staging,
+                    bind,
+                }
+            })
+        })?;
+        Ok(GpuAtoms {
+            owner: self,
+            params,
+            len,
+            batch,
+            next: 0,
+            slots,
+            in_flight: std::collections::VecDeque::new(),
+            host: Vec::new(),
+        })
+    }
+
+    /// Submits atoms `first..first + count` into `slot`.
+    fn submit(&self, slot: &Slot, params: &CellParams) -> Result<wgpu::SubmissionIndex, GpuError> {
+        let inner = &self.engine.inner;
+        let groups = kernels::grid(
+            params.count as u64,
+            inner.config.workgroup,
+            inner.config.max_groups_per_dim,
+        )?;
+        let bytes = params.count as u64 * std::mem::size_of::<RawAtom>() as u64;
+        let what = format!("atoms {}..{} of a supercell", params.first, params.first + params.count);
+        inner.scoped(&what, bytes, || {
+            inner.queue.write_buffer(&slot.uniform, 0, bytemuck::bytes_of(params));
+            let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cand-gpu supercell encoder"),
+            });
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("cand-gpu supercell pass"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&self.kernel.pipeline);
+                pass.set_bind_group(0, &slot.bind, &[]);
+                pass.dispatch_workgroups(groups[0], groups[1], 1);
+            }
+            if let Some(staging) = &slot.staging {
+                encoder.copy_buffer_to_buffer(&slot.out, 0, staging, 0, bytes);
+            }
+            inner.queue.submit([encoder.finish()])
+        })
+    }
+}
+
+/// `x` in [0, 1) as an f32 still below 1 (rounding to nearest could give 1).
+fn below_one(x: f64) -> f32 {
+    (x as f32).min(0.999_999_94)
+}
+
+/// One of the two output buffers with its bind group.
+struct Slot {
+    uniform: wgpu::Buffer,
+    out: wgpu::Buffer,
+    staging: Option<wgpu::Buffer>,
+    bind: wgpu::BindGroup,
+}
+
+/// A batch on the device: its slot, first atom, atom count and submission.
+struct InFlight {
+    slot: usize,
+    count: u64,
+    submission: wgpu::SubmissionIndex,
+}
+
+/// The atoms of a supercell from the device, batch by batch ([`AtomBatches`] for the
+/// writers): while the caller formats one batch, the device computes the next.
+pub struct GpuAtoms<'a> {
+    owner: &'a GpuSupercell,
+    params: CellParams,
+    len: u64,
+    batch: u64,
+    next: u64,
+    slots: [Slot; 2],
+    in_flight: std::collections::VecDeque<InFlight>,
+    host: Vec<Atom>,
+}
+
+impl GpuAtoms<'_> {
+    /// Atoms per batch.
+    pub fn batch(&self) -> u64 {
+        self.batch
+    }
+
+    /// Submits the next batch into a free slot, if atoms remain.
+    fn submit_next(&mut self) -> Result<(), GpuError> {
+        if self.next >= self.len {
+            return Ok(());
+        }
+        let slot = match self.in_flight.back() {
+            Some(p) => 1 - p.slot,
+            None => 0,
+        };
+        let count = self.batch.min(self.len - self.next);
+        let params = CellParams {
+            first: self.next as u32,
+            count: count as u32,
+            ..self.params
+        };
+        let submission = self.owner.submit(&self.slots[slot], &params)?;
+        self.in_flight.push_back(InFlight {
+            slot,
+            count,
+            submission,
+        });
+        self.next += count;
+        Ok(())
+    }
+
+    /// The next batch, or `None` after the last.
+    ///
+    /// # Errors
+    /// Device errors as values.
+    pub fn next_atoms(&mut self) -> Result<Option<&[Atom]>, GpuError> {
+        if self.in_flight.is_empty() {
+            self.submit_next()?;
+        }
+        // Keep the device one batch ahead of the caller.
+        if self.in_flight.len() < 2 {
+            self.submit_next()?;
+        }
+        let Some(p) = self.in_flight.pop_front() else {
+            return Ok(None);
+        };
+        let inner = &self.owner.engine.inner;
+        let slot = &self.slots[p.slot];
+        let buffer = slot.staging.as_ref().unwrap_or(&slot.out);
+        let bytes = p.count * std::mem::size_of::<RawAtom>() as u64;
+        let host = &mut self.host;
+        read_mapped(
+            inner,
+            buffer,
+            bytes,
+            p.submission,
+            "reading back supercell atoms",
+            |b| {
+                host.clear();
+                host.extend(b.chunks_exact(std::mem::size_of::<RawAtom>()).map(|r| {
+                    let a: RawAtom = bytemuck::pod_read_unaligned(r);
+                    Atom {
+                        kind: a.pos[3].to_bits() as usize,
+                        frac: [0, 1, 2].map(|i| f64::from(a.frac[i])),
+                        pos: [0, 1, 2].map(|i| f64::from(a.pos[i])),
+                    }
+                }));
+            },
+        )?;
+        Ok(Some(&self.host))
+    }
+}
+
+impl AtomBatches for GpuAtoms<'_> {
+    fn next_batch(&mut self) -> std::io::Result<Option<&[Atom]>> {
+        self.next_atoms().map_err(std::io::Error::other)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{offset_of, size_of};
+
+    #[test]
+    fn host_structs_match_the_wgsl_layout() {
+        let module = crate::gpu::shaders::validate("supercell", &kernels::source(SUPERCELL, 8)).expect("validates");
+        let layout = |name: &str| {
+            let (_, ty) = module
+                .types
+                .iter()
+                .find(|(_, t)| t.name.as_deref() == Some(name))
+                .unwrap_or_else(|| panic!("struct {name}"));
+            let naga::TypeInner::Struct { members, span } = &ty.inner else {
+                panic!("{name} is a struct")
+            };
+            let m: Vec<(String, usize)> = members
+                .iter()
+                .map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize))
+                .collect();
+            (*span as usize, m)
+        };
+        let (span, m) = layout("CellParams");
+        assert_eq!(span, size_of::<CellParams>());
+        for (name, off) in [
+            ("a", offset_of!(CellParams, a)),
+            ("b", offset_of!(CellParams, b)),
+            ("c", offset_of!(CellParams, c)),
+            ("reps", offset_of!(CellParams, reps)),
+            ("first", offset_of!(CellParams, first)),
+            ("count", offset_of!(CellParams, count)),
+        ] {
+            assert!(m.contains(&(name.to_string(), off)), "{name} in {m:?}");
+        }
+        let (span, m) = layout("KindRange");
+        assert_eq!(span, size_of::<KindRange>());
+        assert_eq!(
+            m[..3],
+            [("start".into(), 0), ("sites".into(), 4), ("first_site".into(), 8)]
+        );
+        assert_eq!(layout("BasisSite").0, size_of::<BasisSite>());
+        let (span, m) = layout("RawAtom");
+        assert_eq!(span, size_of::<RawAtom>());
+        assert_eq!(m, [("pos".into(), 0), ("frac".into(), 16)]);
+    }
+
+    #[test]
+    fn fractions_stay_below_one() {
+        assert!(below_one(1.0 - 1e-12) < 1.0);
+        assert_eq!(below_one(0.25), 0.25);
+    }
+}
