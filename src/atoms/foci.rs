@@ -98,9 +98,18 @@ pub fn search(model: &Model, field: &FociField, res: u32) -> Result<Search, Foci
 /// [`FociError`] when the field is not periodic over one cell or cannot be sampled.
 pub fn foci(model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, FociError> {
     let search = search(model, field, res)?;
-    let n = res as usize;
+    let grid = sample(&search, res)?;
+    Ok(refine(&search, &candidates(&grid, res as usize), res as usize))
+}
+
+/// The grid whose extrema seed the foci of `search`: `res`³ samples over one cell in C order,
+/// of the cosine sum, or of φ (and its periodic Laplacian) for other fields.
+///
+/// # Errors
+/// [`FociError`] when the field cannot be sampled.
+pub fn sample(search: &Search, res: u32) -> Result<Vec<f64>, FociError> {
     let domain = Domain::cube(1, res).map_err(|_| FociError::Resolution(res))?;
-    let grid = match &search {
+    Ok(match search {
         Search::Analytic(s) => Evaluator::new(&Expr::Surface(0), std::slice::from_ref(s), domain)?.eval_all(),
         Search::Sampled {
             expr,
@@ -109,13 +118,12 @@ pub fn foci(model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, Fo
         } => {
             let phi: Vec<f64> = Evaluator::new(expr, surfaces, domain)?.eval_all();
             if *laplacian {
-                periodic_laplacian(&phi, n)
+                periodic_laplacian(&phi, res as usize)
             } else {
                 phi
             }
         }
-    };
-    Ok(refine(&search, &candidates(&grid, n), n))
+    })
 }
 
 /// Refines candidates found on a grid of `n` samples per edge into foci: Newton steps or a
