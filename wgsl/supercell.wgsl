@@ -4,7 +4,7 @@
 // (computed in f64 on the host): every term is bounded by the supercell's extent, so the f32
 // error is a few units in the last place of that extent, not of the atom count.
 //
-// The host prepends WG (lanes per workgroup). Mirrors gpu::supercell::{CellParams, KindRange,
+// The host prepends WG (lanes per workgroup) and RUN (atoms per lane). Mirrors gpu::supercell::{CellParams, KindRange,
 // BasisSite, RawAtom}.
 
 struct CellParams {
@@ -45,36 +45,74 @@ struct RawAtom {
 }
 
 @group(0) @binding(0) var<uniform> params: CellParams;
-@group(0) @binding(1) var<storage, read> kinds: array<KindRange>;
-@group(0) @binding(2) var<storage, read> basis: array<BasisSite>;
-@group(0) @binding(3) var<storage, read_write> atoms: array<RawAtom>;
+// Uniform rather than storage: on CPU adapters each storage access runs lane by lane, and the
+// basis is read once per atom. NKIND and NSITE come from the host.
+@group(0) @binding(1) var<uniform> kinds: array<KindRange, NKIND>;
+@group(0) @binding(2) var<uniform> basis: array<BasisSite, NSITE>;
+// RawAtom n at vec4s 2n (pos) and 2n + 1 (frac): two vector stores per atom.
+@group(0) @binding(3) var<storage, read_write> atoms: array<vec4<f32>>;
 
 // The largest f32 below 1: fractions stay in [0, 1) as on the CPU.
 const BELOW_ONE: f32 = 0.99999994;
 
 @compute @workgroup_size(WG)
 fn supercell(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let t = gid.x + gid.y * groups.x * WG;
-    if (t >= params.count) {
+    // Each lane writes a run of RUN consecutive atoms: it splits its first index once and
+    // then steps site, cell and kind like an odometer. Integer division has no vector form
+    // on CPU adapters, and the split costs more than the positions.
+    let t0 = (gid.x + gid.y * groups.x * WG) * RUN;
+    if (t0 >= params.count) {
         return;
     }
-    let n = params.first + t;
+    let end = min(t0 + RUN, params.count);
+    let n = params.first + t0;
     // The last kind that starts at or before n (kinds without sites start where the next one
     // does), as Supercell::atom's partition point.
+    let nk = params.reps.w;
     var kind = 0u;
-    for (var k = 1u; k < params.reps.w; k++) {
+    for (var k = 1u; k < nk; k++) {
         if (kinds[k].start <= n) {
             kind = k;
         }
     }
-    let r = kinds[kind];
+    var r = kinds[kind];
     let local = n - r.start;
     let cell = local / r.sites;
-    let site = basis[r.first_site + local % r.sites];
+    var site = local % r.sites;
     let reps = params.reps.xyz;
-    let idx = vec3<u32>(cell / (reps.y * reps.z), cell / reps.z % reps.y, cell % reps.z);
-    let fi = vec3<f32>(idx);
-    let pos = fi.x * params.a.xyz + fi.y * params.b.xyz + fi.z * params.c.xyz + site.cart.xyz;
-    let frac = min((site.frac.xyz + fi) / vec3<f32>(reps), vec3<f32>(BELOW_ONE));
-    atoms[t] = RawAtom(vec4<f32>(pos, bitcast<f32>(kind)), vec4<f32>(frac, 0.0));
+    var idx = vec3<u32>(cell / (reps.y * reps.z), cell / reps.z % reps.y, cell % reps.z);
+    for (var t = t0; t < end; t++) {
+        let b = basis[r.first_site + site];
+        let fi = vec3<f32>(idx);
+        let pos = fi.x * params.a.xyz + fi.y * params.b.xyz + fi.z * params.c.xyz + b.cart.xyz;
+        let frac = min((b.frac.xyz + fi) / vec3<f32>(reps), vec3<f32>(BELOW_ONE));
+        atoms[2u * t] = vec4<f32>(pos, bitcast<f32>(kind));
+        atoms[2u * t + 1u] = vec4<f32>(frac, 0.0);
+        site++;
+        if (site < r.sites) {
+            continue;
+        }
+        site = 0u;
+        idx.z++;
+        if (idx.z < reps.z) {
+            continue;
+        }
+        idx.z = 0u;
+        idx.y++;
+        if (idx.y < reps.y) {
+            continue;
+        }
+        idx.y = 0u;
+        idx.x++;
+        if (idx.x < reps.x) {
+            continue;
+        }
+        // The kind's atoms are done: on to the next kind that has sites.
+        idx.x = 0u;
+        kind++;
+        while (kind + 1u < nk && kinds[kind].sites == 0u) {
+            kind++;
+        }
+        r = kinds[min(kind, nk - 1u)];
+    }
 }

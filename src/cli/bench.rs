@@ -2,9 +2,11 @@
 //! their baselines, printed as one table.
 
 use super::args::Common;
-use cand_gpu::atoms::{build, write::write_file, AtomFormat, Supercell};
-use cand_gpu::gpu::GpuField;
+use cand_gpu::atoms::write::{write_file, write_file_from};
+use cand_gpu::atoms::{build, AtomFormat, Supercell};
+use cand_gpu::gpu::{GpuField, GpuFoci, GpuSupercell};
 use cand_gpu::{cpu, Domain, Expr, Model};
+use rayon::prelude::*;
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -29,14 +31,17 @@ pub enum What {
         common: Common,
     },
     /// A BCC lattice from P's foci, 80×80×80 cells = 1,024,000 atoms, from the model file to a
-    /// finished extended XYZ file and to a LAMMPS data file.
+    /// finished extended XYZ file and to a LAMMPS data file, on the CPU and (when an adapter
+    /// is found) the GPU side by side, with the foci search and the positions alone.
     Atoms {
         /// Cells along each axis.
         #[arg(long, default_value_t = 80)]
         cells: u32,
-        /// Runs per format; the table shows the median.
+        /// Runs per measurement; the table shows the median.
         #[arg(long, default_value_t = 5)]
         runs: usize,
+        #[command(flatten)]
+        common: Common,
     },
 }
 
@@ -45,7 +50,7 @@ const BCC: &str = "[surfaces]\nP = { preset = \"P\" }\n[model]\nphi = \"P\"\ncel
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.what {
-        What::Atoms { cells, runs } => atoms(cells, runs.max(1)),
+        What::Atoms { cells, runs, common } => atoms(cells, runs.max(1), &common),
         What::Eval { sizes, runs, common } => eval(&sizes, runs.max(1), &common),
     }
 }
@@ -118,42 +123,107 @@ fn peak_rss() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
-fn atoms(cells: u32, runs: usize) -> anyhow::Result<()> {
+fn atoms(cells: u32, runs: usize, common: &Common) -> anyhow::Result<()> {
     let dir = std::env::temp_dir().join(format!("cand-gpu-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let model_path = dir.join("bcc.toml");
     std::fs::write(&model_path, BCC)?;
+    // The device is opened once, as an application would; kernels are compiled in every
+    // GPU run, as `cand-gpu atoms` does.
+    let engine = super::backend::engine(common)?;
+    let adapter = engine
+        .as_ref()
+        .map_or("none".to_string(), |e| e.adapter_info().name.clone());
+    let reps = [cells; 3];
     println!(
-        "BCC from P's foci, {cells}×{cells}×{cells} cells = {} atoms, median of {runs} runs",
+        "BCC from P's foci, {cells}×{cells}×{cells} cells = {} atoms, median of {runs} runs; GPU adapter: {adapter}",
         2 * (cells as u64).pow(3)
     );
     println!(
-        "{:<14} {:>10} {:>12} {:>14}",
-        "format", "time (s)", "file (MB)", "peak RSS (MB)"
+        "{:<34} {:>10} {:>10} {:>8} {:>10} {:>14}",
+        "stage", "CPU (s)", "GPU (s)", "GPU/CPU", "file (MB)", "peak RSS (MB)"
     );
+    let row = |name: &str, cpu: f64, gpu: Option<f64>, mb: Option<f64>| {
+        let (g, r) = match gpu {
+            Some(g) => (format!("{g:.3}"), format!("{:.2}", g / cpu)),
+            None => ("-".into(), "-".into()),
+        };
+        let mb = mb.map_or("-".to_string(), |m| format!("{m:.1}"));
+        println!(
+            "{name:<34} {cpu:>10.3} {g:>10} {r:>8} {mb:>10} {:>14.1}",
+            peak_rss() as f64 / 1e6
+        );
+    };
+    let model = Model::load(&model_path)?;
+    let spec = cand_gpu::model::FociField::Laplacian;
+    for res in [32, 64] {
+        let cpu = time(runs, || {
+            black_box(cand_gpu::atoms::foci::foci(&model, &spec, res)?);
+            Ok(())
+        })?;
+        let gpu = match &engine {
+            Some(e) => {
+                let search = GpuFoci::new(e)?;
+                Some(time(runs, || {
+                    black_box(search.foci(&model, &spec, res)?);
+                    Ok(())
+                })?)
+            }
+            None => None,
+        };
+        row(&format!("foci search, {res}³ samples"), cpu, gpu, None);
+    }
+    let (crystal, _) = build::crystal(&model, 32)?;
+    let cell = Supercell::new(&crystal, reps);
+    let cpu = time(runs, || {
+        let s: f64 = (0..cell.len()).into_par_iter().map(|n| cell.atom(n).pos[0]).sum();
+        black_box(s);
+        Ok(())
+    })?;
+    let gpu = match &engine {
+        Some(e) => {
+            let kernel = GpuSupercell::new(e)?;
+            Some(time(runs, || {
+                let mut stream = kernel.stream(&cell, 0)?;
+                let mut s = 0.0;
+                while let Some(batch) = stream.next_atoms()? {
+                    s += batch.iter().map(|a| a.pos[0]).sum::<f64>();
+                }
+                black_box(s);
+                Ok(())
+            })?)
+        }
+        None => None,
+    };
+    row("positions only (no text)", cpu, gpu, None);
     for (format, ext) in [(AtomFormat::Extxyz, "xyz"), (AtomFormat::Lammps, "lmp")] {
         let out = dir.join(format!("bcc.{ext}"));
-        let mut times = Vec::new();
-        for _ in 0..runs {
-            let t = Instant::now();
+        let cpu = time(runs, || {
             let model = Model::load(&model_path)?;
             let (crystal, _) = build::crystal(&model, 32)?;
             write_file(
                 &out,
                 Some(format),
-                &Supercell::new(&crystal, [cells; 3]),
+                &Supercell::new(&crystal, reps),
                 "cand-gpu bench atoms",
             )?;
-            times.push(t.elapsed().as_secs_f64());
-        }
+            Ok(())
+        })?;
         let size = std::fs::metadata(&out)?.len() as f64 / 1e6;
-        println!(
-            "{:<14} {:>10.3} {:>12.1} {:>14.1}",
-            format.name(),
-            median(times),
-            size,
-            peak_rss() as f64 / 1e6
-        );
+        let gpu = match &engine {
+            Some(e) => Some(time(runs, || {
+                let model = Model::load(&model_path)?;
+                let search = GpuFoci::new(e)?;
+                let (crystal, _) = build::crystal_with(&model, 32, &|m, f, r| Ok(search.foci(m, f, r)?))?;
+                let cell = Supercell::new(&crystal, reps);
+                let kernel = GpuSupercell::new(e)?;
+                let mut stream = kernel.stream(&cell, 0)?;
+                write_file_from(&out, Some(format), &cell, "cand-gpu bench atoms", Some(&mut stream))?;
+                Ok(())
+            })?),
+            None => None,
+        };
+        row(&format!("model → {} file", format.name()), cpu, gpu, Some(size));
     }
     std::fs::remove_dir_all(&dir)?;
     println!("baselines (one core, this kind of machine): LAMMPS create_atoms + write_data 2.59 s; ASE build 4.85 s + extxyz write 8.70 s");

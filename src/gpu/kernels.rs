@@ -7,6 +7,7 @@ use super::error::GpuError;
 use super::shaders;
 
 /// A compiled kernel and the layout of its bind group 0.
+#[derive(Clone)]
 pub(crate) struct Kernel {
     pub pipeline: wgpu::ComputePipeline,
     pub layout: wgpu::BindGroupLayout,

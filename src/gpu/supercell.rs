@@ -30,6 +30,23 @@ pub const SUPERCELL: &str = include_str!("../../wgsl/supercell.wgsl");
 /// keep the writers' threads busy on many blocks at once.
 pub const DEFAULT_BATCH: u64 = 1 << 18;
 
+/// Atoms per lane: each lane splits one index and steps through the next ones.
+pub const RUN: u32 = 16;
+
+/// The kernel's source for bases of up to `nkind` kinds and `nsite` sites.
+fn kernel_source(workgroup: u32, nkind: u32, nsite: u32) -> String {
+    kernels::source(
+        &format!("const RUN: u32 = {RUN}u;\nconst NKIND: u32 = {nkind}u;\nconst NSITE: u32 = {nsite}u;\n{SUPERCELL}"),
+        workgroup,
+    )
+}
+
+/// Room for `n` entries in a kernel's uniform arrays: a power of two, so that few variants
+/// are compiled.
+fn room(n: usize) -> u32 {
+    (n.max(4) as u32).next_power_of_two()
+}
+
 /// The uniform of the kernel (WGSL `struct CellParams`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
@@ -73,7 +90,8 @@ pub struct RawAtom {
 /// The supercell kernel compiled for one engine.
 pub struct GpuSupercell {
     engine: Engine,
-    kernel: Kernel,
+    /// Kernels by (kinds, sites) room.
+    kernels: std::sync::Mutex<std::collections::HashMap<(u32, u32), Kernel>>,
 }
 
 impl std::fmt::Debug for GpuSupercell {
@@ -85,17 +103,30 @@ impl std::fmt::Debug for GpuSupercell {
 }
 
 impl GpuSupercell {
-    /// Compiles the kernel on `engine`.
+    /// Compiles the kernel for small bases on `engine` (bigger ones compile on first use).
     ///
     /// # Errors
     /// [`GpuError::Codegen`] if it does not validate, device errors as values.
     pub fn new(engine: &Engine) -> Result<GpuSupercell, GpuError> {
-        let inner = &engine.inner;
-        let source = kernels::source(SUPERCELL, inner.config.workgroup);
-        Ok(GpuSupercell {
+        let s = GpuSupercell {
             engine: engine.clone(),
-            kernel: kernels::compile(inner, "supercell", &source, "supercell")?,
-        })
+            kernels: Default::default(),
+        };
+        s.kernel(room(0), room(0))?;
+        Ok(s)
+    }
+
+    /// The kernel for bases with room for `nkind` kinds and `nsite` sites, compiled once.
+    fn kernel(&self, nkind: u32, nsite: u32) -> Result<Kernel, GpuError> {
+        let mut cache = super::engine::lock(&self.kernels);
+        if let Some(k) = cache.get(&(nkind, nsite)) {
+            return Ok(k.clone());
+        }
+        let inner = &self.engine.inner;
+        let source = kernel_source(inner.config.workgroup, nkind, nsite);
+        let k = kernels::compile(inner, "supercell", &source, "supercell")?;
+        cache.insert((nkind, nsite), k.clone());
+        Ok(k)
     }
 
     /// The atoms of `cell` in order, `batch` at a time (0: [`DEFAULT_BATCH`]; capped by the
@@ -136,37 +167,41 @@ impl GpuSupercell {
                 });
             }
         }
-        basis.resize(basis.len().max(1), BasisSite::default());
+        // The basis sits in uniform arrays (see wgsl/supercell.wgsl), padded to their room.
+        let (used_kinds, nkind, nsite) = (kinds.len(), room(kinds.len()), room(basis.len()));
+        let uniform_bytes = nsite as u64 * std::mem::size_of::<BasisSite>() as u64;
+        let limit = inner.limits.max_uniform_buffer_binding_size as u64;
+        if uniform_bytes > limit {
+            return Err(GpuError::TooLarge {
+                what: format!("a basis of {} sites on the device", basis.len()),
+                bytes: uniform_bytes,
+                limit,
+                kind: "uniform binding",
+            });
+        }
+        kinds.resize(nkind as usize, KindRange::default());
+        basis.resize(nsite as usize, BasisSite::default());
+        let kernel = self.kernel(nkind, nsite)?;
         let row = |r: [f64; 3]| [r[0] as f32, r[1] as f32, r[2] as f32, 0.0];
         let params = CellParams {
             a: row(crystal.cell[0]),
             b: row(crystal.cell[1]),
             c: row(crystal.cell[2]),
-            reps: [cell.reps[0], cell.reps[1], cell.reps[2], kinds.len() as u32],
+            reps: [cell.reps[0], cell.reps[1], cell.reps[2], used_kinds as u32],
             first: 0,
             count: 0,
             _pad: [0; 2],
         };
         let bytes = batch * record;
         let slots = inner.scoped("preparing a supercell on the device", 2 * bytes, || {
-            let storage = |label: &str, data: &[u8]| {
-                let b = inner.device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(label),
-                    size: (data.len() as u64).max(16).next_multiple_of(16),
-                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
-                inner.queue.write_buffer(&b, 0, data);
-                b
-            };
-            let kinds = storage("cand-gpu supercell kinds", bytemuck::cast_slice(&kinds));
-            let basis = storage("cand-gpu supercell basis", bytemuck::cast_slice(&basis));
+            let kinds = kernels::uniform(inner, "cand-gpu supercell kinds", bytemuck::cast_slice(&kinds));
+            let basis = kernels::uniform(inner, "cand-gpu supercell basis", bytemuck::cast_slice(&basis));
             [0, 1].map(|_| {
                 let uniform = kernels::uniform(inner, "cand-gpu supercell params", bytemuck::bytes_of(&params));
                 let (out, staging) = kernels::readable(inner, "cand-gpu supercell atoms", bytes);
                 let bind = inner.device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("cand-gpu supercell bind group"),
-                    layout: &self.kernel.layout,
+                    layout: &kernel.layout,
                     entries: &[
                         kernels::entry(0, &uniform, None),
                         kernels::entry(1, &kinds, None),
@@ -184,18 +219,20 @@ impl GpuSupercell {
         })?;
         Ok(GpuAtoms {
             owner: self,
+            kernel,
             params,
             len,
             batch,
             next: 0,
             slots,
             in_flight: std::collections::VecDeque::new(),
+            kinds: crystal.kinds.len(),
             host: Vec::new(),
         })
     }
 
     /// Submits atoms `first..first + count` into `slot`.
-    fn submit(&self, slot: &Slot, params: &CellParams) -> Result<wgpu::SubmissionIndex, GpuError> {
+    fn submit(&self, kernel: &Kernel, slot: &Slot, params: &CellParams) -> Result<wgpu::SubmissionIndex, GpuError> {
         let inner = &self.engine.inner;
         let groups = kernels::grid(
             params.count as u64,
@@ -214,7 +251,7 @@ impl GpuSupercell {
                     label: Some("cand-gpu supercell pass"),
                     timestamp_writes: None,
                 });
-                pass.set_pipeline(&self.kernel.pipeline);
+                pass.set_pipeline(&kernel.pipeline);
                 pass.set_bind_group(0, &slot.bind, &[]);
                 pass.dispatch_workgroups(groups[0], groups[1], 1);
             }
@@ -250,12 +287,15 @@ struct InFlight {
 /// writers): while the caller formats one batch, the device computes the next.
 pub struct GpuAtoms<'a> {
     owner: &'a GpuSupercell,
+    kernel: Kernel,
     params: CellParams,
     len: u64,
     batch: u64,
     next: u64,
     slots: [Slot; 2],
     in_flight: std::collections::VecDeque<InFlight>,
+    /// Kinds of the crystal: a device answer outside them is an error, not a panic later.
+    kinds: usize,
     host: Vec<Atom>,
 }
 
@@ -280,7 +320,7 @@ impl GpuAtoms<'_> {
             count: count as u32,
             ..self.params
         };
-        let submission = self.owner.submit(&self.slots[slot], &params)?;
+        let submission = self.owner.submit(&self.kernel, &self.slots[slot], &params)?;
         self.in_flight.push_back(InFlight {
             slot,
             count,
@@ -328,6 +368,12 @@ impl GpuAtoms<'_> {
                 }));
             },
         )?;
+        if let Some(bad) = self.host.iter().find(|a| a.kind >= self.kinds.max(1)) {
+            return Err(GpuError::model(format!(
+                "internal: the device returned an atom of kind {} for a crystal of {} kinds (please report it)",
+                bad.kind, self.kinds
+            )));
+        }
         Ok(Some(&self.host))
     }
 }
@@ -345,7 +391,7 @@ mod tests {
 
     #[test]
     fn host_structs_match_the_wgsl_layout() {
-        let module = crate::gpu::shaders::validate("supercell", &kernels::source(SUPERCELL, 8)).expect("validates");
+        let module = crate::gpu::shaders::validate("supercell", &kernel_source(8, 4, 8)).expect("validates");
         let layout = |name: &str| {
             let (_, ty) = module
                 .types
@@ -380,6 +426,8 @@ mod tests {
             [("start".into(), 0), ("sites".into(), 4), ("first_site".into(), 8)]
         );
         assert_eq!(layout("BasisSite").0, size_of::<BasisSite>());
+        assert_eq!(room(0), 4);
+        assert_eq!(room(5), 8);
         let (span, m) = layout("RawAtom");
         assert_eq!(span, size_of::<RawAtom>());
         assert_eq!(m, [("pos".into(), 0), ("frac".into(), 16)]);
