@@ -4,7 +4,8 @@
 // (computed in f64 on the host): every term is bounded by the supercell's extent, so the f32
 // error is a few units in the last place of that extent, not of the atom count.
 //
-// The host prepends WG (lanes per workgroup) and RUN (atoms per lane). Mirrors gpu::supercell::{CellParams, KindRange,
+// The host prepends WG (lanes per workgroup), RUN (atoms per lane), NKIND and NSITE (room in
+// the uniform arrays of kinds and sites). Mirrors gpu::supercell::{CellParams, KindRange,
 // BasisSite, RawAtom}.
 
 struct CellParams {

@@ -51,7 +51,9 @@ pub enum Search {
     /// Any other field: φ sampled, then (for ρ) its periodic finite-difference Laplacian;
     /// refined by a parabola through each seed's neighbours.
     Sampled {
+        /// The model's field.
         expr: Expr,
+        /// The surfaces it refers to.
         surfaces: Vec<PeriodicSurface>,
         /// Take the periodic Laplacian ([`periodic_laplacian`]) of the sampled φ.
         laplacian: bool,
@@ -63,6 +65,7 @@ pub enum Search {
 pub struct Candidate {
     /// Index of the sample in the C-order grid of `res`³ samples over one cell.
     pub index: usize,
+    /// Maximum or minimum.
     pub kind: Kind,
     /// The sample and its six face neighbours (+x, −x, +y, −y, +z, −z, wrapped): all that
     /// the parabola of a sampled field needs, so a device grid never comes back whole.

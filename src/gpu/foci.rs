@@ -38,6 +38,7 @@ pub struct SearchParams {
     pub pitch: u32,
     /// Candidates the output buffer holds.
     pub capacity: u32,
+    /// Padding to 16 bytes.
     pub _pad: u32,
 }
 
@@ -45,9 +46,11 @@ pub struct SearchParams {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct RawCandidate {
+    /// Index of the sample in C order.
     pub index: u32,
     /// 0: maximum, 1: minimum.
     pub kind: u32,
+    /// The sample and its +x, −x, +y, −y, +z, −z neighbours.
     pub stencil: [f32; 7],
 }
 
@@ -57,8 +60,10 @@ const COUNT_BYTES: u64 = 4;
 /// Why a device search failed: the model cannot be searched, or the device failed.
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum GpuFociError {
+    /// The model cannot be searched (the same refusals as the CPU path).
     #[error(transparent)]
     Search(#[from] FociError),
+    /// The device failed.
     #[error(transparent)]
     Gpu(#[from] GpuError),
 }

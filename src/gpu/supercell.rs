@@ -51,13 +51,19 @@ fn room(n: usize) -> u32 {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct CellParams {
+    /// Cell vector a, Å (w unused).
     pub a: [f32; 4],
+    /// Cell vector b, Å.
     pub b: [f32; 4],
+    /// Cell vector c, Å.
     pub c: [f32; 4],
     /// n₁, n₂, n₃ and the number of kinds.
     pub reps: [u32; 4],
+    /// First atom of the batch.
     pub first: u32,
+    /// Atoms in the batch.
     pub count: u32,
+    /// Padding to a multiple of 16 bytes.
     pub _pad: [u32; 2],
 }
 
@@ -65,9 +71,13 @@ pub struct CellParams {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
 pub struct KindRange {
+    /// Index of the kind's first atom.
     pub start: u32,
+    /// Sites of the kind in the basis.
     pub sites: u32,
+    /// Index of its first site in the basis array.
     pub first_site: u32,
+    /// Padding to 16 bytes.
     pub _pad: u32,
 }
 
@@ -75,7 +85,9 @@ pub struct KindRange {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct BasisSite {
+    /// Cartesian position in the cell, Å (w unused).
     pub cart: [f32; 4],
+    /// Fractional position in [0, 1) (w unused).
     pub frac: [f32; 4],
 }
 
@@ -83,11 +95,14 @@ pub struct BasisSite {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct RawAtom {
+    /// Cartesian position, Å; the kind's bits in `pos[3]`.
     pub pos: [f32; 4],
+    /// Fractional position within the supercell (w unused).
     pub frac: [f32; 4],
 }
 
-/// The supercell kernel compiled for one engine.
+/// The supercell kernels of one engine, compiled once per size of basis (rounded up to a power
+/// of two) and reused.
 pub struct GpuSupercell {
     engine: Engine,
     /// Kernels by (kinds, sites) room.
