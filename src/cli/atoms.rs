@@ -2,7 +2,7 @@
 
 use super::args::{triple, BackendArg, Common};
 use cand_gpu::atoms::{bonds, build, symmetry, AtomFormat, Supercell};
-use cand_gpu::gpu::{Engine, GpuFoci, GpuSupercell};
+use cand_gpu::gpu::{Engine, GpuError, GpuFoci, GpuSupercell};
 use cand_gpu::Model;
 use std::io::Write;
 use std::path::PathBuf;
@@ -116,12 +116,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.file.display(),
         args.cells.map(|c| c.to_string()).join(",")
     );
-    match &engine {
-        Some(e) => {
-            let kernel = GpuSupercell::new(e)?;
-            let mut atoms = kernel.stream(&cell, 0)?;
-            cand_gpu::atoms::write::write_file_from(&args.output, Some(format), &cell, &comment, Some(&mut atoms))?;
+    let kernel = engine.as_ref().map(GpuSupercell::new).transpose()?;
+    match kernel.as_ref().map(|k| k.stream(&cell, 0)) {
+        Some(Ok(mut atoms)) => {
+            cand_gpu::atoms::write::write_file_from(&args.output, Some(format), &cell, &comment, Some(&mut atoms))?
         }
+        // A basis or an atom count beyond the kernel's limits (its uniform arrays, u32
+        // indices) is replicated by the CPU path, which has none; say so.
+        Some(Err(e @ GpuError::TooLarge { .. })) => {
+            if !args.common.quiet {
+                writeln!(err, "replicating on the CPU: {e}")?;
+            }
+            cand_gpu::atoms::write::write_file(&args.output, Some(format), &cell, &comment)?
+        }
+        Some(Err(e)) => return Err(e.into()),
         None => cand_gpu::atoms::write::write_file(&args.output, Some(format), &cell, &comment)?,
     }
     if !args.common.quiet {
