@@ -185,7 +185,7 @@ impl GpuSupercell {
         // The basis sits in uniform arrays (see wgsl/supercell.wgsl), padded to their room.
         let (used_kinds, nkind, nsite) = (kinds.len(), room(kinds.len()), room(basis.len()));
         let uniform_bytes = nsite as u64 * std::mem::size_of::<BasisSite>() as u64;
-        let limit = inner.limits.max_uniform_buffer_binding_size as u64;
+        let limit = inner.limits.max_uniform_buffer_binding_size;
         if uniform_bytes > limit {
             return Err(GpuError::TooLarge {
                 what: format!("a basis of {} sites on the device", basis.len()),
