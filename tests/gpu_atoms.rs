@@ -363,6 +363,69 @@ fn non_periodic_models_are_refused_on_the_gpu_as_on_the_cpu() {
     );
 }
 
+#[test]
+fn a_gpu_shaped_engine_with_staging_readbacks_agrees_too() {
+    // Skips (or fails under CAND_REQUIRE_GPU=1) like every other test here.
+    gpu_or_skip!();
+    // An application's device without mappable storage buffers: every readback goes through a
+    // staging copy, as on discrete GPUs; and 64 lanes per workgroup, as a GPU gets.
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let adapter =
+        pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).expect("an adapter");
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("application device"),
+        ..Default::default()
+    }))
+    .expect("a device");
+    let base = Engine::from_device(device, queue);
+    let config = cand_gpu::gpu::plan::KernelConfig {
+        workgroup: 64.min(base.limits().max_compute_invocations_per_workgroup),
+        ..base.kernel_config().clone()
+    };
+    let engine = base.with_kernel_config(config);
+    let other = Gpu {
+        foci: GpuFoci::new(&engine).expect("the foci kernels compile"),
+        supercell: GpuSupercell::new(&engine).expect("the supercell kernel compiles"),
+        engine,
+    };
+    seeded("a_gpu_shaped_engine_with_staging_readbacks_agrees_too", |rng| {
+        for (name, model) in examples() {
+            let (cpu, _) = build::crystal(&model, 24).unwrap();
+            let (gpu, _) = build::crystal_with(&model, 24, &|m, f, r| Ok(other.foci.foci(m, f, r)?)).unwrap();
+            assert_eq!(cpu.sites.len(), gpu.sites.len(), "{name}");
+            for (c, d) in cpu.sites.iter().zip(&gpu.sites) {
+                assert!(
+                    c.kind == d.kind && dist(c.frac, d.frac) < 1e-7,
+                    "{name}: CPU {c:?}, GPU {d:?}"
+                );
+            }
+        }
+        for case in 0..4 {
+            let model = random_model(rng, case % 2 == 1);
+            let res = rng.int(5, 30) as u32;
+            let search = foci::search(&model, &FociField::Laplacian, res).unwrap();
+            let grid = other.foci.sample(&search, res).unwrap();
+            assert_eq!(
+                other.foci.candidates(&grid).unwrap(),
+                cpu_candidates_of(&grid),
+                "case {case}"
+            );
+        }
+        for case in 0..4 {
+            let crystal = random_crystal(rng);
+            let reps = [0; 3].map(|_| rng.int(1, 9) as u32);
+            let batch = rng.int(1, 300) as u64;
+            check_stream(
+                &other,
+                &crystal,
+                reps,
+                batch,
+                &format!("staging case {case}: {reps:?}, batch {batch}"),
+            );
+        }
+    });
+}
+
 // ---------------------------------------------------------------------------------------------
 // Supercells.
 
