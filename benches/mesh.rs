@@ -1,9 +1,12 @@
-//! Marching cubes on the CPU path, gyroid at level 0 over one cell.
+//! Marching cubes, gyroid at level 0 over one cell, on the CPU path and on the GPU.
 //!
 //! * `extract`: marching cubes alone on precomputed samples (no normals, then with analytic
 //!   normals), the work the baselines do.
 //! * `indexed`: evaluation + marching cubes with normals into an indexed mesh in memory.
 //! * `stl`: the same streamed into a binary STL file.
+//! * `gpu indexed`, `gpu stl`: both with evaluation and marching cubes on the device
+//!   (`Mesher::on_gpu`), beside the CPU rows in the same run; skipped, and said so, when no
+//!   adapter is found.
 //!
 //! Baselines on this kind of machine, extraction alone from a precomputed field, one core:
 //! VTK 9.7 vtkFlyingEdges3D 256³ 0.096 s (629k triangles); scikit-image 0.26 marching_cubes
@@ -73,14 +76,37 @@ fn end_to_end(c: &mut Criterion) {
             b.iter(|| m.mesh().expect("a mesh"))
         });
         let path = dir.path().join("g.stl");
+        let to_stl = |m: &Mesher| {
+            let mut sink = create_sink(&path, &MeshMeta::default()).expect("a file");
+            m.run(&mut sink, &mut |_, _| {}).expect("written")
+        };
         group.bench_with_input(BenchmarkId::new("stl", format!("{n}^3")), &n, |b, _| {
-            b.iter(|| {
-                let mut sink = create_sink(&path, &MeshMeta::default()).expect("a file");
-                m.run(&mut sink, &mut |_, _| {}).expect("written")
-            })
+            b.iter(|| to_stl(&m))
+        });
+        let Some(engine) = engine() else { continue };
+        let g = Mesher::new(&model, domain, MeshOptions::new(MeshKind::Surface))
+            .and_then(|m| m.on_gpu(engine))
+            .expect("a GPU mesher");
+        group.bench_with_input(BenchmarkId::new("gpu indexed", format!("{n}^3")), &n, |b, _| {
+            b.iter(|| g.mesh().expect("a mesh"))
+        });
+        group.bench_with_input(BenchmarkId::new("gpu stl", format!("{n}^3")), &n, |b, _| {
+            b.iter(|| to_stl(&g))
         });
     }
     group.finish();
+}
+
+fn engine() -> Option<&'static cand_gpu::gpu::Engine> {
+    static ENGINE: std::sync::OnceLock<Option<cand_gpu::gpu::Engine>> = std::sync::OnceLock::new();
+    ENGINE
+        .get_or_init(|| {
+            cand_gpu::gpu::quiet_loader();
+            cand_gpu::gpu::Engine::new(&cand_gpu::gpu::EngineOptions::from_env())
+                .map_err(|e| eprintln!("no GPU rows: {e}"))
+                .ok()
+        })
+        .as_ref()
 }
 
 criterion_group!(benches, extract, end_to_end);

@@ -45,9 +45,15 @@ const EDGE_LOW: u32 = 1926u;     // 12 edges
 const CORNER_ITEM: u32 = 12u;    // a cap item at or above this is a corner
 const MARGIN: f32 = 1e-3;        // mesh::mc::EDGE_MARGIN
 const WG: u32 = 64u;
+const TABLE_VEC4: u32 = 485u;  // ⌈1938 / 4⌉
+
+fn table(n: u32) -> u32 {
+    return tables[n >> 2u][n & 3u];
+}
 
 @group(0) @binding(0) var<uniform> mc: Mc;
-@group(0) @binding(1) var<storage, read> tables: array<u32>;
+// Uniform, not storage: CPU adapters pay each storage load lane by lane.
+@group(0) @binding(1) var<uniform> tables: array<vec4<u32>, TABLE_VEC4>;
 @group(0) @binding(2) var<storage, read> field: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> counts: array<u32>;
 // Per lattice point and slot (x, y, z edge, corner): the vertex there, where one is.
@@ -129,22 +135,37 @@ fn classify(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 
 fn word(i: u32, j: u32, w: u32) -> u32 {
-    if (w >= mc.words) {
-        return 0u;
-    }
     return inside_bits[(i * mc.ny1 + j) * mc.words + w];
 }
 
-fn inside(i: u32, j: u32, k: u32) -> u32 {
-    return (word(i, j, k / 32u) >> (k % 32u)) & 1u;
+// Word w of rows (i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1), indexed by dx + 2 dy as
+// corners are; zero for rows past the slab (hx, hy false) and past the last word. Passes walk
+// a row's words in order and carry each quad into the next step, loading four words a step.
+fn quad(i: u32, j: u32, w: u32, hx: bool, hy: bool) -> vec4<u32> {
+    var q = vec4<u32>(0u);
+    if (w >= mc.words) {
+        return q;
+    }
+    q.x = word(i, j, w);
+    if (hx) {
+        q.y = word(i + 1u, j, w);
+    }
+    if (hy) {
+        q.z = word(i, j + 1u, w);
+    }
+    if (hx && hy) {
+        q.w = word(i + 1u, j + 1u, w);
+    }
+    return q;
 }
 
-// Bit k of the set is bit k + 1 of `a` (carried in from the next word).
+// Bit k of the set is bit k + 1 of `a` (carried in from bit 0 of the next word).
 fn up(a: u32, next: u32) -> u32 {
-    return (a >> 1u) | (next << 31u);
+    return (a >> 1u) | ((next & 1u) << 31u);
 }
 
-// Slot words of row (i, j), word w: x, y, z edges crossing and cap corners.
+// Slot words of row (i, j), word w (`q` its quad, `n` the next word's): x, y, z edges
+// crossing and cap corners.
 struct Slots {
     x: u32,
     y: u32,
@@ -152,18 +173,12 @@ struct Slots {
     c: u32,
 }
 
-fn slot_words(i: u32, j: u32, w: u32) -> Slots {
-    let a = word(i, j, w);
+fn slot_words(i: u32, j: u32, w: u32, q: vec4<u32>, n: vec4<u32>, hx: bool, hy: bool) -> Slots {
+    let a = q.x;
     var s: Slots;
-    s.x = 0u;
-    s.y = 0u;
-    if (i + 1u < mc.planes) {
-        s.x = a ^ word(i + 1u, j, w);
-    }
-    if (j + 1u < mc.ny1) {
-        s.y = a ^ word(i, j + 1u, w);
-    }
-    s.z = (a ^ up(a, word(i, j, w + 1u) & 1u)) & below(w, mc.nz1 - 1u);
+    s.x = select(0u, a ^ q.y, hx);
+    s.y = select(0u, a ^ q.z, hy);
+    s.z = (a ^ up(a, n.x)) & below(w, mc.nz1 - 1u);
     s.c = 0u;
     if (mc.caps != 0u) {
         let gx = mc.x0 + i;
@@ -177,55 +192,34 @@ fn slot_words(i: u32, j: u32, w: u32) -> Slots {
     return s;
 }
 
-// The four rows of cube row (i, j) at word w and the first bit of their next word, indexed by
-// dx + 2 dy as corners are.
-struct Quad {
-    r: array<u32, 4>,
-    next: array<u32, 4>,
-}
-
-fn quad(i: u32, j: u32, w: u32) -> Quad {
-    var q: Quad;
-    for (var n = 0u; n < 4u; n++) {
-        q.r[n] = word(i + (n & 1u), j + (n >> 1u), w);
-        q.next[n] = word(i + (n & 1u), j + (n >> 1u), w + 1u) & 1u;
-    }
-    return q;
-}
-
 // Cubes of the word that may make triangles: not uniform, or (capping) on the boundary.
-fn live_cubes(i: u32, j: u32, w: u32, q: Quad) -> u32 {
-    let every = q.r[0] & q.r[1] & q.r[2] & q.r[3];
-    let some = q.r[0] | q.r[1] | q.r[2] | q.r[3];
-    let every_next = q.next[0] & q.next[1] & q.next[2] & q.next[3];
-    let some_next = q.next[0] | q.next[1] | q.next[2] | q.next[3];
-    let full = every & up(every, every_next);
-    let empty = ~(some | up(some, some_next));
+fn live_cubes(i: u32, j: u32, w: u32, q: vec4<u32>, n: vec4<u32>) -> u32 {
+    let every = q.x & q.y & q.z & q.w;
+    let some = q.x | q.y | q.z | q.w;
+    let full = every & up(every, n.x & n.y & n.z & n.w);
+    let empty = ~(some | up(some, n.x | n.y | n.z | n.w));
     let cubes = below(w, mc.nz1 - 1u);
-    var act = cubes & ~(full | empty);
+    var live = cubes & ~(full | empty);
     if (mc.caps != 0u) {
         let gx = mc.x0 + i;
         if (gx == 0u || gx + 1u == mc.shape0 || j == 0u || j + 2u == mc.ny1) {
-            act = cubes;
+            live = cubes;
         } else {
-            act |= cubes & (below(w, 1u) | ~below(w, mc.nz1 - 2u));
+            live |= cubes & (below(w, 1u) | ~below(w, mc.nz1 - 2u));
         }
     }
-    return act;
+    return live;
 }
 
 // Corner c = dx + 2 dy + 4 dz of cube b of the word.
-fn cube_case(q: Quad, b: u32) -> u32 {
-    var c = 0u;
-    for (var n = 0u; n < 4u; n++) {
-        c |= ((q.r[n] >> b) & 1u) << n;
-        var hi = q.next[n];
-        if (b < 31u) {
-            hi = (q.r[n] >> (b + 1u)) & 1u;
-        }
-        c |= hi << (n + 4u);
+fn cube_case(q: vec4<u32>, n: vec4<u32>, b: u32) -> u32 {
+    let lo = (q >> vec4<u32>(b)) & vec4<u32>(1u);
+    var hi = n & vec4<u32>(1u);
+    if (b < 31u) {
+        hi = (q >> vec4<u32>(b + 1u)) & vec4<u32>(1u);
     }
-    return c;
+    return lo.x | (lo.y << 1u) | (lo.z << 2u) | (lo.w << 3u) | (hi.x << 4u) | (hi.y << 5u) | (hi.z << 6u)
+        | (hi.w << 7u);
 }
 
 fn boundary_faces(i: u32, j: u32, k: u32) -> u32 {
@@ -235,7 +229,7 @@ fn boundary_faces(i: u32, j: u32, k: u32) -> u32 {
 }
 
 fn square_case(c: u32, f: u32) -> u32 {
-    let cs = tables[FACE_CORNERS + f];
+    let cs = table(FACE_CORNERS + f);
     var sq = 0u;
     for (var m = 0u; m < 4u; m++) {
         sq |= ((c >> ((cs >> (8u * m)) & 255u)) & 1u) << m;
@@ -244,12 +238,12 @@ fn square_case(c: u32, f: u32) -> u32 {
 }
 
 fn cube_triangles(i: u32, j: u32, k: u32, c: u32) -> u32 {
-    var n = tables[TRI_COUNT + c];
+    var n = table(TRI_COUNT + c);
     if (mc.caps != 0u) {
         let faces = boundary_faces(i, j, k);
         for (var f = 0u; f < 6u; f++) {
             if (((faces >> f) & 1u) != 0u) {
-                n += tables[CAP_COUNT + f * 16u + square_case(c, f)];
+                n += table(CAP_COUNT + f * 16u + square_case(c, f));
             }
         }
     }
@@ -264,23 +258,26 @@ fn count(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let i = row / mc.ny1;
     let j = row % mc.ny1;
-    let cubes = i + 1u < mc.planes && j + 1u < mc.ny1;
+    let hx = i + 1u < mc.planes;
+    let hy = j + 1u < mc.ny1;
     var n0 = 0u;
     var n1 = 0u;
     var nt = 0u;
+    var q = quad(i, j, 0u, hx, hy);
     for (var w = 0u; w < mc.words; w++) {
-        let s = slot_words(i, j, w);
+        let n = quad(i, j, w + 1u, hx, hy);
+        let s = slot_words(i, j, w, q, n, hx, hy);
         n0 += countOneBits(s.y) + countOneBits(s.z) + countOneBits(s.c);
         n1 += countOneBits(s.x);
-        if (cubes) {
-            let q = quad(i, j, w);
-            var act = live_cubes(i, j, w, q);
-            while (act != 0u) {
-                let b = firstTrailingBit(act);
-                act &= act - 1u;
-                nt += cube_triangles(i, j, w * 32u + b, cube_case(q, b));
+        if (hx && hy) {
+            var live = live_cubes(i, j, w, q, n);
+            while (live != 0u) {
+                let b = firstTrailingBit(live);
+                live &= live - 1u;
+                nt += cube_triangles(i, j, w * 32u + b, cube_case(q, n, b));
             }
         }
+        q = n;
     }
     counts[(2u * i) * mc.ny1 + j] = n0;
     counts[(2u * i + 1u) * mc.ny1 + j] = n1;
@@ -327,26 +324,30 @@ fn emit_vertices(@builtin(global_invocation_id) gid: vec3<u32>) {
     // from them its x edges.
     var v0 = counts[(2u * i) * mc.ny1 + j];
     var v1 = counts[(2u * i + 1u) * mc.ny1 + j];
+    let hx = i + 1u < mc.planes;
+    let hy = j + 1u < mc.ny1;
+    var q = quad(i, j, 0u, hx, hy);
     for (var w = 0u; w < mc.words; w++) {
-        let s = slot_words(i, j, w);
-        let a = word(i, j, w);
+        let n = quad(i, j, w + 1u, hx, hy);
+        let s = slot_words(i, j, w, q, n, hx, hy);
+        let a = q.x;
         var pending = s.y | s.z | s.c;
         while (pending != 0u) {
             let b = firstTrailingBit(pending);
             pending &= pending - 1u;
             let k = w * 32u + b;
-            let q = point(i, j, k);
+            let pt = point(i, j, k);
             let ins = (a >> b) & 1u;
             if (((s.y >> b) & 1u) != 0u) {
-                put(v0, q, 1u, edge_point(i, j, k, 1u), ins);
+                put(v0, pt, 1u, edge_point(i, j, k, 1u), ins);
                 v0 += 1u;
             }
             if (((s.z >> b) & 1u) != 0u) {
-                put(v0, q, 2u, edge_point(i, j, k, 2u), ins);
+                put(v0, pt, 2u, edge_point(i, j, k, 2u), ins);
                 v0 += 1u;
             }
             if (((s.c >> b) & 1u) != 0u) {
-                put(v0, q, 3u, vec3<f32>(f32(mc.x0 + i), f32(j), f32(k)), ins);
+                put(v0, pt, 3u, vec3<f32>(f32(mc.x0 + i), f32(j), f32(k)), ins);
                 v0 += 1u;
             }
         }
@@ -358,6 +359,7 @@ fn emit_vertices(@builtin(global_invocation_id) gid: vec3<u32>) {
             put(v1, point(i, j, k), 0u, edge_point(i, j, k, 0u), (a >> b) & 1u);
             v1 += 1u;
         }
+        q = n;
     }
 }
 
@@ -368,7 +370,7 @@ fn vertex(i: u32, j: u32, k: u32, it: u32) -> u32 {
     if (it >= CORNER_ITEM) {
         c = it - CORNER_ITEM;
     } else {
-        c = tables[EDGE_LOW + it];
+        c = table(EDGE_LOW + it);
         slot = it / 4u;
     }
     return slots[point(i + (c & 1u), j + ((c >> 1u) & 1u), k + ((c >> 2u) & 1u)) * 4u + slot];
@@ -397,17 +399,18 @@ fn emit_triangles(@builtin(global_invocation_id) gid: vec3<u32>) {
     let j = row % (mc.ny1 - 1u);
     var t = counts[mc.n_v + i * mc.ny1 + j] - counts[mc.n_v];
     var volume = 0.0;
+    var q = quad(i, j, 0u, true, true);
     for (var w = 0u; w < mc.words; w++) {
-        let q = quad(i, j, w);
-        var act = live_cubes(i, j, w, q);
-        while (act != 0u) {
-            let b = firstTrailingBit(act);
-            act &= act - 1u;
+        let n = quad(i, j, w + 1u, true, true);
+        var live = live_cubes(i, j, w, q, n);
+        while (live != 0u) {
+            let b = firstTrailingBit(live);
+            live &= live - 1u;
             let k = w * 32u + b;
-            let c = cube_case(q, b);
-            let n = tables[TRI_COUNT + c];
-            for (var e = 0u; e < n; e++) {
-                volume += put_triangle(t, i, j, k, tables[TRI_EDGES + c * 5u + e]);
+            let c = cube_case(q, n, b);
+            let count = table(TRI_COUNT + c);
+            for (var e = 0u; e < count; e++) {
+                volume += put_triangle(t, i, j, k, table(TRI_EDGES + c * 5u + e));
                 t += 1u;
             }
             if (mc.caps != 0u) {
@@ -415,14 +418,15 @@ fn emit_triangles(@builtin(global_invocation_id) gid: vec3<u32>) {
                 for (var f = 0u; f < 6u; f++) {
                     if (((faces >> f) & 1u) != 0u) {
                         let sq = f * 16u + square_case(c, f);
-                        for (var e = 0u; e < tables[CAP_COUNT + sq]; e++) {
-                            volume += put_triangle(t, i, j, k, tables[CAP_TRIS + sq * 3u + e]);
+                        for (var e = 0u; e < table(CAP_COUNT + sq); e++) {
+                            volume += put_triangle(t, i, j, k, table(CAP_TRIS + sq * 3u + e));
                             t += 1u;
                         }
                     }
                 }
             }
         }
+        q = n;
     }
     if (mc.volume != 0u) {
         partials[row] = volume;

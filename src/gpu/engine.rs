@@ -15,7 +15,7 @@ use crate::grid::Domain;
 use crate::model::{Expr, PeriodicSurface};
 
 /// How long one wait for the device may take before it counts as hung.
-const WAIT_LIMIT: Duration = Duration::from_secs(120);
+pub(crate) const WAIT_LIMIT: Duration = Duration::from_secs(120);
 
 /// How to pick an adapter.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]

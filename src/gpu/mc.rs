@@ -148,6 +148,8 @@ fn table_words() -> Vec<u32> {
     );
     w.extend(EDGE_LOW.iter().map(|&e| e as u32));
     debug_assert_eq!(w.len(), 1938);
+    // A uniform array of 485 vec4s in the kernel.
+    w.resize(485 * 4, 0);
     w
 }
 
@@ -160,7 +162,11 @@ impl GpuMarcher {
         let inner = &engine.inner;
         let scanner = Scanner::new(inner)?;
         let storage = |read_only| wgpu::BufferBindingType::Storage { read_only };
-        let mut bindings = vec![wgpu::BufferBindingType::Uniform, storage(true), storage(true)];
+        let mut bindings = vec![
+            wgpu::BufferBindingType::Uniform,
+            wgpu::BufferBindingType::Uniform,
+            storage(true),
+        ];
         bindings.extend([storage(false); 6]);
         let mut p = inner.compute_pipelines(
             "the marching-cubes kernels",
@@ -174,7 +180,7 @@ impl GpuMarcher {
             inner.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("cand-gpu marching-cubes tables"),
                 contents: bytemuck::cast_slice(&table_words()),
-                usage: wgpu::BufferUsages::STORAGE,
+                usage: wgpu::BufferUsages::UNIFORM,
             })
         })?;
         Ok(GpuMarcher {

@@ -57,5 +57,5 @@ pub use engine::{adapters_report, quiet_loader, Engine, EngineOptions};
 pub use error::GpuError;
 pub use eval::{GpuEvaluator, GpuField};
 pub use foci::{GpuFoci, GpuFociError};
-pub use supercell::{GpuAtoms, GpuSupercell};
 pub use mc::{GpuMarcher, SlabField};
+pub use supercell::{GpuAtoms, GpuSupercell};

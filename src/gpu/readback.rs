@@ -28,22 +28,33 @@ pub fn read_mapped<R>(
     });
     let result = r.and_then(|()| engine.wait(what, Some(submission))).and_then(|()| {
         // The map's callback runs inside a poll, and a poll that waited for the submission can
-        // return before the callback has run (seen on lavapipe under load): poll again until
-        // it reports, each poll bounded by the engine's wait limit.
+        // return before the callback has run (seen on lavapipe under load), or another thread's
+        // poll may be the one running it: wait for the report, polling again meanwhile, up to
+        // the engine's wait limit.
         let failed = |message: String| GpuError::Readback {
             what: what.to_string(),
             bytes,
             message,
         };
-        for _ in 0..64 {
-            match rx.try_recv() {
+        let deadline = std::time::Instant::now() + super::engine::WAIT_LIMIT;
+        loop {
+            match rx.recv_timeout(std::time::Duration::from_millis(2)) {
                 Ok(Ok(())) => return Ok(()),
                 Ok(Err(e)) => return Err(failed(e.to_string())),
-                Err(mpsc::TryRecvError::Empty) => engine.wait(what, None)?,
-                Err(mpsc::TryRecvError::Disconnected) => break,
+                Err(mpsc::RecvTimeoutError::Timeout) if std::time::Instant::now() < deadline => {
+                    engine.wait(what, None)?
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    return Err(failed(format!(
+                        "the map did not complete within {} s",
+                        super::engine::WAIT_LIMIT.as_secs()
+                    )))
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err(failed("the map was dropped before it completed".to_string()))
+                }
             }
         }
-        Err(failed("the map did not complete".to_string()))
     });
     let out = result.and_then(|()| {
         let view = buffer
