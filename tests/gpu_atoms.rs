@@ -4,17 +4,19 @@
 //! `CAND_REQUIRE_GPU=1` makes a missing adapter a failure). Random cases use a fresh seed each
 //! run (or `CAND_TEST_SEED`), printed on failure.
 
+mod common;
+
 use std::io::Write as _;
 use std::path::Path;
 use std::sync::OnceLock;
-use std::time::{SystemTime, UNIX_EPOCH};
 
 use cand_gpu::atoms::foci::{self, Candidate, Kind, Search};
 use cand_gpu::atoms::write::{write_file, write_file_from, AtomBatches};
 use cand_gpu::atoms::{build, Atom, AtomFormat, Crystal, Supercell};
-use cand_gpu::gpu::{Engine, EngineOptions, GpuError, GpuField, GpuFoci, GpuSupercell};
+use cand_gpu::gpu::{Engine, EngineOptions, GpuField, GpuFoci, GpuSupercell};
 use cand_gpu::model::{AtomsSpec, Binary, Expr, Extremum, FociField, PeriodicSurface, Term};
 use cand_gpu::{Domain, Model};
+use common::{seed, Rng};
 
 // ---------------------------------------------------------------------------------------------
 // The shared engine and kernels, or a loud skip.
@@ -31,23 +33,11 @@ fn gpu() -> Option<&'static Gpu> {
         // Keeps the Vulkan loader's XDG_RUNTIME_DIR lines out of the output. Every test that
         // opens a device comes here first, so no other thread is in the loader yet.
         cand_gpu::gpu::quiet_loader();
-        let required = std::env::var("CAND_REQUIRE_GPU").is_ok_and(|v| v == "1");
-        match Engine::new(&EngineOptions::from_env()) {
-            Ok(engine) => Some(Gpu {
-                foci: GpuFoci::new(&engine).expect("the foci kernels compile"),
-                supercell: GpuSupercell::new(&engine).expect("the supercell kernel compiles"),
-                engine,
-            }),
-            Err(e @ (GpuError::NoAdapter | GpuError::AdapterNotFound { .. })) if !required => {
-                // Straight to stderr: the test harness captures eprintln!, and this must be seen.
-                let _ = writeln!(
-                    std::io::stderr(),
-                    "\n!!!!!!!! SKIPPING GPU TESTS: {e}\n!!!!!!!! set CAND_REQUIRE_GPU=1 to make this a failure\n"
-                );
-                None
-            }
-            Err(e) => panic!("CAND_REQUIRE_GPU=1 (or a device error) and no usable GPU: {e}"),
-        }
+        common::open_engine(&EngineOptions::from_env()).map(|engine| Gpu {
+            foci: GpuFoci::new(&engine).expect("the foci kernels compile"),
+            supercell: GpuSupercell::new(&engine).expect("the supercell kernel compiles"),
+            engine,
+        })
     })
     .as_ref()
 }
@@ -64,39 +54,6 @@ macro_rules! gpu_or_skip {
 // ---------------------------------------------------------------------------------------------
 // Random numbers: SplitMix64 with a printed seed.
 
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-    fn int(&mut self, lo: i64, hi: i64) -> i64 {
-        lo + (self.next() % (hi - lo + 1) as u64) as i64
-    }
-}
-
-fn seed() -> u64 {
-    std::env::var("CAND_TEST_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| {
-            SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .map_or(1, |d| d.as_nanos() as u64)
-        })
-}
-
-/// Runs `f` with a fresh seed, naming the seed if it panics.
 fn seeded(name: &str, f: impl FnOnce(&mut Rng)) {
     let s = seed();
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(&mut Rng(s))));

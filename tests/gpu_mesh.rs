@@ -4,68 +4,13 @@
 //! slab seams, for surfaces, solids and sheets, periodic and not. `CAND_REQUIRE_GPU=1` (CI)
 //! makes a missing adapter a failure.
 
-use std::io::Write as _;
-use std::sync::OnceLock;
-use std::time::{SystemTime, UNIX_EPOCH};
+mod common;
 
-use cand_gpu::gpu::{Engine, EngineOptions, GpuError};
+use cand_gpu::gpu::Engine;
 use cand_gpu::mesh::{Mesh, MeshKind, MeshOptions, Mesher, Side};
 use cand_gpu::model::{presets, Binary, Extremum};
 use cand_gpu::{Domain, Expr, Model};
-
-fn engine() -> Option<&'static Engine> {
-    static ENGINE: OnceLock<Option<Engine>> = OnceLock::new();
-    ENGINE
-        .get_or_init(|| {
-            cand_gpu::gpu::quiet_loader();
-            let required = std::env::var("CAND_REQUIRE_GPU").is_ok_and(|v| v == "1");
-            match Engine::new(&EngineOptions::from_env()) {
-                Ok(e) => Some(e),
-                Err(e @ (GpuError::NoAdapter | GpuError::AdapterNotFound { .. })) if !required => {
-                    let _ = writeln!(
-                        std::io::stderr(),
-                        "\n!!!!!!!! SKIPPING GPU TESTS: {e}\n!!!!!!!! set CAND_REQUIRE_GPU=1 to make this a failure\n"
-                    );
-                    None
-                }
-                Err(e) => panic!("CAND_REQUIRE_GPU=1 (or a device error) and no usable GPU: {e}"),
-            }
-        })
-        .as_ref()
-}
-
-/// SplitMix64.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
-}
-
-fn seed() -> u64 {
-    std::env::var("CAND_TEST_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| {
-            SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .map_or(1, |d| d.as_nanos() as u64)
-        })
-}
+use common::{engine, seed, Rng};
 
 const SHAPES: [&str; 7] = ["P", "D", "G", "I-WP", "Neovius", "FKS", "Lidinoid"];
 

@@ -21,14 +21,14 @@ use crate::model::{Expr, PeriodicSurface};
 
 /// A buffer that only grows, reused across calls.
 #[derive(Default)]
-struct Grow {
+pub(crate) struct Grow {
     buffer: Option<wgpu::Buffer>,
 }
 
 impl Grow {
     /// A buffer of at least `size` bytes with `usage`: the current one if big enough.
     /// Call inside an error scope: creation errors surface there.
-    fn get(
+    pub(crate) fn get(
         &mut self,
         device: &wgpu::Device,
         label: &'static str,

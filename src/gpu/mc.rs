@@ -17,6 +17,7 @@ use wgpu::util::DeviceExt;
 
 use super::engine::{lock, Engine, Inner};
 use super::error::GpuError;
+use super::eval::Grow;
 use super::readback::read_mapped;
 use super::scan::{grid, Scanner};
 use super::GpuEvaluator;
@@ -76,40 +77,17 @@ struct Uniform {
 /// Grow-only device buffers, reused from slab to slab.
 #[derive(Default)]
 struct Buffers {
-    field: Option<wgpu::Buffer>,
-    bits: Option<wgpu::Buffer>,
+    field: Grow,
+    bits: Grow,
     padded: Vec<f32>,
-    plane0: Option<wgpu::Buffer>,
-    counts: Option<wgpu::Buffer>,
-    slots: Option<wgpu::Buffer>,
-    vertices: Option<wgpu::Buffer>,
-    triangles: Option<wgpu::Buffer>,
-    partials: Option<wgpu::Buffer>,
-    staging: Option<wgpu::Buffer>,
-    totals: Option<wgpu::Buffer>,
-}
-
-fn grow(
-    slot: &mut Option<wgpu::Buffer>,
-    device: &wgpu::Device,
-    label: &'static str,
-    usage: wgpu::BufferUsages,
-    size: u64,
-) -> wgpu::Buffer {
-    let size = size.max(16).next_multiple_of(16);
-    match slot {
-        Some(b) if b.size() >= size => b.clone(),
-        _ => {
-            let b = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage,
-                mapped_at_creation: false,
-            });
-            *slot = Some(b.clone());
-            b
-        }
-    }
+    plane0: Grow,
+    counts: Grow,
+    slots: Grow,
+    vertices: Grow,
+    triangles: Grow,
+    partials: Grow,
+    staging: Grow,
+    totals: Grow,
 }
 
 /// Marching cubes on one engine: the compiled passes, the uploaded tables and the buffers.
@@ -340,7 +318,7 @@ impl GpuMarcher {
                     .for_each(|(d, s)| d[..s.len()].copy_from_slice(s));
                 let bytes = padded.len() as u64 * 4;
                 let buf = inner.scoped(&what, bytes, || {
-                    let buf = grow(&mut b.field, device, "cand-gpu mesh field", storage, bytes);
+                    let buf = b.field.get(device, "cand-gpu mesh field", storage, bytes);
                     inner.queue.write_buffer(&buf, 0, bytemuck::cast_slice(&padded));
                     buf
                 })?;
@@ -358,13 +336,8 @@ impl GpuMarcher {
                 let pitch4 = d[2].div_ceil(4);
                 let layer = d[1] * pitch4 * 16;
                 let buf = inner.scoped(&what, planes as u64 * layer, || {
-                    grow(
-                        &mut b.field,
-                        device,
-                        "cand-gpu mesh field",
-                        storage,
-                        planes as u64 * layer,
-                    )
+                    b.field
+                        .get(device, "cand-gpu mesh field", storage, planes as u64 * layer)
                 })?;
                 // Lattice plane shape[0] of a periodic field is sample plane 0.
                 let wraps = wrap && x0 + planes as u64 == shape[0] + 1;
@@ -372,7 +345,7 @@ impl GpuMarcher {
                 evaluator.submit_planes(x0, direct, &buf)?;
                 if wraps {
                     let plane0 = inner.scoped(&what, layer, || {
-                        grow(&mut b.plane0, device, "cand-gpu mesh plane 0", storage, layer)
+                        b.plane0.get(device, "cand-gpu mesh plane 0", storage, layer)
                     })?;
                     evaluator.submit_planes(0, 1, &plane0)?;
                     inner.scoped(&what, layer, || {
@@ -443,20 +416,19 @@ impl GpuMarcher {
         };
         let map_read = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
         let (counts, slots, bits, totals, submission) = inner.scoped(&what, slot_bytes + n_all * 4, || {
-            let counts = grow(&mut b.counts, device, "cand-gpu mesh counts", storage, n_all * 4);
-            let bits = grow(
-                &mut b.bits,
+            let counts = b.counts.get(device, "cand-gpu mesh counts", storage, n_all * 4);
+            let bits = b.bits.get(
                 device,
                 "cand-gpu mesh inside bits",
                 storage,
                 planes as u64 * ny1 * words * 4,
             );
-            let slots = grow(&mut b.slots, device, "cand-gpu mesh vertex slots", storage, slot_bytes);
+            let slots = b.slots.get(device, "cand-gpu mesh vertex slots", storage, slot_bytes);
             // Bound but unused by `count`: placeholders until the totals are known.
-            let vertices = grow(&mut b.vertices, device, "cand-gpu mesh vertices", storage, 16);
-            let triangles = grow(&mut b.triangles, device, "cand-gpu mesh triangles", storage, 16);
-            let partials = grow(&mut b.partials, device, "cand-gpu mesh volumes", storage, 16);
-            let totals = grow(&mut b.totals, device, "cand-gpu mesh totals", map_read, 16);
+            let vertices = b.vertices.get(device, "cand-gpu mesh vertices", storage, 16);
+            let triangles = b.triangles.get(device, "cand-gpu mesh triangles", storage, 16);
+            let partials = b.partials.get(device, "cand-gpu mesh volumes", storage, 16);
+            let totals = b.totals.get(device, "cand-gpu mesh totals", map_read, 16);
             let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits, &partials];
             let (uc, gc) = uniform(planes as u64 * ny1 * words, false);
             let (u, g) = uniform(planes as u64 * ny1, false);
@@ -502,10 +474,10 @@ impl GpuMarcher {
         let part_bytes = if volume.is_some() { cube_rows * 4 } else { 0 };
         let staged = o_tri + tri_bytes + part_bytes;
         let (staging, submission) = inner.scoped(&what, staged * 2, || {
-            let vertices = grow(&mut b.vertices, device, "cand-gpu mesh vertices", storage, vert_bytes);
-            let triangles = grow(&mut b.triangles, device, "cand-gpu mesh triangles", storage, tri_bytes);
-            let partials = grow(&mut b.partials, device, "cand-gpu mesh volumes", storage, part_bytes);
-            let staging = grow(&mut b.staging, device, "cand-gpu mesh readback", map_read, staged);
+            let vertices = b.vertices.get(device, "cand-gpu mesh vertices", storage, vert_bytes);
+            let triangles = b.triangles.get(device, "cand-gpu mesh triangles", storage, tri_bytes);
+            let partials = b.partials.get(device, "cand-gpu mesh volumes", storage, part_bytes);
+            let staging = b.staging.get(device, "cand-gpu mesh readback", map_read, staged);
             let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits, &partials];
             let (uv, gv) = uniform(planes as u64 * ny1, false);
             let (ut, gt) = uniform(cube_rows, volume.is_some());
