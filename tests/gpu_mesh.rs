@@ -194,3 +194,59 @@ fn volume_fractions_and_their_bisection_on_the_gpu_match_the_cpu() {
         );
     }
 }
+
+/// The number of triangles in a binary STL file, checked against its length.
+fn stl_triangles(bytes: &[u8]) -> u32 {
+    assert!(
+        !bytes.starts_with(b"solid"),
+        "a binary STL header must not start with `solid`"
+    );
+    let n = u32::from_le_bytes(bytes[80..84].try_into().expect("a count"));
+    assert_eq!(
+        bytes.len() as u64,
+        84 + 50 * n as u64,
+        "the file holds its count of triangles"
+    );
+    n
+}
+
+#[test]
+fn the_cli_meshes_on_the_gpu() {
+    if engine().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/gyroid.toml");
+    let mut counts = Vec::new();
+    for backend in ["gpu", "cpu"] {
+        let out = dir.path().join(format!("{backend}.stl"));
+        let run = std::process::Command::new(env!("CARGO_BIN_EXE_cand-gpu"))
+            .args([
+                "mesh",
+                model,
+                "--cells",
+                "2",
+                "--res",
+                "20",
+                "--solid",
+                "--backend",
+                backend,
+                "-o",
+            ])
+            .arg(&out)
+            .output()
+            .expect("cand-gpu runs");
+        let said = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "{backend}: {said}");
+        assert_eq!(
+            said.contains("meshed on the CPU"),
+            backend == "cpu",
+            "{backend}: {said}"
+        );
+        counts.push(stl_triangles(&std::fs::read(&out).expect("the file")));
+    }
+    // The two backends sample the field in f32 and f64: samples that lie on the level may
+    // fall to either side, and nothing else differs.
+    let (gpu, cpu) = (counts[0] as f64, counts[1] as f64);
+    assert!((gpu - cpu).abs() <= 0.01 * cpu, "GPU {gpu} triangles, CPU {cpu}");
+}
