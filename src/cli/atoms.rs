@@ -1,8 +1,8 @@
 //! `cand-gpu atoms`: atoms from a model's foci or loci, replicated into a supercell and written.
 
-use super::args::{triple, BackendArg, Common};
+use super::args::{triple, Common};
 use cand_gpu::atoms::{bonds, build, symmetry, AtomFormat, Supercell};
-use cand_gpu::gpu::{Engine, GpuError, GpuFoci, GpuSupercell};
+use cand_gpu::gpu::{GpuError, GpuFoci, GpuSupercell};
 use cand_gpu::Model;
 use std::io::Write;
 use std::path::PathBuf;
@@ -59,7 +59,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--bridge takes an element symbol such as O, not `{b}`"
         );
     }
-    let engine = device(&args.common)?;
+    let engine = super::backend::compute_engine(&args.common)?;
     let (mut crystal, report) = match &engine {
         Some(e) => {
             let search = GpuFoci::new(e)?;
@@ -154,14 +154,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         )?;
     }
     Ok(())
-}
-
-/// The device for the foci search and the supercell, by the rule of
-/// [`super::backend::evaluator`]: `gpu` takes any adapter, `auto` only a hardware one (a
-/// software adapter runs on the CPU's own cores, and measures slower there: BENCHMARKS.md),
-/// `cpu` none.
-fn device(common: &Common) -> anyhow::Result<Option<Engine>> {
-    Ok(super::backend::engine(common)?.filter(|e| {
-        common.backend == BackendArg::Gpu || e.adapter_info().device_type != cand_gpu::wgpu::DeviceType::Cpu
-    }))
 }
