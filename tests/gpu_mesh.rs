@@ -113,7 +113,8 @@ fn gpu_marching_cubes_equals_the_cpu_on_random_models() {
     for case in 0..14 {
         let model = random_model(&mut rng);
         let res = [5 + rng.below(12), 5 + rng.below(12), 5 + rng.below(12)].map(|r| r as u32);
-        let cells = [1 + rng.below(2), 1 + rng.below(2), 1].map(|c| c as u32);
+        // Up to three cells along z: rows of up to 49 lattice points, two bit words.
+        let cells = [1 + rng.below(2), 1 + rng.below(2), 1 + rng.below(3)].map(|c| c as u32);
         let domain = Domain::new(cells, res).expect("a domain");
         let kind = match rng.below(4) {
             0 => MeshKind::Surface,
@@ -131,6 +132,58 @@ fn gpu_marching_cubes_equals_the_cpu_on_random_models() {
         let cpu = cpu_mesh(engine, &model, domain, o);
         let e = if case % 2 == 0 { engine } else { &thin };
         assert_same(&cpu, &gpu_mesh(e, &model, domain, o), model.cell, &what);
+    }
+}
+
+#[test]
+fn rows_across_word_boundaries_and_slabs_split_in_halves() {
+    let Some(engine) = engine() else { return };
+    let seed = seed();
+    let mut rng = Rng(seed);
+    // Rows of 32, 33, 64 and 65 lattice points: whole words, one point over, two words.
+    for nz in [31u32, 32, 63, 64] {
+        let model = random_model(&mut rng);
+        let domain = Domain::new([1, 1, 1], [7, 6, nz]).expect("a domain");
+        for kind in [MeshKind::Surface, MeshKind::Solid(Side::Below)] {
+            let o = options(kind, rng.range(-0.3, 0.3), 1 << 20);
+            let what = format!("seed {seed}: nz {nz}, {kind:?}");
+            assert_same(
+                &cpu_mesh(engine, &model, domain, o),
+                &gpu_mesh(engine, &model, domain, o),
+                model.cell,
+                &what,
+            );
+        }
+    }
+    // Bindings of six planes of vertex slots, on a grid crossed between nearly every pair of
+    // samples: a slab's triangles outgrow its binding, so it is meshed in halves and joined.
+    let model = Model::preset("G").expect("the gyroid");
+    let domain = Domain::new([4, 4, 4], [3, 3, 3]).expect("a domain");
+    let plane = (domain.shape()[1] + 1) * (domain.shape()[2] + 1);
+    let mut cfg = engine.kernel_config().clone();
+    cfg.max_binding = 6 * plane * 16;
+    let small = engine.with_kernel_config(cfg);
+    for kind in [MeshKind::Surface, MeshKind::Solid(Side::Above)] {
+        let o = options(kind, 0.1, 1 << 20);
+        let cpu = cpu_mesh(engine, &model, domain, o);
+        // Slabs of five layers of cubes, three of them: at least one holds more triangles
+        // than its binding.
+        let per_slab = cpu.triangles.len() as u64 / 3;
+        assert!(
+            per_slab * 16 > 6 * plane * 16,
+            "the case must split a slab ({per_slab} triangles a slab)"
+        );
+        assert_same(
+            &cpu,
+            &gpu_mesh(&small, &model, domain, o),
+            model.cell,
+            &format!("split {kind:?}"),
+        );
+        let mut bare = o;
+        bare.normals = false;
+        bare.keys = false;
+        let m = gpu_mesh(&small, &model, domain, bare);
+        assert!(m.normals.is_empty() && m.keys.is_empty() && m.triangles == cpu.triangles);
     }
 }
 

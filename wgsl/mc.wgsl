@@ -58,10 +58,10 @@ fn table(n: u32) -> u32 {
 @group(0) @binding(3) var<storage, read_write> counts: array<u32>;
 // Per lattice point and slot (x, y, z edge, corner): the vertex there, where one is.
 @group(0) @binding(4) var<storage, read_write> slots: array<u32>;
-// Per vertex: the position, and in w the bits of ((point · 4 + slot) << 1) | inside(point),
-// for keys and normals on the host. One store per vertex: on CPU adapters each store is paid
-// lane by lane.
-@group(0) @binding(5) var<storage, read_write> vertices: array<vec4<f32>>;
+// Per vertex: the position's f32 bits, and in w ((point · 4 + slot) << 1) | inside(point), for
+// keys and normals on the host. Integers, so that no bit pattern passes through a float (which
+// may flush); one store per vertex: on CPU adapters each store is paid lane by lane.
+@group(0) @binding(5) var<storage, read_write> vertices: array<vec4<u32>>;
 // Per triangle: its three vertices (w unused), one store each.
 @group(0) @binding(6) var<storage, read_write> triangles: array<vec4<u32>>;
 @group(0) @binding(7) var<storage, read_write> inside_bits: array<u32>;
@@ -290,7 +290,7 @@ fn point(i: u32, j: u32, k: u32) -> u32 {
 
 fn put(v: u32, q: u32, slot: u32, r: vec3<f32>, a: u32) {
     let p = r / mc.res * mc.cell;
-    vertices[v] = vec4<f32>(p, bitcast<f32>(((q * 4u + slot) << 1u) | a));
+    vertices[v] = vec4<u32>(bitcast<vec3<u32>>(p), ((q * 4u + slot) << 1u) | a);
     slots[q * 4u + slot] = v;
 }
 
@@ -382,7 +382,12 @@ fn put_triangle(t: u32, i: u32, j: u32, k: u32, packed: u32) -> f32 {
     let b = vertex(i, j, k, (packed >> 8u) & 255u);
     let c = vertex(i, j, k, (packed >> 16u) & 255u);
     if (mc.volume != 0u) {
-        return dot(vertices[a].xyz, cross(vertices[b].xyz, vertices[c].xyz)) / 6.0;
+        // a · (b × c) / 6 (mesh::signed_volume), written relative to a: the same value, with
+        // an f32 error that scales with the term rather than with |a|³.
+        let pa = bitcast<vec3<f32>>(vertices[a].xyz);
+        let pb = bitcast<vec3<f32>>(vertices[b].xyz) - pa;
+        let pc = bitcast<vec3<f32>>(vertices[c].xyz) - pa;
+        return dot(pa, cross(pb, pc)) / 6.0;
     }
     triangles[t] = vec4<u32>(a, b, c, 0u);
     return 0.0;

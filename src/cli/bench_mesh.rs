@@ -28,12 +28,19 @@ fn mesher(n: u32, normals: bool) -> anyhow::Result<Mesher> {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    let dir = tempfile_dir()?;
+    let result = report(args, &dir);
+    // The bench's own error matters more than a temporary directory left behind.
+    let _ = std::fs::remove_dir_all(&dir);
+    result
+}
+
+fn report(args: &Args, dir: &std::path::Path) -> anyhow::Result<()> {
     let runs = args.runs.max(1);
     let engine = super::backend::engine(&args.common)?;
     let adapter = engine
         .as_ref()
         .map_or("none".to_string(), |e| e.adapter_info().name.clone());
-    let dir = tempfile_dir()?;
     let stl = dir.join("gyroid.stl");
     println!("gyroid surface, evaluation + marching cubes, median of {runs} runs; GPU adapter: {adapter}");
     println!(
@@ -67,7 +74,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let c_stl = time(runs, || to_stl(&cpu))?;
         println!("{n:>5} {triangles:>10} {a:>13} {a0:>12} {b:>12} {c:>12.3} {c_stl:>12.3}");
     }
-    std::fs::remove_dir_all(&dir)?;
     println!(
         "seconds; (a) with analytic normals, then without. Baselines, extraction alone from a precomputed field, one core: \
          VTK 9.7 vtkFlyingEdges3D 256³ 0.096 s (629k triangles), scikit-image 0.26 marching_cubes 256³ 0.43 s"

@@ -43,7 +43,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&dir)?;
     let out = dir.join("bench.png");
     let result = report(&args, runs, &out);
-    std::fs::remove_dir_all(&dir)?;
+    // The bench's own error matters more than a temporary directory left behind.
+    let _ = std::fs::remove_dir_all(&dir);
     result
 }
 
@@ -55,13 +56,13 @@ fn report(args: &Args, runs: usize, out: &Path) -> anyhow::Result<()> {
         },
         None => EngineOptions::from_env(),
     };
-    // One untimed run first: it fills the OS file cache and Mesa's shader cache, as any
-    // earlier run of the command would have.
     // The machine's load says how far these times can be trusted on a shared machine.
     let load = std::fs::read_to_string("/proc/loadavg")
         .ok()
         .and_then(|l| l.split_whitespace().next().map(str::to_string))
         .unwrap_or_else(|| "unknown".into());
+    // One untimed run first: it fills the OS file cache and Mesa's shader cache, as any
+    // earlier run of the command would have.
     let first = in_process(&options, args, out)?;
     let mut per_run = Vec::with_capacity(runs);
     for _ in 0..runs {

@@ -216,10 +216,10 @@ impl GpuMarcher {
         self.extract(second, x0 + h as u64, planes - h, p, gradient, &mut rest)?;
         let offset = (out.positions.len() - rest.shared) as u32;
         out.positions.extend_from_slice(&rest.positions[rest.shared..]);
-        if !out.normals.is_empty() {
+        if gradient.is_some() {
             out.normals.extend_from_slice(&rest.normals[rest.shared..]);
         }
-        if !out.keys.is_empty() {
+        if p.keys {
             out.keys.extend_from_slice(&rest.keys[rest.shared..]);
         }
         out.triangles
@@ -227,9 +227,10 @@ impl GpuMarcher {
         Ok(())
     }
 
-    /// The signed volume enclosed by the mesh of lattice planes `x0 .. x0 + planes`
-    /// ([`crate::mesh::signed_volume`] summed over its triangles; with caps, the volume of the
-    /// slab's solid), computed where the triangles are made: no triangle leaves the device.
+    /// The sum of [`crate::mesh::signed_volume`] over the triangles of the mesh of lattice
+    /// planes `x0 .. x0 + planes`, computed where the triangles are made: no triangle leaves
+    /// the device. Summed over the slabs of a capped solid it is the solid's volume (a slab
+    /// alone is not capped at its inner faces).
     ///
     /// # Errors
     /// As [`extract`](Self::extract).
@@ -253,12 +254,11 @@ impl GpuMarcher {
         let cubes = planes - 1;
         let plane = ((p.shape[1] + 1) * (p.shape[2] + 1)) as usize;
         if cubes < 2 {
-            return Err(GpuError::TooLarge {
-                what: format!("the mesh of one layer of cubes ({plane} lattice points)"),
-                bytes: u64::MAX,
-                limit: self.engine.inner.config.max_binding,
-                kind: "binding",
-            });
+            return Err(GpuError::model(format!(
+                "the mesh of one layer of cubes ({plane} lattice points) does not fit one device binding of {} bytes: \
+                 lower --res, mesh fewer cells across y and z, or use --backend cpu",
+                self.engine.inner.config.max_binding
+            )));
         }
         let h = cubes / 2;
         let part = |from: usize, n: usize| match field {
@@ -286,7 +286,13 @@ impl GpuMarcher {
         let (ny1, nz1) = (shape[1] + 1, shape[2] + 1);
         let points = planes as u64 * ny1 * nz1;
         let slot_bytes = points * SLOT_BYTES;
-        if planes < 2 || slot_bytes > inner.config.max_binding || x0 + planes as u64 > shape[0] + 1 {
+        if planes < 2 || x0 + planes as u64 > shape[0] + 1 {
+            return Err(GpuError::model(format!(
+                "internal: a slab of {planes} planes from {x0} does not lie in a domain of {} planes (please report it)",
+                shape[0] + 1
+            )));
+        }
+        if slot_bytes > inner.config.max_binding {
             return Err(GpuError::TooLarge {
                 what: format!("a marching-cubes slab of {planes} planes of {ny1}×{nz1} lattice points"),
                 bytes: slot_bytes,
@@ -463,9 +469,6 @@ impl GpuMarcher {
         let cube_rows = (planes as u64 - 1) * (ny1 - 1);
         let vert_bytes = nv * 16;
         let tri_bytes = if volume.is_some() { 0 } else { nt * 16 };
-        if vert_bytes.max(tri_bytes) > inner.config.max_binding {
-            return Ok(false);
-        }
         let o_tri = if volume.is_some() {
             0
         } else {
@@ -473,6 +476,10 @@ impl GpuMarcher {
         };
         let part_bytes = if volume.is_some() { cube_rows * 4 } else { 0 };
         let staged = o_tri + tri_bytes + part_bytes;
+        let cfg = &inner.config;
+        if vert_bytes.max(tri_bytes) > cfg.max_binding || staged > cfg.max_buffer {
+            return Ok(false);
+        }
         let (staging, submission) = inner.scoped(&what, staged * 2, || {
             let vertices = b.vertices.get(device, "cand-gpu mesh vertices", storage, vert_bytes);
             let triangles = b.triangles.get(device, "cand-gpu mesh triangles", storage, tri_bytes);
@@ -514,11 +521,12 @@ impl GpuMarcher {
         }
         let mut owners = Vec::new();
         read_mapped(inner, &staging, staged.max(16), submission, &what, |bytes| {
-            let verts: &[[f32; 4]] = bytemuck::cast_slice(&bytes[..vert_bytes as usize]);
+            let verts: &[[u32; 4]] = bytemuck::cast_slice(&bytes[..vert_bytes as usize]);
             out.positions.clear();
-            out.positions.par_extend(verts.par_iter().map(|v| [v[0], v[1], v[2]]));
+            out.positions
+                .par_extend(verts.par_iter().map(|v| [v[0], v[1], v[2]].map(f32::from_bits)));
             owners.clear();
-            owners.par_extend(verts.par_iter().map(|v| v[3].to_bits()));
+            owners.par_extend(verts.par_iter().map(|v| v[3]));
             let tris: &[[u32; 4]] = bytemuck::cast_slice(&bytes[o_tri as usize..(o_tri + tri_bytes) as usize]);
             out.triangles.clear();
             out.triangles.par_extend(tris.par_iter().map(|t| [t[0], t[1], t[2]]));

@@ -84,7 +84,9 @@ impl Mesher {
     /// surface or solid is evaluated on the device and never comes to the host; a sheet's
     /// distance field is sampled on the host (its source) and uploaded. The mesh is the one
     /// the CPU path makes: the same vertices in the same order, positions within 1e-5 cell
-    /// units, the same triangles. Slabs are as thick as the device's bindings allow.
+    /// units, the same triangles. Slabs are as thick as the device's bindings allow (and, for
+    /// a sheet, as the sample budget allows). For surfaces and solids the device samples the
+    /// model itself, so a source given by [`with_source`](Self::with_source) is not used.
     ///
     /// # Errors
     /// Device errors, and expressions the GPU engine cannot sample.
@@ -182,13 +184,22 @@ impl Mesher {
     /// Cubes along x per slab, from the sample budget.
     fn slab_cubes(&self) -> u64 {
         let shape = self.domain.shape();
-        if let Some(g) = &self.gpu {
-            return g.marcher.max_planes(shape).saturating_sub(1).clamp(1, shape[0]);
-        }
-        let per_plane = plane_len(shape) as u64;
-        (self.options.tile_samples / per_plane)
+        let budget = (self.options.tile_samples / plane_len(shape) as u64)
             .saturating_sub(1)
-            .clamp(1, shape[0])
+            .clamp(1, shape[0]);
+        match &self.gpu {
+            None => budget,
+            Some(g) => {
+                let device = g.marcher.max_planes(shape).saturating_sub(1).clamp(1, shape[0]);
+                // Sampled on the device, host memory holds only the slab's mesh; uploaded
+                // samples (a sheet) are held on the host too, within the budget.
+                if g.evaluator.is_some() {
+                    device
+                } else {
+                    device.min(budget)
+                }
+            }
+        }
     }
 
     /// Meshes the whole domain into `sink`, slab after slab; `progress(done, total)` counts
