@@ -90,6 +90,16 @@ struct Buffers {
     totals: Grow,
 }
 
+/// Records one compute pass of dispatches: (pipeline, its bind group, workgroup grid).
+fn record(e: &mut wgpu::CommandEncoder, steps: &[(&wgpu::ComputePipeline, &wgpu::BindGroup, [u32; 2])]) {
+    let mut pass = e.begin_compute_pass(&Default::default());
+    for (pipeline, group, g) in steps {
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, *group, &[]);
+        pass.dispatch_workgroups(g[0], g[1], 1);
+    }
+}
+
 /// Marching cubes on one engine: the compiled passes, the uploaded tables and the buffers.
 pub struct GpuMarcher {
     engine: Engine,
@@ -441,15 +451,7 @@ impl GpuMarcher {
             let group_c = bind(&self.classify, &uc, buffers);
             let group = bind(&self.count, &u, buffers);
             let mut e = device.create_command_encoder(&Default::default());
-            {
-                let mut pass = e.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.classify);
-                pass.set_bind_group(0, &group_c, &[]);
-                pass.dispatch_workgroups(gc[0], gc[1], 1);
-                pass.set_pipeline(&self.count);
-                pass.set_bind_group(0, &group, &[]);
-                pass.dispatch_workgroups(g[0], g[1], 1);
-            }
+            record(&mut e, &[(&self.classify, &group_c, gc), (&self.count, &group, g)]);
             let total = self.scanner.encode(inner, &mut e, &counts, n_all as u32);
             // The in-plane vertices of plane 0 (shared with the previous slab), all vertices,
             // and vertices plus triangles.
@@ -491,15 +493,10 @@ impl GpuMarcher {
             let group_v = bind(&self.vertices, &uv, buffers);
             let group_t = bind(&self.triangles, &ut, buffers);
             let mut e = device.create_command_encoder(&Default::default());
-            {
-                let mut pass = e.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.vertices);
-                pass.set_bind_group(0, &group_v, &[]);
-                pass.dispatch_workgroups(gv[0], gv[1], 1);
-                pass.set_pipeline(&self.triangles);
-                pass.set_bind_group(0, &group_t, &[]);
-                pass.dispatch_workgroups(gt[0], gt[1], 1);
-            }
+            record(
+                &mut e,
+                &[(&self.vertices, &group_v, gv), (&self.triangles, &group_t, gt)],
+            );
             if volume.is_some() {
                 if part_bytes > 0 {
                     e.copy_buffer_to_buffer(&partials, 0, &staging, 0, part_bytes);
