@@ -4,7 +4,8 @@
 //!
 //! Per slab of lattice planes: the field is sampled into a device buffer by a
 //! [`GpuEvaluator`] (or uploaded, for fields computed on the host such as a sheet's distance),
-//! `count` totals each row's vertices and triangles, [`super::scan`] turns the counts into
+//! `classify` packs one inside bit per lattice point, `count` totals each row's vertices and
+//! triangles from whole words of those bits, [`super::scan`] turns the counts into
 //! offsets, the totals come back (4 bytes each) to size the output buffers, and
 //! `emit_vertices` / `emit_triangles` write the indexed mesh, which is read back. The field
 //! never leaves the device. Vertex normals are computed on the host from the analytic
