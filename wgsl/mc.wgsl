@@ -44,7 +44,6 @@ const FACE_CORNERS: u32 = 1920u; // 6 faces, four corners per u32 (8 bits each)
 const EDGE_LOW: u32 = 1926u;     // 12 edges
 const CORNER_ITEM: u32 = 12u;    // a cap item at or above this is a corner
 const MARGIN: f32 = 1e-3;        // mesh::mc::EDGE_MARGIN
-const WG: u32 = 64u;
 const TABLE_VEC4: u32 = 485u;  // ⌈1938 / 4⌉
 
 fn table(n: u32) -> u32 {

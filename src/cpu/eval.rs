@@ -7,7 +7,7 @@
 //! Operations are applied row by row on the surfaces' row values.
 
 use crate::grid::{Domain, Tile};
-use crate::model::{Expr, Extremum, PeriodicSurface};
+use crate::model::{Expr, Extremum, PeriodicSurface, Term};
 use rayon::prelude::*;
 
 /// Why a model cannot be evaluated pointwise.
@@ -31,40 +31,53 @@ struct Separable {
     level: f64,
 }
 
-#[derive(Clone, Copy, Debug)]
-struct SepTerm {
-    re: f64,
-    im: f64,
-    kx: f64,
-    ky: f64,
-    group: usize,
-    conj: bool,
+/// One term of a surface in separable form: A e^{ip}, kx, ky, and whether it joins its
+/// group conjugated (kz < 0).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SepTerm {
+    /// Re(A e^{ip}).
+    pub re: f64,
+    /// Im(A e^{ip}).
+    pub im: f64,
+    /// The wave vector's x component (radians per cell).
+    pub kx: f64,
+    /// The wave vector's y component.
+    pub ky: f64,
+    /// Index of the term's |kz| group within its surface.
+    pub group: usize,
+    /// Whether kz < 0: the term joins its |kz| group conjugated.
+    pub conj: bool,
+}
+
+/// `terms` in separable form, grouped by |kz|: each term, and the distinct |kz| in order of
+/// first appearance (the CPU and the GPU engine group alike).
+pub fn group_by_kz<'a>(terms: impl IntoIterator<Item = &'a Term>) -> (Vec<SepTerm>, Vec<f64>) {
+    let mut kz: Vec<f64> = Vec::new();
+    let terms = terms
+        .into_iter()
+        .map(|t| {
+            let k = t.wave_vector();
+            let mag = k[2].abs();
+            let group = kz.iter().position(|&g| g == mag).unwrap_or_else(|| {
+                kz.push(mag);
+                kz.len() - 1
+            });
+            SepTerm {
+                re: t.a * t.p.cos(),
+                im: t.a * t.p.sin(),
+                kx: k[0],
+                ky: k[1],
+                group,
+                conj: k[2] < 0.0,
+            }
+        })
+        .collect();
+    (terms, kz)
 }
 
 impl Separable {
     fn new(s: &PeriodicSurface) -> Self {
-        let mut kz: Vec<f64> = Vec::new();
-        let terms = s
-            .terms
-            .iter()
-            .filter(|t| t.a != 0.0)
-            .map(|t| {
-                let k = t.wave_vector();
-                let mag = k[2].abs();
-                let group = kz.iter().position(|&g| g == mag).unwrap_or_else(|| {
-                    kz.push(mag);
-                    kz.len() - 1
-                });
-                SepTerm {
-                    re: t.a * t.p.cos(),
-                    im: t.a * t.p.sin(),
-                    kx: k[0],
-                    ky: k[1],
-                    group,
-                    conj: k[2] < 0.0,
-                }
-            })
-            .collect();
+        let (terms, kz) = group_by_kz(s.terms.iter().filter(|t| t.a != 0.0));
         Separable {
             terms,
             kz,

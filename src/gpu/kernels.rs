@@ -43,6 +43,62 @@ pub(crate) fn compile(inner: &Inner, what: &str, source: &str, entry: &str) -> R
     })
 }
 
+/// Validates `source` and compiles several `entries` with one explicit layout of buffer
+/// `bindings` (binding n has type `bindings[n]`), so that one bind group serves them all
+/// (a layout derived from the shader, as [`compile`] takes, is each pipeline's own).
+pub(crate) fn compile_shared(
+    inner: &Inner,
+    what: &str,
+    source: &str,
+    bindings: &[wgpu::BufferBindingType],
+    entries: &[&str],
+) -> Result<Vec<wgpu::ComputePipeline>, GpuError> {
+    shaders::validate(what, source)?;
+    inner.scoped(&format!("compiling {what}"), source.len() as u64, || {
+        let device = &inner.device;
+        let layout_entries: Vec<wgpu::BindGroupLayoutEntry> = bindings
+            .iter()
+            .enumerate()
+            .map(|(n, &ty)| wgpu::BindGroupLayoutEntry {
+                binding: n as u32,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            })
+            .collect();
+        let bind_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some(what),
+            entries: &layout_entries,
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(what),
+            bind_group_layouts: &[Some(&bind_layout)],
+            immediate_size: 0,
+        });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(what),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
+        });
+        entries
+            .iter()
+            .map(|&entry| {
+                device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(what),
+                    layout: Some(&layout),
+                    module: &module,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    cache: None,
+                })
+            })
+            .collect()
+    })
+}
+
 /// Workgroups along x and y for `items` threads of `workgroup` lanes: the kernels compute
 /// their item as `gid.x + gid.y · groups.x · WG` and return past `items`.
 ///

@@ -19,8 +19,9 @@ use wgpu::util::DeviceExt;
 use super::engine::{lock, Engine, Inner};
 use super::error::GpuError;
 use super::eval::Grow;
+use super::kernels;
 use super::readback::read_mapped;
-use super::scan::{grid, Scanner};
+use super::scan::Scanner;
 use super::GpuEvaluator;
 use crate::mesh::mc::{corner_normal, edge_normal, Gradient, Params, TileMesh};
 use crate::mesh::tables::{CAP_COUNT, CAP_TRIS, EDGE_LOW, FACE_CORNERS, MAX_CAP_TRIS, MAX_TRIS, TRI_COUNT, TRI_EDGES};
@@ -31,7 +32,7 @@ const SOURCE: &str = include_str!("../../wgsl/mc.wgsl");
 /// Bytes of device memory per lattice point of a slab: four vertex slots of 4 bytes.
 const SLOT_BYTES: u64 = 16;
 
-/// Invocations per workgroup (`WG` in the kernel).
+/// Invocations per workgroup (prepended to the kernel as `WG`).
 const WG: u32 = 64;
 
 /// Where a slab's samples come from.
@@ -157,9 +158,10 @@ impl GpuMarcher {
             storage(true),
         ];
         bindings.extend([storage(false); 6]);
-        let mut p = inner.compute_pipelines(
+        let mut p = kernels::compile_shared(
+            inner,
             "the marching-cubes kernels",
-            SOURCE,
+            &kernels::source(SOURCE, WG),
             &bindings,
             &["classify", "count", "emit_vertices", "emit_triangles"],
         )?;
@@ -380,8 +382,8 @@ impl GpuMarcher {
         let n_all = n_v + planes as u64 * ny1;
         let max_dim = inner.limits.max_compute_workgroups_per_dimension;
         let words = nz1.div_ceil(32);
-        let uniform = |items: u64, volume: bool| -> (wgpu::Buffer, [u32; 2]) {
-            let g = grid((items as u32).div_ceil(WG), max_dim);
+        let launch = |items: u64| kernels::grid(items, WG, max_dim);
+        let uniform = |items: u64, g: [u32; 2], volume: bool| {
             let u = Uniform {
                 planes: planes as u32,
                 ny1: ny1 as u32,
@@ -403,28 +405,16 @@ impl GpuMarcher {
                 cell: p.cell.map(|c| c as f32),
                 sign: if p.side == Side::Below { 1.0 } else { -1.0 },
             };
-            let buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("cand-gpu marching-cubes slab"),
-                contents: bytemuck::bytes_of(&u),
-                usage: wgpu::BufferUsages::UNIFORM,
-            });
-            (buf, g)
+            kernels::uniform(inner, "cand-gpu marching-cubes slab", bytemuck::bytes_of(&u))
         };
         let bind = |pipeline: &wgpu::ComputePipeline, u: &wgpu::Buffer, buffers: [&wgpu::Buffer; 7]| {
-            let mut entries = vec![
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: u.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: self.tables.as_entire_binding(),
-                },
-            ];
-            entries.extend(buffers.iter().enumerate().map(|(n, buf)| wgpu::BindGroupEntry {
-                binding: n as u32 + 2,
-                resource: buf.as_entire_binding(),
-            }));
+            let mut entries = vec![kernels::entry(0, u, None), kernels::entry(1, &self.tables, None)];
+            entries.extend(
+                buffers
+                    .iter()
+                    .enumerate()
+                    .map(|(n, buf)| kernels::entry(n as u32 + 2, buf, None)),
+            );
             device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("cand-gpu marching-cubes bind group"),
                 layout: &pipeline.get_bind_group_layout(0),
@@ -432,6 +422,7 @@ impl GpuMarcher {
             })
         };
         let map_read = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
+        let (gc, g) = (launch(planes as u64 * ny1 * words)?, launch(planes as u64 * ny1)?);
         let (counts, slots, bits, totals, submission) = inner.scoped(&what, slot_bytes + n_all * 4, || {
             let counts = b.counts.get(device, "cand-gpu mesh counts", storage, n_all * 4);
             let bits = b.bits.get(
@@ -447,20 +438,20 @@ impl GpuMarcher {
             let partials = b.partials.get(device, "cand-gpu mesh volumes", storage, 16);
             let totals = b.totals.get(device, "cand-gpu mesh totals", map_read, 16);
             let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits, &partials];
-            let (uc, gc) = uniform(planes as u64 * ny1 * words, false);
-            let (u, g) = uniform(planes as u64 * ny1, false);
+            let uc = uniform(planes as u64 * ny1 * words, gc, false);
+            let u = uniform(planes as u64 * ny1, g, false);
             let group_c = bind(&self.classify, &uc, buffers);
             let group = bind(&self.count, &u, buffers);
             let mut e = device.create_command_encoder(&Default::default());
             record(&mut e, &[(&self.classify, &group_c, gc), (&self.count, &group, g)]);
-            let total = self.scanner.encode(inner, &mut e, &counts, n_all as u32);
+            let total = self.scanner.encode(inner, &mut e, &counts, n_all as u32)?;
             // The in-plane vertices of plane 0 (shared with the previous slab), all vertices,
             // and vertices plus triangles.
             e.copy_buffer_to_buffer(&counts, ny1 * 4, &totals, 0, 4);
             e.copy_buffer_to_buffer(&counts, n_v * 4, &totals, 4, 4);
             e.copy_buffer_to_buffer(&total, 0, &totals, 8, 4);
-            (counts, slots, bits, totals, inner.queue.submit([e.finish()]))
-        })?;
+            Ok::<_, GpuError>((counts, slots, bits, totals, inner.queue.submit([e.finish()])))
+        })??;
         let [shared, nv, all] = read_mapped(inner, &totals, 12, submission, &what, |bytes| {
             let w: &[u32] = bytemuck::cast_slice(bytes);
             [w[0], w[1], w[2]]
@@ -483,14 +474,15 @@ impl GpuMarcher {
         if vert_bytes.max(tri_bytes) > cfg.max_binding || staged > cfg.max_buffer {
             return Ok(false);
         }
+        let (gv, gt) = (launch(planes as u64 * ny1)?, launch(cube_rows)?);
         let (staging, submission) = inner.scoped(&what, staged * 2, || {
             let vertices = b.vertices.get(device, "cand-gpu mesh vertices", storage, vert_bytes);
             let triangles = b.triangles.get(device, "cand-gpu mesh triangles", storage, tri_bytes);
             let partials = b.partials.get(device, "cand-gpu mesh volumes", storage, part_bytes);
             let staging = b.staging.get(device, "cand-gpu mesh readback", map_read, staged);
             let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits, &partials];
-            let (uv, gv) = uniform(planes as u64 * ny1, false);
-            let (ut, gt) = uniform(cube_rows, volume.is_some());
+            let uv = uniform(planes as u64 * ny1, gv, false);
+            let ut = uniform(cube_rows, gt, volume.is_some());
             let group_v = bind(&self.vertices, &uv, buffers);
             let group_t = bind(&self.triangles, &ut, buffers);
             let mut e = device.create_command_encoder(&Default::default());

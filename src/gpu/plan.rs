@@ -107,23 +107,7 @@ impl KernelConfig {
     }
 }
 
-/// One term of a surface in separable form: A e^{ip}, kx, ky, and whether it joins its
-/// group conjugated (kz < 0).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SepTerm {
-    /// Re(A e^{ip}).
-    pub re: f64,
-    /// Im(A e^{ip}).
-    pub im: f64,
-    /// The wave vector's x component (radians per cell).
-    pub kx: f64,
-    /// The wave vector's y component.
-    pub ky: f64,
-    /// Index of the term's |kz| group within its surface.
-    pub group: usize,
-    /// Whether kz < 0: the term joins its |kz| group conjugated.
-    pub conj: bool,
-}
+pub use crate::cpu::eval::SepTerm;
 
 /// A surface referred to by the expression, with its terms grouped by |kz| as the CPU does.
 #[derive(Clone, Debug, PartialEq)]
@@ -145,27 +129,7 @@ impl SlotPlan {
     /// add exactly zero, and keeping them keeps the group count (which the kernel is compiled
     /// for) independent of the amplitudes.
     pub fn new(surface: usize, s: &PeriodicSurface, group_base: usize) -> Self {
-        let mut kz: Vec<f64> = Vec::new();
-        let terms = s
-            .terms
-            .iter()
-            .map(|t| {
-                let k = t.wave_vector();
-                let mag = k[2].abs();
-                let group = kz.iter().position(|&g| g == mag).unwrap_or_else(|| {
-                    kz.push(mag);
-                    kz.len() - 1
-                });
-                SepTerm {
-                    re: t.a * t.p.cos(),
-                    im: t.a * t.p.sin(),
-                    kx: k[0],
-                    ky: k[1],
-                    group,
-                    conj: k[2] < 0.0,
-                }
-            })
-            .collect();
+        let (terms, kz) = crate::cpu::eval::group_by_kz(&s.terms);
         SlotPlan {
             surface,
             terms,

@@ -8,10 +8,10 @@
 
 use std::sync::Mutex;
 
-use wgpu::util::DeviceExt;
-
 use super::engine::{lock, Inner};
 use super::error::GpuError;
+use super::eval::Grow;
+use super::kernels;
 
 /// Values scanned by one workgroup (`WG · ITEMS` in the kernel).
 pub const BLOCK: u32 = 1024;
@@ -22,13 +22,7 @@ const SOURCE: &str = include_str!("../../wgsl/scan.wgsl");
 pub struct Scanner {
     scan: wgpu::ComputePipeline,
     add: wgpu::ComputePipeline,
-    levels: Mutex<Vec<wgpu::Buffer>>,
-}
-
-/// Workgroups for `blocks` blocks as a grid within the per-dimension limit.
-pub(crate) fn grid(blocks: u32, max_dim: u32) -> [u32; 2] {
-    let x = blocks.clamp(1, max_dim);
-    [x, blocks.div_ceil(x).max(1)]
+    levels: Mutex<Vec<Grow>>,
 }
 
 impl Scanner {
@@ -38,7 +32,8 @@ impl Scanner {
     /// [`GpuError::Codegen`] when naga rejects the source, device errors.
     pub(crate) fn new(inner: &Inner) -> Result<Self, GpuError> {
         let storage = wgpu::BufferBindingType::Storage { read_only: false };
-        let mut p = inner.compute_pipelines(
+        let mut p = kernels::compile_shared(
+            inner,
             "the prefix-sum kernels",
             SOURCE,
             &[wgpu::BufferBindingType::Uniform, storage, storage],
@@ -54,13 +49,16 @@ impl Scanner {
 
     /// Encodes the exclusive scan of `data[..n]` in place. Returns the buffer whose first
     /// `u32` will hold the grand total once the encoder has run. Call inside an error scope.
+    ///
+    /// # Errors
+    /// [`GpuError::TooLarge`] for more blocks than one dispatch can hold.
     pub(crate) fn encode(
         &self,
         inner: &Inner,
         encoder: &mut wgpu::CommandEncoder,
         data: &wgpu::Buffer,
         n: u32,
-    ) -> wgpu::Buffer {
+    ) -> Result<wgpu::Buffer, GpuError> {
         let device = &inner.device;
         let max_dim = inner.limits.max_compute_workgroups_per_dimension;
         // Level sizes: n, ⌈n / BLOCK⌉, … down to one block; the last entry holds the total.
@@ -73,56 +71,32 @@ impl Scanner {
             }
         }
         let mut levels = lock(&self.levels);
-        while levels.len() + 1 < sizes.len() {
-            levels.push(device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("cand-gpu scan level"),
-                size: 16,
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            }));
+        levels.resize_with(sizes.len() - 1, Grow::default);
+        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
+        let mut buffers = vec![data.clone()];
+        for (level, &size) in levels.iter_mut().zip(&sizes[1..]) {
+            buffers.push(level.get(device, "cand-gpu scan level", usage, size as u64 * 4));
         }
-        for (l, &size) in sizes[1..].iter().enumerate() {
-            let bytes = (size as u64 * 4).next_multiple_of(16);
-            if levels[l].size() < bytes {
-                levels[l] = device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("cand-gpu scan level"),
-                    size: bytes,
-                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-                    mapped_at_creation: false,
-                });
-            }
-        }
-        let buffer_of = |l: usize| if l == 0 { data.clone() } else { levels[l - 1].clone() };
-        let steps: Vec<(wgpu::BindGroup, [u32; 2])> = (0..sizes.len() - 1)
+        let steps = (0..sizes.len() - 1)
             .map(|l| {
-                let blocks = sizes[l].div_ceil(BLOCK);
-                let g = grid(blocks, max_dim);
-                let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some("cand-gpu scan level size"),
-                    contents: bytemuck::cast_slice(&[sizes[l], g[0], 0, 0]),
-                    usage: wgpu::BufferUsages::UNIFORM,
-                });
+                let g = kernels::grid(sizes[l].div_ceil(BLOCK) as u64, 1, max_dim)?;
+                let uniform = kernels::uniform(
+                    inner,
+                    "cand-gpu scan level size",
+                    bytemuck::cast_slice(&[sizes[l], g[0], 0, 0]),
+                );
                 let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("cand-gpu scan bind group"),
                     layout: &self.scan.get_bind_group_layout(0),
                     entries: &[
-                        wgpu::BindGroupEntry {
-                            binding: 0,
-                            resource: uniform.as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 1,
-                            resource: buffer_of(l).as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 2,
-                            resource: buffer_of(l + 1).as_entire_binding(),
-                        },
+                        kernels::entry(0, &uniform, None),
+                        kernels::entry(1, &buffers[l], None),
+                        kernels::entry(2, &buffers[l + 1], None),
                     ],
                 });
-                (bind, g)
+                Ok((bind, g))
             })
-            .collect();
+            .collect::<Result<Vec<_>, GpuError>>()?;
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("cand-gpu scan pass"),
             timestamp_writes: None,
@@ -139,6 +113,6 @@ impl Scanner {
             pass.dispatch_workgroups(g[0], g[1], 1);
         }
         drop(pass);
-        buffer_of(sizes.len() - 1)
+        Ok(buffers[sizes.len() - 1].clone())
     }
 }
