@@ -314,17 +314,7 @@ mod tests {
     use crate::model::presets::PRESETS;
 
     fn cfgs() -> [KernelConfig; 2] {
-        let cpu = KernelConfig {
-            workgroup: 8,
-            blocks: 4,
-            window_vec4: 4096,
-            uniform_align: 32,
-            storage_align: 32,
-            max_binding: 128 << 20,
-            max_buffer: 1 << 31,
-            max_groups_per_dim: 65535,
-            cpu_threads: 2,
-        };
+        let cpu = KernelConfig::lavapipe();
         let gpu = KernelConfig {
             workgroup: 64,
             blocks: 1,

@@ -472,10 +472,8 @@ pub fn device_slabs(domain: &Domain, model: &ModelPlan, cfg: &KernelConfig) -> R
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::model::presets;
-
+impl KernelConfig {
+    /// The configuration `new` gives on lavapipe (2 threads), for tests without a device.
     pub(crate) fn lavapipe() -> KernelConfig {
         KernelConfig {
             workgroup: 8,
@@ -489,6 +487,12 @@ mod tests {
             cpu_threads: 2,
         }
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::presets;
 
     fn gpu() -> KernelConfig {
         KernelConfig {
@@ -497,7 +501,7 @@ mod tests {
             uniform_align: 256,
             storage_align: 256,
             cpu_threads: 0,
-            ..lavapipe()
+            ..KernelConfig::lavapipe()
         }
     }
 
@@ -514,7 +518,7 @@ mod tests {
 
     #[test]
     fn dispatches_cover_rows_once_with_aligned_windows() {
-        for cfg in [lavapipe(), gpu()] {
+        for cfg in [KernelConfig::lavapipe(), gpu()] {
             for size in [[1, 1, 1], [7, 5, 3], [64, 64, 64], [256, 256, 256], [3, 1000, 9]] {
                 let t = Tile { start: [0; 3], size };
                 let l = TileLayout::new(t, &gyroid(), &cfg).unwrap();
@@ -537,7 +541,7 @@ mod tests {
 
     #[test]
     fn big_tiles_stream_in_pieces_that_fit() {
-        let cfg = lavapipe();
+        let cfg = KernelConfig::lavapipe();
         let t = Tile {
             start: [0; 3],
             size: [384, 384, 384],
@@ -585,7 +589,7 @@ mod tests {
         let cfg = KernelConfig {
             window_vec4: 16,
             uniform_align: 256,
-            ..lavapipe()
+            ..KernelConfig::lavapipe()
         };
         let err = rows_per_window(&cfg, 17).unwrap_err();
         assert!(err.to_string().contains("z frequencies"), "{err}");

@@ -85,17 +85,7 @@ pub fn validate(what: &str, source: &str) -> Result<naga::Module, GpuError> {
 /// The kernel for the constant 0, for tests that inspect the template's layout.
 #[cfg(test)]
 pub fn eval_template_for_layout() -> String {
-    let cfg = super::plan::KernelConfig {
-        workgroup: 8,
-        blocks: 4,
-        window_vec4: 4096,
-        uniform_align: 32,
-        storage_align: 32,
-        max_binding: 128 << 20,
-        max_buffer: 1 << 31,
-        max_groups_per_dim: 65535,
-        cpu_threads: 2,
-    };
+    let cfg = super::plan::KernelConfig::lavapipe();
     super::codegen::generate(&crate::model::Expr::Num(0.0), &[], &cfg)
         .expect("the constant kernel")
         .source

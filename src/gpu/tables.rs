@@ -109,17 +109,7 @@ mod tests {
     use crate::model::{presets, PeriodicSurface};
 
     fn cfg() -> KernelConfig {
-        KernelConfig {
-            workgroup: 8,
-            blocks: 4,
-            window_vec4: 4096,
-            uniform_align: 32,
-            storage_align: 32,
-            max_binding: 128 << 20,
-            max_buffer: 1 << 31,
-            max_groups_per_dim: 65535,
-            cpu_threads: 2,
-        }
+        KernelConfig::lavapipe()
     }
 
     /// The tables, combined on the host as the kernel combines them, give the surface.
