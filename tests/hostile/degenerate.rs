@@ -1,0 +1,1 @@
+//! Degenerate models: constant fields, non-isolated intersections, non-finite samples, crystal cells.

@@ -1,0 +1,1 @@
+//! Deep, long and cyclic model files; what `check` must know; unreadable input.

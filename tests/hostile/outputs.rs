@@ -1,0 +1,1 @@
+//! Output paths: clashes with inputs and with each other, formats, temp names, signals.
