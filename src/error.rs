@@ -23,6 +23,9 @@ pub enum Error {
     Spectral(#[from] crate::spectral::SpectralError),
     #[error(transparent)]
     Render(#[from] crate::render::RenderError),
+    /// A job over its memory or disk limit.
+    #[error(transparent)]
+    Budget(#[from] crate::budget::BudgetError),
     /// A bug in cand-gpu itself.
     #[error("internal error: {0} (please report it)")]
     Internal(String),

@@ -14,6 +14,7 @@
 //! ```
 
 pub mod atoms;
+pub mod budget;
 pub mod cpu;
 pub mod error;
 pub mod fft;

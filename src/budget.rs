@@ -1,0 +1,848 @@
+//! Resource plans: what a job will hold in memory and write to disk, estimated before any
+//! allocation or output file, and checked against [`Limits`].
+//!
+//! Every subcommand that computes builds one [`Budget`] from the numbers a user typed (cells,
+//! samples per cell, tile size, image size, cutoffs) and the few facts known before the work
+//! (sites per cell after a cheap search), then calls [`Budget::check`]. A plan is plain data:
+//! a list of [`Part`]s, each a count times a size, summed with saturating arithmetic, so that
+//! no user number can overflow it and refusing costs microseconds.
+//!
+//! What the estimates count:
+//! - samples: exact, from the [`Domain`] (lattice points where a mesh needs them);
+//! - triangles and vertices: bounded from the grid, at most [`MAX_TRIS_PER_CUBE`] per cube
+//!   plus cap triangles on the domain's faces, and three vertices per lattice point; a smooth
+//!   surface has far fewer, so the bound can refuse a job whose real mesh would fit (the
+//!   message says so, and `--max-memory` lets it run);
+//! - atoms: exact, sites × cells; output bytes per atom are a lower estimate per format;
+//! - bonds: from the cutoff and the density of sites ([`estimate_bonds`]);
+//! - images: exact, width × height pixels.
+//!
+//! The memory limit defaults to [`MEMORY_FRACTION`] of physical memory (`MemTotal` in
+//! `/proc/meminfo`; [`FALLBACK_MEMORY`] where it cannot be read), the disk limit to the free
+//! space of the output's file system (`statvfs`). Both can be set: `--max-memory SIZE`,
+//! `--max-disk SIZE`.
+
+use crate::grid::Domain;
+use std::fmt;
+use std::path::Path;
+
+/// The default memory limit as a fraction of physical memory: three quarters, leaving a
+/// quarter to the system and to what the estimates leave out (allocator slack, small buffers).
+pub const MEMORY_FRACTION: f64 = 0.75;
+
+/// The memory limit where physical memory cannot be read (no `/proc/meminfo`): 4 GiB.
+pub const FALLBACK_MEMORY: u64 = 4 << 30;
+
+/// The most triangles marching cubes makes in one cube (the table's bound,
+/// [`crate::mesh::tables::MAX_TRIS`]).
+pub const MAX_TRIS_PER_CUBE: u64 = 5;
+
+/// The most cap triangles on one face square of the domain
+/// ([`crate::mesh::tables::MAX_CAP_TRIS`]).
+pub const MAX_CAP_TRIS_PER_SQUARE: u64 = 3;
+
+/// A resource a job is limited in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Resource {
+    /// Memory held at the peak.
+    Memory,
+    /// Bytes written to the output's file system.
+    Disk,
+}
+
+impl Resource {
+    /// The option that sets this limit.
+    pub fn flag(self) -> &'static str {
+        match self {
+            Resource::Memory => "--max-memory",
+            Resource::Disk => "--max-disk",
+        }
+    }
+}
+
+/// Where a limit came from, so a refusal can say how it was set.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Origin {
+    /// Given on the command line.
+    Flag,
+    /// [`MEMORY_FRACTION`] of this much physical memory.
+    Physical(u64),
+    /// Physical memory could not be read: [`FALLBACK_MEMORY`].
+    Fallback,
+    /// The free space of the file system that holds this directory.
+    FreeSpace(String),
+}
+
+/// One limit: bytes, and how they were chosen.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Limit {
+    /// The most bytes allowed.
+    pub bytes: u64,
+    /// How the limit was set.
+    pub origin: Origin,
+}
+
+/// The limits a job is checked against.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Limits {
+    /// Memory at the peak.
+    pub memory: Limit,
+    /// Output bytes; `None` where the free space cannot be read (nothing is checked then).
+    pub disk: Option<Limit>,
+}
+
+impl Limits {
+    /// The limits for a job writing into the directories of `outputs`: `max_memory` or the
+    /// default share of physical memory, `max_disk` or the least free space among the outputs'
+    /// file systems.
+    pub fn new(max_memory: Option<u64>, max_disk: Option<u64>, outputs: &[&Path]) -> Limits {
+        let memory = match max_memory {
+            Some(bytes) => Limit {
+                bytes,
+                origin: Origin::Flag,
+            },
+            None => default_memory(),
+        };
+        let disk = match max_disk {
+            Some(bytes) => Some(Limit {
+                bytes,
+                origin: Origin::Flag,
+            }),
+            None => outputs
+                .iter()
+                .filter_map(|p| {
+                    let dir = output_dir(p);
+                    free_space(dir).map(|bytes| Limit {
+                        bytes,
+                        origin: Origin::FreeSpace(dir.display().to_string()),
+                    })
+                })
+                .min_by_key(|l| l.bytes),
+        };
+        Limits { memory, disk }
+    }
+
+    /// No limit at all (for tests and embedding callers that manage memory themselves).
+    pub fn unlimited() -> Limits {
+        Limits {
+            memory: Limit {
+                bytes: u64::MAX,
+                origin: Origin::Flag,
+            },
+            disk: None,
+        }
+    }
+}
+
+/// The default memory limit: [`MEMORY_FRACTION`] of physical memory.
+pub fn default_memory() -> Limit {
+    match physical_memory() {
+        Some(total) => Limit {
+            bytes: (total as f64 * MEMORY_FRACTION) as u64,
+            origin: Origin::Physical(total),
+        },
+        None => Limit {
+            bytes: FALLBACK_MEMORY,
+            origin: Origin::Fallback,
+        },
+    }
+}
+
+/// Physical memory in bytes: `MemTotal` of `/proc/meminfo`, or `None` where it cannot be read.
+pub fn physical_memory() -> Option<u64> {
+    parse_meminfo(&std::fs::read_to_string("/proc/meminfo").ok()?)
+}
+
+/// `MemTotal` (kB) of a `/proc/meminfo` text, in bytes.
+pub fn parse_meminfo(text: &str) -> Option<u64> {
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kb.checked_mul(1024)
+}
+
+/// The directory an output file goes into (`.` for a bare name).
+pub fn output_dir(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
+/// Bytes free to an unprivileged user on the file system that holds `dir`, or `None` where it
+/// cannot be read (a missing directory: the output itself then reports it).
+#[cfg(unix)]
+pub fn free_space(dir: &Path) -> Option<u64> {
+    let s = rustix::fs::statvfs(dir).ok()?;
+    Some(s.f_bavail.saturating_mul(s.f_frsize))
+}
+
+/// Bytes free on the file system that holds `dir`: not known on this platform.
+#[cfg(not(unix))]
+pub fn free_space(_dir: &Path) -> Option<u64> {
+    None
+}
+
+/// A size typed by a user could not be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{text}` is not a size: give a number of bytes with an optional unit K, M, G or T (powers of 1024), e.g. 8G or 512M")]
+pub struct SizeError {
+    /// What was typed.
+    pub text: String,
+}
+
+/// Parses a size such as `8G`, `512M`, `1.5T`, `64k`, `4096` (bytes); units are powers of
+/// 1024 and may be followed by `B` or `iB` (`8GiB`, `8GB`).
+///
+/// # Errors
+/// [`SizeError`] for anything else, a negative or non-finite number, or one past 2⁶⁴ bytes.
+pub fn parse_size(text: &str) -> Result<u64, SizeError> {
+    let err = || SizeError { text: text.to_string() };
+    let t = text.trim();
+    let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let unit = unit.trim().to_ascii_uppercase();
+    let unit = unit
+        .strip_suffix("IB")
+        .or_else(|| unit.strip_suffix('B'))
+        .unwrap_or(&unit);
+    let scale: u64 = match unit {
+        "" => 1,
+        "K" => 1 << 10,
+        "M" => 1 << 20,
+        "G" => 1 << 30,
+        "T" => 1 << 40,
+        _ => return Err(err()),
+    };
+    let n: f64 = num.parse().map_err(|_| err())?;
+    let bytes = n * scale as f64;
+    if !bytes.is_finite() || bytes < 0.0 || bytes >= u64::MAX as f64 {
+        return Err(err());
+    }
+    Ok(bytes as u64)
+}
+
+/// Bytes in a short human form: `512 B`, `1.5 KiB`, `64.0 MiB`, `1.0 TiB`, `16.0 EiB`.
+pub fn human(bytes: u64) -> String {
+    const UNITS: [&str; 6] = ["KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
+    if bytes < 1024 {
+        return format!("{bytes} B");
+    }
+    let mut v = bytes as f64 / 1024.0;
+    let mut u = 0;
+    while v >= 1024.0 && u + 1 < UNITS.len() {
+        v /= 1024.0;
+        u += 1;
+    }
+    format!("{v:.1} {}", UNITS[u])
+}
+
+/// A count with thousands separators: `1,049,067,596,804`.
+fn grouped(n: u64) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// One line of a plan: `count` things of `each` bytes.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Part {
+    /// What is counted, in the plural: "samples", "triangles (at most)".
+    pub what: String,
+    /// How many.
+    pub count: u64,
+    /// Bytes of each.
+    pub each: u64,
+}
+
+impl Part {
+    /// `count × each`, saturating.
+    pub fn bytes(&self) -> u64 {
+        self.count.saturating_mul(self.each)
+    }
+}
+
+impl fmt::Display for Part {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} {} × {} B", grouped(self.count), self.what, self.each)
+    }
+}
+
+/// A job's plan: its memory at the peak and its output, as parts, with the advice to give
+/// when it does not fit.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Budget {
+    /// The job, as the user would name it: "`analyze`".
+    pub job: String,
+    /// What is held in memory at once.
+    pub memory: Vec<Part>,
+    /// What is written to disk.
+    pub disk: Vec<Part>,
+    /// How to make the job smaller: "lower --cells or --res".
+    pub smaller: String,
+}
+
+/// A job that does not fit its limits.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{job} needs {} of {}, over the limit of {} ({}): {parts}; {smaller}, or set the limit with {} SIZE{}",
+    about(*.estimate), what(*.resource), human(*.limit), origin_text(.origin, *.resource),
+    .resource.flag(), suggest(*.estimate, *.resource))]
+pub struct BudgetError {
+    /// The job refused.
+    pub job: String,
+    /// The resource it would exceed.
+    pub resource: Resource,
+    /// The estimate, bytes.
+    pub estimate: u64,
+    /// The limit, bytes.
+    pub limit: u64,
+    /// How the limit was set.
+    pub origin: Origin,
+    /// The parts of the estimate, as text.
+    pub parts: String,
+    /// How to make the job smaller.
+    pub smaller: String,
+}
+
+fn what(r: Resource) -> &'static str {
+    match r {
+        Resource::Memory => "memory",
+        Resource::Disk => "disk space",
+    }
+}
+
+fn origin_text(o: &Origin, r: Resource) -> String {
+    match o {
+        Origin::Flag => format!("set by {}", r.flag()),
+        Origin::Physical(total) => format!(
+            "{}% of the {} of physical memory",
+            (MEMORY_FRACTION * 100.0).round(),
+            human(*total)
+        ),
+        Origin::Fallback => "physical memory could not be read".to_string(),
+        Origin::FreeSpace(dir) => format!("the free space where `{dir}` is"),
+    }
+}
+
+/// "about 1.0 GiB", or "more than 16.0 EiB" for an estimate that saturated.
+fn about(estimate: u64) -> String {
+    match estimate {
+        u64::MAX => format!("more than {}", human(u64::MAX)),
+        e => format!("about {}", human(e)),
+    }
+}
+
+/// A limit to suggest: the estimate rounded up to whole GiB (or MiB below one GiB); none past
+/// a PiB, which no machine holds.
+fn suggest(estimate: u64, r: Resource) -> String {
+    let mib = estimate.div_ceil(1 << 20).max(1);
+    match mib {
+        m if m < 1024 => format!(" (e.g. {} {m}M)", r.flag()),
+        m if m < 1 << 30 => format!(" (e.g. {} {}G)", r.flag(), m.div_ceil(1024)),
+        _ => String::new(),
+    }
+}
+
+impl Budget {
+    /// An empty plan for `job`; `smaller` tells how to shrink it ("lower --cells or --res").
+    pub fn new(job: impl Into<String>, smaller: impl Into<String>) -> Budget {
+        Budget {
+            job: job.into(),
+            memory: Vec::new(),
+            disk: Vec::new(),
+            smaller: smaller.into(),
+        }
+    }
+
+    /// Adds `count` things of `each` bytes held in memory.
+    pub fn memory(mut self, what: impl Into<String>, count: u64, each: u64) -> Budget {
+        self.memory.push(Part {
+            what: what.into(),
+            count,
+            each,
+        });
+        self
+    }
+
+    /// Adds `count` things of `each` bytes written to the output.
+    pub fn disk(mut self, what: impl Into<String>, count: u64, each: u64) -> Budget {
+        self.disk.push(Part {
+            what: what.into(),
+            count,
+            each,
+        });
+        self
+    }
+
+    /// Memory at the peak, bytes (saturating).
+    pub fn memory_bytes(&self) -> u64 {
+        total(&self.memory)
+    }
+
+    /// Output bytes (saturating).
+    pub fn disk_bytes(&self) -> u64 {
+        total(&self.disk)
+    }
+
+    /// Checks the plan against `limits`: memory first, then disk.
+    ///
+    /// # Errors
+    /// [`BudgetError`] naming the estimate, its parts, the limit, how it was set and the flag
+    /// that changes it.
+    pub fn check(&self, limits: &Limits) -> Result<(), BudgetError> {
+        let refuse = |resource, parts: &[Part], limit: &Limit| BudgetError {
+            job: self.job.clone(),
+            resource,
+            estimate: total(parts),
+            limit: limit.bytes,
+            origin: limit.origin.clone(),
+            parts: parts
+                .iter()
+                .filter(|p| p.bytes() > 0)
+                .map(Part::to_string)
+                .collect::<Vec<_>>()
+                .join(" + "),
+            smaller: self.smaller.clone(),
+        };
+        if self.memory_bytes() > limits.memory.bytes {
+            return Err(refuse(Resource::Memory, &self.memory, &limits.memory));
+        }
+        if let Some(disk) = &limits.disk {
+            if self.disk_bytes() > disk.bytes {
+                return Err(refuse(Resource::Disk, &self.disk, disk));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn total(parts: &[Part]) -> u64 {
+    parts.iter().fold(0u64, |s, p| s.saturating_add(p.bytes()))
+}
+
+/// Product of three counts, saturating.
+pub fn product(n: [u64; 3]) -> u64 {
+    n.iter().fold(1u64, |p, &x| p.saturating_mul(x))
+}
+
+/// Lattice points of a domain: `(shape + 1)` along each axis (a mesh needs the far plane).
+pub fn lattice_points(domain: &Domain) -> u64 {
+    product(domain.shape().map(|n| n.saturating_add(1)))
+}
+
+/// The grid's bound on a mesh of `domain`: at most [`MAX_TRIS_PER_CUBE`] triangles per cube
+/// plus [`MAX_CAP_TRIS_PER_SQUARE`] per face square of the domain (caps), and at most three
+/// vertices per lattice point (one per edge it owns) plus one per boundary point (cap corners).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MeshBound {
+    /// Vertices, at most.
+    pub vertices: u64,
+    /// Triangles, at most.
+    pub triangles: u64,
+}
+
+/// The mesh bound of `domain` (see [`MeshBound`]); `caps` for solids and sheets.
+pub fn mesh_bound(domain: &Domain, caps: bool) -> MeshBound {
+    let [x, y, z] = domain.shape();
+    let cubes = product([x, y, z]);
+    let squares = 2u64
+        .saturating_mul(x.saturating_mul(y))
+        .saturating_add(2u64.saturating_mul(y.saturating_mul(z)))
+        .saturating_add(2u64.saturating_mul(x.saturating_mul(z)));
+    let points = lattice_points(domain);
+    let mut triangles = cubes.saturating_mul(MAX_TRIS_PER_CUBE);
+    let mut vertices = points.saturating_mul(3);
+    if caps {
+        triangles = triangles.saturating_add(squares.saturating_mul(MAX_CAP_TRIS_PER_SQUARE));
+        vertices = vertices.saturating_add(squares);
+    }
+    MeshBound { vertices, triangles }
+}
+
+/// About how many bonds per cell `cutoff` Å gives among `sites` sites in a cell of `volume`
+/// Å³: half the sites in a ball of that radius, per site, at the mean density. The same
+/// estimate `render --bonds` refuses by ([`crate::render::bonds::estimate_bonds`]). Saturates
+/// at `u64::MAX`; 0 for an empty or degenerate cell.
+pub fn estimate_bonds(sites: u64, volume: f64, cutoff: f64) -> u64 {
+    let n = sites as f64;
+    let ball = 4.0 / 3.0 * std::f64::consts::PI * cutoff.powi(3);
+    let b = n * (ball * n / volume) / 2.0;
+    if b.is_nan() || volume <= 0.0 {
+        0
+    } else {
+        b as u64 // saturates at u64::MAX for +inf
+    }
+}
+
+/// The volume of the cell spanned by `cell`'s rows, Å³.
+pub fn cell_volume(cell: &[[f64; 3]; 3]) -> f64 {
+    let [a, b, c] = cell;
+    let x = [
+        b[1] * c[2] - b[2] * c[1],
+        b[2] * c[0] - b[0] * c[2],
+        b[0] * c[1] - b[1] * c[0],
+    ];
+    (a[0] * x[0] + a[1] * x[1] + a[2] * x[2]).abs()
+}
+
+/// Bytes per sample of each field format: 4 for the binary ones, 13 for the text of `.cube`.
+pub fn field_bytes_per_sample(format: crate::field::FieldFormat) -> u64 {
+    use crate::field::FieldFormat::*;
+    match format {
+        Npy | Vti | Raw => 4,
+        Cube => 13,
+    }
+}
+
+/// The least bytes each atom takes in a format (its coordinates at their narrowest): the
+/// estimate of an atom file's size is never above what is written.
+pub fn atom_bytes(format: crate::atoms::AtomFormat) -> u64 {
+    use crate::atoms::AtomFormat::*;
+    match format {
+        Extxyz => 28,
+        Lammps => 32,
+        Cif => 38,
+        Poscar => 30,
+        Pdb => 81,
+    }
+}
+
+/// Header bytes of any output, at most: the plans add one.
+pub const HEADER_BYTES: u64 = 4096;
+
+/// Bytes held per sample of an `eval` tile: three f32 tiles in flight (evaluated, queued,
+/// written) and the writer's own buffer (text for `.cube`, a transposed copy for `.vti`).
+pub const EVAL_BYTES_PER_TILE_SAMPLE: u64 = 3 * 4 + 14;
+
+/// Bytes of one entry of a tile list ([`crate::Tile`]).
+pub const TILE_BYTES: u64 = 48;
+
+/// Bytes per vertex of a mesh in memory with normals and owner keys: position, normal, key.
+pub const VERTEX_BYTES: u64 = 12 + 12 + 8;
+
+/// Bytes per triangle of a mesh in memory: three u32 indices.
+pub const TRIANGLE_BYTES: u64 = 12;
+
+/// `eval`: a field of `domain` streamed in tiles of `tile_samples` samples into `format`.
+pub fn eval(domain: &Domain, tile_samples: u64, format: crate::field::FieldFormat) -> Budget {
+    let samples = domain.len();
+    let tile = tile_samples.clamp(1, samples.max(1));
+    Budget::new("`eval`", "lower --cells, --res or --tile-mib")
+        .memory("samples per tile", tile, EVAL_BYTES_PER_TILE_SAMPLE)
+        .memory("tiles listed", samples.div_ceil(tile), TILE_BYTES)
+        .disk("samples", samples, field_bytes_per_sample(format))
+        .disk("header (at most)", 1, HEADER_BYTES)
+}
+
+/// `mesh`: slabs of about `tile_samples` lattice points, each meshed while the last is written;
+/// the mesh of a slab is bounded from its cubes (see [`mesh_bound`]). The output's size is not
+/// planned: it depends on the surface, and the grid's bound is far above a smooth surface's
+/// mesh; a full disk fails the write and removes the temporary file.
+pub fn mesh(domain: &Domain, tile_samples: u64, caps: bool) -> Budget {
+    let [x, y, z] = domain.shape();
+    let plane = y.saturating_add(1).saturating_mul(z.saturating_add(1));
+    // A slab holds at least two planes of lattice points, whatever the budget.
+    let planes = (tile_samples / plane.max(1)).clamp(2, x.saturating_add(1));
+    let slab = Domain {
+        cells: [1, domain.cells[1], domain.cells[2]],
+        res: [(planes - 1).min(u32::MAX as u64) as u32, domain.res[1], domain.res[2]],
+    };
+    let bound = mesh_bound(&slab, caps);
+    Budget::new("`mesh`", "lower --res or --tile-mib")
+        .memory(
+            "lattice points per slab",
+            planes.saturating_mul(plane),
+            crate::mesh::MESH_BYTES_PER_SAMPLE,
+        )
+        .memory(
+            "vertices of 3 slab meshes (at most)",
+            bound.vertices.saturating_mul(3),
+            VERTEX_BYTES,
+        )
+        .memory(
+            "triangles of 3 slab meshes (at most)",
+            bound.triangles.saturating_mul(3),
+            TRIANGLE_BYTES,
+        )
+}
+
+/// `analyze`: every lattice point of `domain` sampled at once, the capped solid's mesh in
+/// memory with owner keys, and the welded copy the topology is counted on (vertex map, edge
+/// map, union-find), all bounded from the grid.
+pub fn analyze(domain: &Domain) -> Budget {
+    let bound = mesh_bound(domain, true);
+    Budget::new(
+        "`analyze`",
+        "lower --cells or --res (the mesh is bounded from the grid: at most 5 triangles a cube)",
+    )
+    .memory("lattice points", lattice_points(domain), 4)
+    // Position, key; in the welded copy a map entry and a union-find parent.
+    .memory("vertices (at most)", bound.vertices, 12 + 8 + 24 + 4)
+    // The mesh's, the walls' and the welded triangles; 1.5 edges each in the edge map.
+    .memory("triangles (at most)", bound.triangles, 3 * TRIANGLE_BYTES + 30)
+}
+
+/// Bytes per sample of a foci or loci search: the field, its Laplacian or its Eq. 7 residual,
+/// and the flags of the candidate search, in f64.
+pub const SEARCH_BYTES_PER_SAMPLE: u64 = 32;
+
+/// `atoms`, before the search: the search grid of `res`³ samples of one cell.
+pub fn atom_search(res: u32) -> Budget {
+    let r = res as u64;
+    Budget::new("`atoms`", "lower --res").memory("search samples", product([r, r, r]), SEARCH_BYTES_PER_SAMPLE)
+}
+
+/// Bytes of one bond in a neighbour list ([`crate::atoms::bonds::Bond`]).
+pub const BOND_BYTES: u64 = 40;
+
+/// Bytes of one site of a basis ([`crate::atoms::Site`]).
+pub const SITE_BYTES: u64 = 32;
+
+/// `atoms`, after the search: the sites of `crystal`, bonds shorter than `cutoff`
+/// (each bridged by a new site with `bridge`), replicated over `cells` and written as `format`.
+/// The writer formats blocks of atoms in parallel and keeps a list of them.
+pub fn atoms(
+    crystal: &crate::atoms::Crystal,
+    cutoff: Option<f64>,
+    bridge: bool,
+    cells: [u32; 3],
+    format: crate::atoms::AtomFormat,
+) -> Budget {
+    let sites = crystal.sites.len() as u64;
+    let bonds = cutoff.map_or(0, |c| estimate_bonds(sites, cell_volume(&crystal.cell), c));
+    let basis = if bridge { sites.saturating_add(bonds) } else { sites };
+    let atoms = basis.saturating_mul(product(cells.map(u64::from)));
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get() as u64);
+    let mut b = Budget::new("`atoms`", "lower --cells (or the --bonds cutoff)")
+        .memory(
+            "bonds (estimated from the cutoff and the density of sites)",
+            bonds,
+            BOND_BYTES,
+        )
+        .memory("basis sites", basis, SITE_BYTES)
+        .memory("blocks of atoms listed", atoms.div_ceil(1 << 15), 8)
+        .memory(
+            "atoms formatted at once",
+            (1u64 << 15).saturating_mul(4 * threads).min(atoms),
+            48,
+        )
+        .disk("atoms", atoms, atom_bytes(format))
+        .disk("header (at most)", 1, HEADER_BYTES);
+    if bridge {
+        b.smaller = "lower --cells or the --bonds cutoff".into();
+    }
+    b
+}
+
+/// What `render` draws, for [`render`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RenderJob {
+    /// Image width and height, pixels.
+    pub size: (u32, u32),
+    /// The domain of the surface mesh, when one is drawn.
+    pub surface: Option<Domain>,
+    /// Copies of the surface's cell drawn (`--surface-cells`).
+    pub surface_repeats: [u32; 3],
+    /// Cells of the lattice (`--cells` with an [atoms] section).
+    pub lattice: Option<[u32; 3]>,
+}
+
+/// Bytes per pixel of a render: the RGBA image, its readback and the PNG encoder's copy.
+pub const PIXEL_BYTES: u64 = 12;
+
+/// Bytes per lattice cell or surface copy the renderer's plans may hold: one block of the
+/// culling plan (or one copy's shift, for the surface's bounds).
+pub const RENDER_CELL_BYTES: u64 = 24;
+
+/// `render`: the image, the surface's mesh (bounded from the grid, held twice while it is
+/// turned into the renderer's mesh) and the lattice's and surface copies' plans.
+pub fn render(job: &RenderJob) -> Budget {
+    let pixels = job.size.0 as u64 * job.size.1 as u64;
+    let mut b = Budget::new("`render`", "lower --size, --res, --cells or --surface-cells")
+        .memory("pixels", pixels, PIXEL_BYTES)
+        .disk("pixels (PNG, at most)", pixels, 4)
+        .disk("header (at most)", 1, HEADER_BYTES);
+    if let Some(d) = &job.surface {
+        let m = mesh_bound(d, false);
+        b = b
+            .memory(
+                "surface vertices (at most, held twice)",
+                m.vertices.saturating_mul(2),
+                24,
+            )
+            .memory(
+                "surface triangles (at most, held twice)",
+                m.triangles.saturating_mul(2),
+                TRIANGLE_BYTES,
+            )
+            .memory(
+                "surface copies",
+                product(job.surface_repeats.map(u64::from)),
+                RENDER_CELL_BYTES,
+            );
+    }
+    if let Some(cells) = job.lattice {
+        b = b.memory("lattice cells", product(cells.map(u64::from)), RENDER_CELL_BYTES);
+    }
+    b
+}
+
+/// `fit`: a field of `samples` samples read whole (f32 and the f64 copy the transform reads)
+/// and its complex spectrum.
+pub fn fit(samples: u64) -> Budget {
+    Budget::new(
+        "`fit`",
+        "fit a coarser field (e.g. from `cand-gpu eval` with a lower --res)",
+    )
+    .memory("samples", samples, 4 + 8 + 16)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse_with_binary_units() {
+        assert_eq!(parse_size("4096"), Ok(4096));
+        assert_eq!(parse_size("8G"), Ok(8 << 30));
+        assert_eq!(parse_size("512M"), Ok(512 << 20));
+        assert_eq!(parse_size("512m"), Ok(512 << 20));
+        assert_eq!(parse_size("64KiB"), Ok(64 << 10));
+        assert_eq!(parse_size("1.5T"), Ok(3 << 39));
+        assert_eq!(parse_size(" 2 GB "), Ok(2 << 30));
+        for bad in ["", "G", "-1G", "8X", "1e3", "inf", "99999999999T", "1.2.3M"] {
+            assert!(parse_size(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn meminfo_gives_bytes() {
+        let text = "MemTotal:       24683536 kB\nMemFree:        21058696 kB\n";
+        assert_eq!(parse_meminfo(text), Some(24683536 * 1024));
+        assert_eq!(parse_meminfo("MemFree: 1 kB\n"), None);
+        assert_eq!(parse_meminfo("MemTotal: lots kB\n"), None);
+    }
+
+    #[test]
+    fn human_sizes() {
+        assert_eq!(human(512), "512 B");
+        assert_eq!(human(1536), "1.5 KiB");
+        assert_eq!(human(1 << 40), "1.0 TiB");
+        assert_eq!(human(u64::MAX), "16.0 EiB");
+        assert_eq!(grouped(1049067596804), "1,049,067,596,804");
+        assert_eq!(grouped(12), "12");
+    }
+
+    fn limits(memory: u64, disk: Option<u64>) -> Limits {
+        Limits {
+            memory: Limit {
+                bytes: memory,
+                origin: Origin::Flag,
+            },
+            disk: disk.map(|bytes| Limit {
+                bytes,
+                origin: Origin::FreeSpace("out".into()),
+            }),
+        }
+    }
+
+    #[test]
+    fn plans_sum_their_parts_and_refuse_with_the_flag() {
+        let b = Budget::new("`eval`", "lower --res")
+            .memory("samples", 1000, 4)
+            .memory("tiles", 3, 8)
+            .disk("samples", 1000, 4);
+        assert_eq!(b.memory_bytes(), 4024);
+        assert_eq!(b.disk_bytes(), 4000);
+        assert!(b.check(&limits(4024, Some(4000))).is_ok());
+        let e = b.check(&limits(4023, None)).unwrap_err();
+        assert_eq!((e.resource, e.estimate, e.limit), (Resource::Memory, 4024, 4023));
+        let msg = e.to_string();
+        for needle in [
+            "`eval` needs about 3.9 KiB of memory",
+            "limit of 3.9 KiB",
+            "1,000 samples × 4 B",
+        ] {
+            assert!(msg.contains(needle), "{needle}: {msg}");
+        }
+        assert!(msg.contains("lower --res, or set the limit with --max-memory SIZE (e.g. --max-memory 1M)"));
+        let e = b.check(&limits(1 << 20, Some(100))).unwrap_err();
+        assert_eq!(e.resource, Resource::Disk);
+        assert!(e.to_string().contains("--max-disk") && e.to_string().contains("free space where `out`"));
+        // Without a known disk limit only memory is checked.
+        assert!(b.check(&limits(1 << 20, None)).is_ok());
+    }
+
+    #[test]
+    fn user_numbers_saturate_instead_of_overflowing() {
+        let b = Budget::new("x", "y")
+            .memory("atoms", u64::MAX, 48)
+            .memory("more", u64::MAX, u64::MAX);
+        assert_eq!(b.memory_bytes(), u64::MAX);
+        assert!(b.check(&Limits::unlimited()).is_ok());
+        let e = b.check(&limits(1 << 30, None)).unwrap_err().to_string();
+        assert!(
+            e.contains("needs more than 16.0 EiB") && e.ends_with("--max-memory SIZE"),
+            "{e}"
+        );
+        assert_eq!(product([u64::MAX, 2, 3]), u64::MAX);
+        assert_eq!(product([u64::MAX, 2, 0]), 0, "nothing times anything");
+        assert_eq!(product([3, 4, 5]), 60);
+        assert_eq!(estimate_bonds(u64::MAX, 1.0, 1e300), u64::MAX);
+        assert_eq!(estimate_bonds(10, 0.0, 1.0), 0);
+    }
+
+    #[test]
+    fn mesh_bounds_come_from_the_grid() {
+        let d = Domain::new([1; 3], [4, 5, 6]).unwrap();
+        let m = mesh_bound(&d, false);
+        assert_eq!(m.triangles, 5 * 4 * 5 * 6);
+        assert_eq!(m.vertices, 3 * 5 * 6 * 7);
+        let c = mesh_bound(&d, true);
+        assert_eq!(c.triangles, m.triangles + 3 * 2 * (20 + 30 + 24));
+        assert_eq!(crate::mesh::tables::MAX_TRIS as u64, MAX_TRIS_PER_CUBE);
+        assert_eq!(crate::mesh::tables::MAX_CAP_TRIS as u64, MAX_CAP_TRIS_PER_SQUARE);
+        assert_eq!(lattice_points(&d), 5 * 6 * 7);
+    }
+
+    #[test]
+    fn record_sizes_are_the_types() {
+        assert_eq!(std::mem::size_of::<crate::atoms::bonds::Bond>() as u64, BOND_BYTES);
+        assert_eq!(std::mem::size_of::<crate::atoms::Site>() as u64, SITE_BYTES);
+        assert_eq!(std::mem::size_of::<crate::Tile>() as u64, TILE_BYTES);
+    }
+
+    #[test]
+    fn the_bond_estimate_is_the_renderers() {
+        let mut c = crate::atoms::Crystal::orthorhombic([2.87; 3]);
+        c.push("Fe", [0.0; 3]);
+        c.push("Fe", [0.5; 3]);
+        for cutoff in [1.0, 2.6, 10.0, 1e3] {
+            let ours = estimate_bonds(2, 2.87f64.powi(3), cutoff) as f64;
+            let theirs = crate::render::bonds::estimate_bonds(&c, cutoff);
+            assert!((ours - theirs.floor()).abs() <= 1.0, "{cutoff}: {ours} vs {theirs}");
+        }
+    }
+
+    #[test]
+    fn limits_default_to_physical_memory_and_free_space() {
+        let l = Limits::new(None, None, &[Path::new("x.npy")]);
+        match l.memory.origin {
+            Origin::Physical(total) => assert_eq!(l.memory.bytes, (total as f64 * MEMORY_FRACTION) as u64),
+            Origin::Fallback => assert_eq!(l.memory.bytes, FALLBACK_MEMORY),
+            ref o => panic!("{o:?}"),
+        }
+        #[cfg(unix)]
+        assert!(matches!(l.disk, Some(Limit { origin: Origin::FreeSpace(ref d), .. }) if d == "."));
+        let l = Limits::new(Some(5), Some(7), &[Path::new("x.npy")]);
+        assert_eq!((l.memory.bytes, l.disk.map(|d| d.bytes)), (5, Some(7)));
+        assert_eq!(Limits::new(None, None, &[Path::new("/no/such/dir/x.npy")]).disk, None);
+        assert_eq!(output_dir(Path::new("a/b.npy")), Path::new("a"));
+        assert_eq!(output_dir(Path::new("b.npy")), Path::new("."));
+    }
+}
