@@ -35,8 +35,9 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     let domain = Domain::new(args.cells, args.res)?;
+    cand_gpu::budget::analyze(&domain).check(&args.common.limits(&[]))?;
+    let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     let sampled = Sampled::new(&model, domain)?;
     let mut out = std::io::stdout().lock();
     let level = match args.volume_fraction {

@@ -1,6 +1,8 @@
 //! Options shared by the subcommands that compute, and parsers for grid sizes.
 
 use anyhow::{bail, Context};
+use cand_gpu::budget::Limits;
+use std::path::Path;
 
 /// Options every computing subcommand takes.
 #[derive(clap::Args, Debug, Clone)]
@@ -19,6 +21,41 @@ pub struct Common {
     /// Print per-stage timings.
     #[arg(long, short)]
     pub verbose: bool,
+    #[command(flatten)]
+    pub limits: LimitArgs,
+}
+
+impl Common {
+    /// The limits for a job writing `outputs` (see [`LimitArgs::limits`]).
+    pub fn limits(&self, outputs: &[&Path]) -> Limits {
+        self.limits.limits(outputs)
+    }
+}
+
+/// `--max-memory` and `--max-disk`: the limits a job's plan is checked against before it starts.
+#[derive(clap::Args, Debug, Clone)]
+pub struct LimitArgs {
+    /// Most memory the job may hold, e.g. 8G or 512M (K, M, G, T are powers of 1024). A job
+    /// whose estimate is larger is refused before it starts, with the estimate. Default: 3/4
+    /// of physical memory.
+    #[arg(long, value_name = "SIZE", value_parser = size)]
+    pub max_memory: Option<u64>,
+    /// Most bytes the job may write, e.g. 100G. Default: the free space of the output's file
+    /// system.
+    #[arg(long, value_name = "SIZE", value_parser = size)]
+    pub max_disk: Option<u64>,
+}
+
+impl LimitArgs {
+    /// The limits given, or the defaults of [`Limits::new`] for a job writing `outputs`.
+    pub fn limits(&self, outputs: &[&Path]) -> Limits {
+        Limits::new(self.max_memory, self.max_disk, outputs)
+    }
+}
+
+/// A clap value parser for sizes such as `8G` ([`cand_gpu::budget::parse_size`]).
+pub fn size(s: &str) -> Result<u64, String> {
+    cand_gpu::budget::parse_size(s).map_err(|e| e.to_string())
 }
 
 /// The `--backend` choices.

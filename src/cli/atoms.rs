@@ -3,7 +3,7 @@
 use super::args::{triple, Common};
 use cand_gpu::atoms::{bonds, build, symmetry, AtomFormat, Supercell};
 use cand_gpu::gpu::{GpuError, GpuFoci, GpuSupercell};
-use cand_gpu::Model;
+use cand_gpu::{budget, Model};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -59,6 +59,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--bridge takes an element symbol such as O, not `{b}`"
         );
     }
+    let mut outputs = vec![args.output.as_path()];
+    outputs.extend(args.curves.as_deref());
+    let limits = args.common.limits(&outputs);
+    budget::atom_search(args.res).check(&limits)?;
     let engine = super::backend::compute_engine(&args.common)?;
     let (mut crystal, report) = match &engine {
         Some(e) => {
@@ -67,6 +71,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => build::crystal(&model, args.res)?,
     };
+    // Before the neighbour search and the supercell: bonds from the cutoff and the density of
+    // sites, atoms from the basis and --cells.
+    budget::atoms(&crystal, args.bonds, args.bridge.is_some(), args.cells, format).check(&limits)?;
     let mut err = std::io::stderr().lock();
     if !args.common.quiet {
         for line in &report.classes {

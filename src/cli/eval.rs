@@ -2,8 +2,8 @@
 
 use super::args::{triple, Common};
 use super::backend;
-use cand_gpu::field::{create_sink, FieldMeta};
-use cand_gpu::{stream, Domain, Model};
+use cand_gpu::field::{create_sink, FieldFormat, FieldMeta};
+use cand_gpu::{budget, stream, Domain, Model};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -31,6 +31,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
     let model = Model::load(&args.file)?;
     let domain = Domain::new(args.cells, args.res)?;
+    let tile_samples = args.tile_mib.max(1).saturating_mul(1 << 18);
+    budget::eval(&domain, tile_samples, FieldFormat::from_path(&args.output)?)
+        .check(&args.common.limits(&[&args.output]))?;
     let meta = FieldMeta {
         domain,
         cell: model.cell,
@@ -39,7 +42,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let source = backend::evaluator(&args.common, &model, domain)?;
     let sink = create_sink(&args.output, &meta)?;
     let bar = super::progress::bar(&args.common, domain.len(), "sampling");
-    stream::stream(source.as_ref(), sink, args.tile_mib.max(1) << 18, &mut |done, _| {
+    stream::stream(source.as_ref(), sink, tile_samples, &mut |done, _| {
         bar.set_position(done)
     })?;
     bar.finish_and_clear();

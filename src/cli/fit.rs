@@ -22,11 +22,22 @@ pub struct Args {
     /// The model file to write (TOML).
     #[arg(long, short)]
     pub output: PathBuf,
+    #[command(flatten)]
+    pub limits: super::args::LimitArgs,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.terms == 0 {
         bail!("--terms 0 asks for no terms: give at least 1, e.g. --terms 8");
+    }
+    // The samples a file can hold, at most: 4 bytes each in binary formats, 2 in text (a
+    // digit and a separator).
+    if let Ok(meta) = std::fs::metadata(&args.field) {
+        let per = match FieldFormat::from_path(&args.field) {
+            Ok(FieldFormat::Cube) => 2,
+            _ => 4,
+        };
+        cand_gpu::budget::fit(meta.len() / per).check(&args.limits.limits(&[&args.output]))?;
     }
     let (shape, values, extent) = read(&args.field)?;
     let cells = args.cells.map(|c| c as usize);

@@ -6,7 +6,7 @@ use cand_gpu::mesh::{
     create_sink, MeshInfo, MeshKind, MeshMeta, MeshOptions, MeshSink, MeshTile, Mesher, Side, Unit,
     MESH_BYTES_PER_SAMPLE,
 };
-use cand_gpu::{Domain, Model};
+use cand_gpu::{budget, Domain, Model};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -84,8 +84,11 @@ impl MeshSink for Counted<'_> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
     // Convolutions become cosine sums first, as for every backend.
-    let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     let domain = Domain::new(args.cells, args.res)?;
+    let tile_samples = args.tile_mib.max(1).saturating_mul(1 << 20) / MESH_BYTES_PER_SAMPLE;
+    let caps = args.solid || args.sheet.is_some();
+    budget::mesh(&domain, tile_samples, caps).check(&args.common.limits(&[&args.output]))?;
+    let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     let kind = match (args.solid, args.sheet) {
         (_, Some(t)) => MeshKind::Sheet(t),
         (true, None) => MeshKind::Solid(match args.side {
@@ -96,7 +99,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let mut options = MeshOptions::new(kind);
     options.level = args.level;
-    options.tile_samples = (args.tile_mib.max(1) << 20) / MESH_BYTES_PER_SAMPLE;
+    options.tile_samples = tile_samples;
     let mut mesher = Mesher::new(&model, domain, options)?;
     if let Some(engine) = backend::compute_engine(&args.common)? {
         mesher = mesher.on_gpu(&engine)?;

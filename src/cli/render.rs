@@ -8,7 +8,7 @@ use cand_gpu::render::{
     default_camera, default_scene, Background, ClipBox, Color, Lattice, MeshItem, Projection, RenderSettings, Renderer,
     Scene, SurfaceMesh, View, DEFAULT_CELLS, DEFAULT_MODEL, DEFAULT_VIEW,
 };
-use cand_gpu::{Domain, Model};
+use cand_gpu::{budget, Domain, Model};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -188,6 +188,32 @@ fn surface_item(mesh: SurfaceMesh, model: &Model, cells: [u32; 3]) -> MeshItem {
     }
 }
 
+/// The resource plan of the scene `args` describe (see [`scene`]), before anything is built.
+fn plan(args: &Args) -> anyhow::Result<budget::Budget> {
+    let has_atoms = match &args.file {
+        None => true,
+        Some(path) => Model::load(path)?.atoms.is_some(),
+    };
+    let surface_cells = match (&args.file, has_atoms) {
+        (Some(_), false) => args.cells.unwrap_or([1; 3]),
+        _ => [1; 3],
+    };
+    let job = budget::RenderJob {
+        size: args.size,
+        surface: match args.no_surface {
+            true => None,
+            false => Some(Domain::new(surface_cells, [args.res; 3])?),
+        },
+        surface_repeats: args.surface_cells.unwrap_or([1; 3]),
+        lattice: match &args.file {
+            None => Some([args.cells.map_or(DEFAULT_CELLS, |c| c[0]); 3]),
+            Some(_) if has_atoms => Some(args.cells.unwrap_or([3; 3])),
+            Some(_) => None,
+        },
+    };
+    Ok(budget::render(&job))
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
     let (width, height) = args.size;
@@ -199,6 +225,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--bonds takes a positive cutoff in Å, not {cutoff}; give e.g. --bonds 3.0"
         );
     }
+    plan(&args)?.check(&args.common.limits(&[&args.output]))?;
     let engine = super::backend::engine(&args.common)?;
     let bond_limit = engine.as_ref().map_or(MAX_BONDS_CPU, |e| {
         max_bonds_per_cell(e.limits().max_storage_buffer_binding_size as u64)

@@ -1,1 +1,300 @@
 //! Jobs too big for the machine: refused up front, with the estimate and the flag.
+//!
+//! Every refusal exits 1 and names the estimate ("needs about …"), the limit ("over the limit
+//! of …") and the flag that changes it, and leaves the output directory empty. Each test also
+//! shows the flag working both ways: a small job the default limits accept is refused under a
+//! tiny `--max-memory`.
+
+use super::{assert_refused, cand_in, listing, text, write};
+use std::path::{Path, PathBuf};
+
+const GYROID: &str = "[surfaces]\nG = { preset = \"G\" }\n[model]\nphi = \"G\"\n";
+
+const BCC: &str = "[surfaces]\nP = { preset = \"P\" }\n[model]\nphi = \"P\"\ncell = [2.87, 2.87, 2.87]\n\
+                   [atoms]\nmethod = \"foci\"\nfield = \"laplacian\"\nspecies = { max = \"Fe\", min = \"Fe\" }\n";
+
+/// A scratch directory with `model.toml` holding `model`, and an empty `out/` for outputs.
+fn setup(model: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "model.toml", model);
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    (dir, out)
+}
+
+/// Runs `args` (on the CPU) and asserts a clean refusal by `flag` that names the estimate and
+/// the limit and every one of `needles`, with nothing left in `out`.
+#[track_caller]
+fn refused(dir: &Path, out: &Path, args: &[&str], flag: &str, needles: &[&str]) {
+    let o = cand_in(dir, &[args, &["--backend", "cpu"]].concat());
+    let mut all = vec!["needs ", "over the limit of", flag];
+    all.extend_from_slice(needles);
+    assert_refused(&o, &all);
+    assert_eq!(listing(out), Vec::<String>::new(), "left behind after:\n{}", text(&o));
+}
+
+/// Runs a small job `args` (on the CPU): it succeeds with the default limits and is refused
+/// with `--max-memory 1K`, leaving nothing behind then.
+#[track_caller]
+fn small_job_follows_the_flag(dir: &Path, out: &Path, args: &[&str]) {
+    let cpu = [args, &["--backend", "cpu"]].concat();
+    let o = cand_in(dir, &cpu);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "the default limits refuse a small job:\n{}",
+        text(&o)
+    );
+    for name in listing(out) {
+        std::fs::remove_file(out.join(name)).unwrap();
+    }
+    refused(
+        dir,
+        out,
+        &[args, &["--max-memory", "1K"]].concat(),
+        "--max-memory",
+        &["limit of 1.0 KiB (set by --max-memory)"],
+    );
+}
+
+#[test]
+fn analyze_of_a_huge_grid_is_refused_before_it_samples() {
+    // Aborted with "memory allocation of 1049067596804 bytes failed".
+    let (dir, out) = setup(GYROID);
+    refused(
+        dir.path(),
+        &out,
+        &["analyze", "model.toml", "--cells", "100", "--res", "64"],
+        "--max-memory",
+        &[
+            "`analyze` needs about",
+            "262,266,899,201 lattice points",
+            "triangles (at most)",
+        ],
+    );
+    small_job_follows_the_flag(dir.path(), &out, &["analyze", "model.toml", "--res", "16"]);
+}
+
+#[test]
+fn atoms_of_a_huge_supercell_are_refused_before_the_file() {
+    // Aborted and left a temporary file.
+    let (dir, out) = setup(BCC);
+    refused(
+        dir.path(),
+        &out,
+        &["atoms", "model.toml", "--cells", "100000", "-o", "out/a.xyz"],
+        "--max-memory",
+        &["`atoms` needs about", "lower --cells"],
+    );
+    small_job_follows_the_flag(
+        dir.path(),
+        &out,
+        &["atoms", "model.toml", "--cells", "2", "-o", "out/a.xyz"],
+    );
+}
+
+#[test]
+fn atoms_with_an_absurd_bond_cutoff_are_refused_before_the_search() {
+    // Ran past 60 s with 2.3 GB resident; `render --bonds` already refused the same cutoff.
+    let (dir, out) = setup(BCC);
+    refused(
+        dir.path(),
+        &out,
+        &["atoms", "model.toml", "--bonds", "1e9", "-o", "out/a.xyz"],
+        "--max-memory",
+        &[
+            "needs more than 16.0 EiB",
+            "bonds (estimated from the cutoff and the density of sites)",
+        ],
+    );
+    small_job_follows_the_flag(
+        dir.path(),
+        &out,
+        &["atoms", "model.toml", "--bonds", "2.6", "-o", "out/a.xyz"],
+    );
+}
+
+#[test]
+fn atoms_with_a_huge_search_grid_are_refused() {
+    let (dir, out) = setup(BCC);
+    refused(
+        dir.path(),
+        &out,
+        &["atoms", "model.toml", "--res", "100000", "-o", "out/a.xyz"],
+        "--max-memory",
+        &["search samples", "lower --res"],
+    );
+}
+
+#[test]
+fn render_of_a_huge_lattice_is_refused_before_the_scene() {
+    // Ran until killed while memory grew.
+    let (dir, out) = setup(BCC);
+    refused(
+        dir.path(),
+        &out,
+        &["render", "model.toml", "--cells", "100000", "-o", "out/r.png"],
+        "--max-memory",
+        &["`render` needs about", "1,000,000,000,000,000 lattice cells"],
+    );
+    small_job_follows_the_flag(
+        dir.path(),
+        &out,
+        &[
+            "render",
+            "model.toml",
+            "--cells",
+            "1",
+            "--res",
+            "8",
+            "--size",
+            "32x24",
+            "-o",
+            "out/r.png",
+        ],
+    );
+}
+
+#[test]
+fn render_of_a_huge_surface_repeat_is_refused_before_the_scene() {
+    // Ran until killed while memory grew.
+    let (dir, out) = setup(BCC);
+    refused(
+        dir.path(),
+        &out,
+        &["render", "model.toml", "--surface-cells", "100000", "-o", "out/r.png"],
+        "--max-memory",
+        &["1,000,000,000,000,000 surface copies", "--surface-cells"],
+    );
+    small_job_follows_the_flag(
+        dir.path(),
+        &out,
+        &[
+            "render",
+            "model.toml",
+            "--cells",
+            "1",
+            "--surface-cells",
+            "2",
+            "--res",
+            "8",
+            "--size",
+            "32x24",
+            "-o",
+            "out/r.png",
+        ],
+    );
+}
+
+#[test]
+fn render_of_a_huge_surface_mesh_is_refused() {
+    let (dir, out) = setup(GYROID);
+    refused(
+        dir.path(),
+        &out,
+        &["render", "model.toml", "--cells", "1000", "-o", "out/r.png"],
+        "--max-memory",
+        &["surface triangles (at most"],
+    );
+}
+
+#[test]
+fn eval_larger_than_the_free_disk_is_refused_up_front() {
+    let (dir, out) = setup(GYROID);
+    let free = cand_gpu::budget::free_space(&out).expect("the free space of a temporary directory");
+    // Cells of 64³ float32 samples (1 MiB each) until the file is twice the free space.
+    let cells = ((2 * free) as f64 / (1 << 20) as f64).cbrt().ceil().max(1.0) as u64;
+    assert!(
+        cells * 64 <= 1 << 16,
+        "the free disk ({free} bytes) is beyond what a domain can fill"
+    );
+    let cells = cells.to_string();
+    refused(
+        dir.path(),
+        &out,
+        &[
+            "eval",
+            "model.toml",
+            "--cells",
+            &cells,
+            "--res",
+            "64",
+            "-o",
+            "out/f.npy",
+        ],
+        "--max-disk",
+        &["of disk space", "the free space where", "samples × 4 B"],
+    );
+    // The same job with a disk limit set by hand names the flag as its origin.
+    refused(
+        dir.path(),
+        &out,
+        &[
+            "eval",
+            "model.toml",
+            "--cells",
+            "100",
+            "--res",
+            "64",
+            "-o",
+            "out/f.npy",
+            "--max-disk",
+            "1G",
+        ],
+        "--max-disk",
+        &["976.6 GiB of disk space", "(set by --max-disk)"],
+    );
+    small_job_follows_the_flag(
+        dir.path(),
+        &out,
+        &["eval", "model.toml", "--res", "16", "-o", "out/f.npy"],
+    );
+    refused(
+        dir.path(),
+        &out,
+        &[
+            "eval",
+            "model.toml",
+            "--res",
+            "16",
+            "-o",
+            "out/f.npy",
+            "--max-disk",
+            "1K",
+        ],
+        "--max-disk",
+        &["limit of 1.0 KiB"],
+    );
+}
+
+#[test]
+fn mesh_and_fit_follow_the_memory_limit() {
+    let (dir, out) = setup(GYROID);
+    small_job_follows_the_flag(
+        dir.path(),
+        &out,
+        &["mesh", "model.toml", "--res", "16", "-o", "out/m.stl"],
+    );
+    let o = cand_in(
+        dir.path(),
+        &["eval", "model.toml", "--res", "16", "-o", "f.npy", "--backend", "cpu"],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let fit = ["fit", "f.npy", "--terms", "2", "-o", "out/fit.toml"];
+    let o = cand_in(dir.path(), &fit);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    std::fs::remove_file(out.join("fit.toml")).unwrap();
+    let o = cand_in(dir.path(), &[&fit[..], &["--max-memory", "1K"]].concat());
+    assert_refused(&o, &["`fit` needs about", "limit of 1.0 KiB", "--max-memory"]);
+    assert_eq!(listing(&out), Vec::<String>::new());
+}
+
+#[test]
+fn sizes_that_are_not_sizes_are_refused_with_an_example() {
+    let (dir, _out) = setup(GYROID);
+    for bad in ["lots", "-1G", "8X"] {
+        let o = cand_in(dir.path(), &["analyze", "model.toml", &format!("--max-memory={bad}")]);
+        assert_eq!(o.status.code(), Some(2), "clap's usage error:\n{}", text(&o));
+        assert!(text(&o).contains("e.g. 8G or 512M"), "{}", text(&o));
+    }
+}
