@@ -465,18 +465,25 @@ pub fn mesh_bound(domain: &Domain, caps: bool) -> MeshBound {
 }
 
 /// About how many bonds per cell `cutoff` Å gives among `sites` sites in a cell of `volume`
-/// Å³: half the sites in a ball of that radius, per site, at the mean density. The same
-/// estimate `render --bonds` refuses by ([`crate::render::bonds::estimate_bonds`]). Saturates
+/// Å³: half the sites in a ball of that radius, per site, at the mean density. `render
+/// --bonds` refuses by the same estimate ([`crate::render::bonds::estimate_bonds`]). Saturates
 /// at `u64::MAX`; 0 for an empty or degenerate cell.
 pub fn estimate_bonds(sites: u64, volume: f64, cutoff: f64) -> u64 {
-    let n = sites as f64;
-    let ball = 4.0 / 3.0 * std::f64::consts::PI * cutoff.powi(3);
-    let b = n * (ball * n / volume) / 2.0;
+    let b = bonds_per_cell(sites, volume, cutoff);
     if b.is_nan() || volume <= 0.0 {
         0
     } else {
         b as u64 // saturates at u64::MAX for +inf
     }
+}
+
+/// [`estimate_bonds`] as a float: half the sites in a ball of radius `cutoff`, per site.
+/// Exact for none, but cheap, and close for large cutoffs, where the search itself would take
+/// too long.
+pub fn bonds_per_cell(sites: u64, volume: f64, cutoff: f64) -> f64 {
+    let n = sites as f64;
+    let ball = 4.0 / 3.0 * std::f64::consts::PI * cutoff.powi(3);
+    n * (ball * n / volume) / 2.0
 }
 
 /// The volume of the cell spanned by `cell`'s rows, Å³.
@@ -514,6 +521,17 @@ pub fn atom_bytes(format: crate::atoms::AtomFormat) -> u64 {
 
 /// Header bytes of any output, at most: the plans add one.
 pub const HEADER_BYTES: u64 = 4096;
+
+/// Bytes of working memory per sample of a mesh slab: the f32 value, the inside bit, the
+/// mask, the case, two u32 vertex indices and the source's f32 output. Divide a memory budget
+/// by this to get [`crate::mesh::MeshOptions::tile_samples`] ([`samples_in_mib`]).
+pub const MESH_BYTES_PER_SAMPLE: u64 = 19;
+
+/// Samples of `bytes_per_sample` bytes in `mib` MiB, at least one, saturating: the tile that
+/// `--tile-mib` asks for (4 bytes a sample for `eval`, [`MESH_BYTES_PER_SAMPLE`] for `mesh`).
+pub fn samples_in_mib(mib: u64, bytes_per_sample: u64) -> u64 {
+    (mib.max(1).saturating_mul(1 << 20) / bytes_per_sample.max(1)).max(1)
+}
 
 /// Bytes held per sample of an `eval` tile: three f32 tiles in flight (evaluated, queued,
 /// written) and the writer's own buffer (text for `.cube`, a transposed copy for `.vti`).
@@ -557,7 +575,7 @@ pub fn mesh(domain: &Domain, tile_samples: u64, caps: bool) -> Budget {
         .memory(
             "lattice points per slab",
             planes.saturating_mul(plane),
-            crate::mesh::MESH_BYTES_PER_SAMPLE,
+            MESH_BYTES_PER_SAMPLE,
         )
         .memory(
             "vertices of 3 slab meshes (at most)",
@@ -808,6 +826,16 @@ mod tests {
         assert_eq!(crate::mesh::tables::MAX_TRIS as u64, MAX_TRIS_PER_CUBE);
         assert_eq!(crate::mesh::tables::MAX_CAP_TRIS as u64, MAX_CAP_TRIS_PER_SQUARE);
         assert_eq!(lattice_points(&d), 5 * 6 * 7);
+    }
+
+    #[test]
+    fn tiles_from_mib_saturate() {
+        assert_eq!(samples_in_mib(64, 4), 16 << 20);
+        assert_eq!(samples_in_mib(0, 4), 1 << 18, "at least one MiB");
+        assert_eq!(samples_in_mib(u64::MAX, 19), u64::MAX / 19);
+        assert_eq!(samples_in_mib(1, u64::MAX), 1);
+        let d = Domain::cube(1, 8).unwrap();
+        assert_eq!(eval(&d, u64::MAX, crate::field::FieldFormat::Npy).memory[0].count, 512);
     }
 
     #[test]

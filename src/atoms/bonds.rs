@@ -12,12 +12,52 @@ pub struct Bond {
     pub length: f64,
 }
 
+/// A neighbour list that would not fit.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BondsError {
+    /// More bonds than the caller allows.
+    #[error(
+        "more than {max} bonds are shorter than {cutoff} Å ({} B each): give a cutoff a little over the \
+         nearest-neighbour distance, or raise --max-memory",
+        crate::budget::BOND_BYTES
+    )]
+    TooMany {
+        /// The cutoff, Å.
+        cutoff: f64,
+        /// The most bonds allowed.
+        max: u64,
+    },
+    /// The allocator refused to grow the list.
+    #[error("out of memory after {bonds} bonds shorter than {cutoff} Å: give a smaller cutoff")]
+    OutOfMemory {
+        /// The cutoff, Å.
+        cutoff: f64,
+        /// Bonds found when the allocation failed.
+        bonds: u64,
+    },
+}
+
 /// Every pair of sites (over all periodic images) closer than `cutoff` Å, each listed once.
 ///
 /// Sites are binned into cells of at least `cutoff` across where the crystal cell allows; a
 /// site looks only into the bins within reach, with periodic wrap and the image shift that
-/// the wrap implies, so the cost grows with the number of sites, not its square.
+/// the wrap implies, so the cost grows with the number of sites, not its square. Where the
+/// count is not known to be small, use [`neighbours_at_most`].
 pub fn neighbours(crystal: &Crystal, cutoff: f64) -> Vec<Bond> {
+    match neighbours_at_most(crystal, cutoff, u64::MAX) {
+        Ok(bonds) => bonds,
+        // Only an allocation failure gets here; the allocator's own rule is to abort.
+        Err(_) => std::alloc::handle_alloc_error(std::alloc::Layout::new::<Bond>()),
+    }
+}
+
+/// [`neighbours`], stopping with an error once more than `max` bonds are found or the list
+/// cannot grow, so that a cutoff far past the nearest neighbours costs at most `max` bonds.
+///
+/// # Errors
+/// [`BondsError::TooMany`] past `max` bonds, [`BondsError::OutOfMemory`] when the allocator
+/// refuses to grow the list.
+pub fn neighbours_at_most(crystal: &Crystal, cutoff: f64, max: u64) -> Result<Vec<Bond>, BondsError> {
     let c = &crystal.cell;
     let cross = |u: [f64; 3], v: [f64; 3]| {
         [
@@ -62,6 +102,16 @@ pub fn neighbours(crystal: &Crystal, cutoff: f64) -> Vec<Bond> {
                         let f = [0, 1, 2].map(|a| crystal.sites[j].frac[a] + shift[a] as f64 - si.frac[a]);
                         let length = norm(crystal.to_cartesian(f));
                         if length < cutoff && length > 1e-9 {
+                            if out.len() as u64 >= max {
+                                return Err(BondsError::TooMany { cutoff, max });
+                            }
+                            if out.len() == out.capacity() {
+                                out.try_reserve(out.len().max(64))
+                                    .map_err(|_| BondsError::OutOfMemory {
+                                        cutoff,
+                                        bonds: out.len() as u64,
+                                    })?;
+                            }
                             out.push(Bond { i, j, shift, length });
                         }
                     }
@@ -69,7 +119,7 @@ pub fn neighbours(crystal: &Crystal, cutoff: f64) -> Vec<Bond> {
             }
         }
     }
-    out
+    Ok(out)
 }
 
 /// Coordination numbers per site.
@@ -154,6 +204,17 @@ mod tests {
             assert!(coordination(&c, &second).iter().all(|&k| k == 14), "n = {n}");
             assert!(near.iter().all(|b| (b.length - 2.87 * 3f64.sqrt() / 2.0).abs() < 1e-9));
         }
+    }
+
+    #[test]
+    fn a_bond_cap_stops_the_search() {
+        let c = bcc(2);
+        assert_eq!(neighbours_at_most(&c, 2.6, 64).unwrap().len(), 64);
+        let e = neighbours_at_most(&c, 2.6, 63).unwrap_err();
+        assert_eq!(e, BondsError::TooMany { cutoff: 2.6, max: 63 });
+        assert!(e.to_string().contains("--max-memory"), "{e}");
+        // A cutoff of a kilometre stops after the cap, not after 10²⁷ bonds.
+        assert!(neighbours_at_most(&c, 1e13, 1000).is_err());
     }
 
     #[test]

@@ -81,7 +81,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     if let Some(cutoff) = args.bonds {
-        let list = bonds::neighbours(&crystal, cutoff);
+        // The estimate can be passed (sites that cluster); the list stops at the memory limit.
+        let list = bonds::neighbours_at_most(&crystal, cutoff, limits.memory.bytes / budget::BOND_BYTES)?;
         if !args.common.quiet {
             for line in bonds::summary(&crystal, &list) {
                 writeln!(err, "{line}")?;

@@ -31,7 +31,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
     let model = Model::load(&args.file)?;
     let domain = Domain::new(args.cells, args.res)?;
-    let tile_samples = args.tile_mib.max(1).saturating_mul(1 << 18);
+    let tile_samples = budget::samples_in_mib(args.tile_mib, 4);
     budget::eval(&domain, tile_samples, FieldFormat::from_path(&args.output)?)
         .check(&args.common.limits(&[&args.output]))?;
     let meta = FieldMeta {

@@ -85,7 +85,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
     // Convolutions become cosine sums first, as for every backend.
     let domain = Domain::new(args.cells, args.res)?;
-    let tile_samples = args.tile_mib.max(1).saturating_mul(1 << 20) / MESH_BYTES_PER_SAMPLE;
+    let tile_samples = budget::samples_in_mib(args.tile_mib, MESH_BYTES_PER_SAMPLE);
     let caps = args.solid || args.sheet.is_some();
     budget::mesh(&domain, tile_samples, caps).check(&args.common.limits(&[&args.output]))?;
     let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;

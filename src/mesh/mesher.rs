@@ -11,10 +11,7 @@ use crate::stream::TileSource;
 use crate::Error;
 use std::sync::mpsc;
 
-/// Bytes of working memory per sample of a slab: the f32 value, the inside bit, the mask,
-/// the case, two u32 vertex indices and the source's f32 output. Divide a memory budget by
-/// this to get [`MeshOptions::tile_samples`].
-pub const MESH_BYTES_PER_SAMPLE: u64 = 19;
+pub use crate::budget::MESH_BYTES_PER_SAMPLE;
 
 /// A model's mesh over a domain, ready to be streamed into sinks.
 pub struct Mesher {

@@ -20,20 +20,13 @@ pub const MAX_BONDS_CPU: u64 = 1 << 16;
 /// About how many bonds per cell `cutoff` gives: half the atoms in a ball of that radius, per
 /// site, at the crystal's mean density. Exact for none, but cheap, and close for large
 /// cutoffs, where the search itself would take too long.
+/// The estimate of every resource plan ([`crate::budget::bonds_per_cell`]).
 pub fn estimate_bonds(crystal: &Crystal, cutoff: f64) -> f64 {
-    let n = crystal.sites.len() as f64;
-    let ball = 4.0 / 3.0 * std::f64::consts::PI * cutoff.powi(3);
-    n * (ball * n / volume(crystal)) / 2.0
+    crate::budget::bonds_per_cell(crystal.sites.len() as u64, volume(crystal), cutoff)
 }
 
 fn volume(c: &Crystal) -> f64 {
-    let [a, b, cc] = c.cell;
-    let x = [
-        b[1] * cc[2] - b[2] * cc[1],
-        b[2] * cc[0] - b[0] * cc[2],
-        b[0] * cc[1] - b[1] * cc[0],
-    ];
-    (a[0] * x[0] + a[1] * x[1] + a[2] * x[2]).abs()
+    crate::budget::cell_volume(&c.cell)
 }
 
 /// The bonds of `crystal` shorter than `cutoff` Å, at most `limit` per cell.
