@@ -673,15 +673,24 @@ pub struct RenderJob {
 /// Bytes per pixel of a render: the RGBA image, its readback and the PNG encoder's copy.
 pub const PIXEL_BYTES: u64 = 12;
 
-/// Bytes per lattice cell or surface copy the renderer's plans may hold: one block of the
-/// culling plan (or one copy's shift, for the surface's bounds).
+/// Bytes per surface copy the renderer holds: one copy's shift, for the surface's bounds.
 pub const RENDER_CELL_BYTES: u64 = 24;
 
-/// `render`: the image, the surface's mesh (bounded from the grid, held twice while it is
-/// turned into the renderer's mesh) and the lattice's and surface copies' plans.
+/// Host memory a lattice render holds per cell along the lattice's longest edge, measured
+/// with the CPU adapter (lavapipe) at 40 to 300 cells: its culling passes, their queries and
+/// command buffers grow with the edge (4.5 MiB a cell at 40, 3.1 at 300), not with the cells'
+/// count.
+pub const RENDER_BYTES_PER_EDGE_CELL: u64 = 5 << 20;
+
+/// Host memory of the render device, its pipelines and fixed buffers, measured with lavapipe.
+pub const RENDER_DEVICE_BYTES: u64 = 128 << 20;
+
+/// `render`: the device, the image, the surface's mesh (bounded from the grid, held twice while
+/// it is turned into the renderer's mesh), the surface copies and the lattice's culling passes.
 pub fn render(job: &RenderJob) -> Budget {
     let pixels = job.size.0 as u64 * job.size.1 as u64;
     let mut b = Budget::new("`render`", "lower --size, --res, --cells or --surface-cells")
+        .memory("device (pipelines, fixed buffers)", 1, RENDER_DEVICE_BYTES)
         .memory("pixels", pixels, PIXEL_BYTES)
         .disk("pixels (PNG, at most)", pixels, 4)
         .disk("header (at most)", 1, HEADER_BYTES);
@@ -705,7 +714,8 @@ pub fn render(job: &RenderJob) -> Budget {
             );
     }
     if let Some(cells) = job.lattice {
-        b = b.memory("lattice cells", product(cells.map(u64::from)), RENDER_CELL_BYTES);
+        let edge = cells.iter().copied().max().unwrap_or(1) as u64;
+        b = b.memory("lattice cells along the longest edge", edge, RENDER_BYTES_PER_EDGE_CELL);
     }
     b
 }
@@ -836,6 +846,47 @@ mod tests {
         assert_eq!(samples_in_mib(1, u64::MAX), 1);
         let d = Domain::cube(1, 8).unwrap();
         assert_eq!(eval(&d, u64::MAX, crate::field::FieldFormat::Npy).memory[0].count, 512);
+    }
+
+    #[test]
+    fn render_plans_grow_with_what_is_drawn() {
+        let job = RenderJob {
+            size: (1920, 1080),
+            surface: Some(Domain::cube(1, 48).unwrap()),
+            surface_repeats: [1; 3],
+            lattice: Some([80; 3]),
+        };
+        let base = render(&job).memory_bytes();
+        assert!(base < 1 << 30, "the default scene plans {}", human(base));
+        let huge = |j: RenderJob| render(&j).memory_bytes();
+        assert!(
+            huge(RenderJob {
+                lattice: Some([100_000; 3]),
+                ..job
+            }) > 400 << 30
+        );
+        assert!(
+            huge(RenderJob {
+                lattice: Some([100_000, 1, 1]),
+                ..job
+            }) > 400 << 30
+        );
+        assert_eq!(
+            huge(RenderJob {
+                surface_repeats: [100_000; 3],
+                ..job
+            }),
+            u64::MAX.min(base + 24_000_000_000_000_000 - 24)
+        );
+        assert_eq!(
+            render(&RenderJob {
+                surface: None,
+                lattice: None,
+                ..job
+            })
+            .disk_bytes(),
+            1920 * 1080 * 4 + HEADER_BYTES
+        );
     }
 
     #[test]

@@ -135,7 +135,7 @@ fn render_of_a_huge_lattice_is_refused_before_the_scene() {
         &out,
         &["render", "model.toml", "--cells", "100000", "-o", "out/r.png"],
         "--max-memory",
-        &["`render` needs about", "1,000,000,000,000,000 lattice cells"],
+        &["`render` needs about", "100,000 lattice cells along the longest edge"],
     );
     small_job_follows_the_flag(
         dir.path(),
