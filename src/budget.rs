@@ -609,10 +609,19 @@ pub fn analyze(domain: &Domain) -> Budget {
 /// and the flags of the candidate search, in f64.
 pub const SEARCH_BYTES_PER_SAMPLE: u64 = 32;
 
-/// `atoms`, before the search: the search grid of `res`³ samples of one cell.
-pub fn atom_search(res: u32) -> Budget {
+/// `atoms`, before the search: the search grid of `res`³ samples of one cell, and a supercell
+/// of `cells` with at least one atom a cell, written as `format` (the basis is not known yet).
+pub fn atom_search(res: u32, cells: [u32; 3], format: crate::atoms::AtomFormat) -> Budget {
     let r = res as u64;
-    Budget::new("`atoms`", "lower --res").memory("search samples", product([r, r, r]), SEARCH_BYTES_PER_SAMPLE)
+    let atoms = product(cells.map(u64::from));
+    Budget::new("`atoms`", "lower --res or --cells")
+        .memory("search samples", product([r, r, r]), SEARCH_BYTES_PER_SAMPLE)
+        .memory(
+            "blocks of atoms listed (one atom a cell, at least)",
+            atoms.div_ceil(1 << 15),
+            8,
+        )
+        .disk("atoms (one a cell, at least)", atoms, atom_bytes(format))
 }
 
 /// Bytes of one bond in a neighbour list ([`crate::atoms::bonds::Bond`]).
@@ -886,6 +895,25 @@ mod tests {
             })
             .disk_bytes(),
             1920 * 1080 * 4 + HEADER_BYTES
+        );
+    }
+
+    #[test]
+    fn atom_plans_count_the_supercell_before_and_after_the_search() {
+        use crate::atoms::AtomFormat;
+        let before = atom_search(32, [100_000; 3], AtomFormat::Extxyz);
+        assert_eq!(before.disk_bytes(), 28 * 1_000_000_000_000_000);
+        assert!(before.memory_bytes() > 200 << 30);
+        let mut c = crate::atoms::Crystal::orthorhombic([2.87; 3]);
+        c.push("Fe", [0.0; 3]);
+        c.push("Fe", [0.5; 3]);
+        let after = atoms(&c, None, false, [10; 3], AtomFormat::Pdb);
+        assert_eq!(after.disk_bytes(), 2000 * 81 + HEADER_BYTES);
+        let bonded = atoms(&c, Some(2.6), true, [10; 3], AtomFormat::Pdb);
+        assert!(bonded.disk_bytes() > after.disk_bytes(), "bridging atoms are counted");
+        assert_eq!(
+            atoms(&c, Some(1e9), false, [1; 3], AtomFormat::Pdb).memory_bytes(),
+            u64::MAX
         );
     }
 

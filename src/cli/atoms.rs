@@ -62,7 +62,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut outputs = vec![args.output.as_path()];
     outputs.extend(args.curves.as_deref());
     let limits = args.common.limits(&outputs);
-    budget::atom_search(args.res).check(&limits)?;
+    budget::atom_search(args.res, args.cells, format).check(&limits)?;
     let engine = super::backend::compute_engine(&args.common)?;
     let (mut crystal, report) = match &engine {
         Some(e) => {

@@ -84,7 +84,7 @@ fn atoms_of_a_huge_supercell_are_refused_before_the_file() {
         &out,
         &["atoms", "model.toml", "--cells", "100000", "-o", "out/a.xyz"],
         "--max-memory",
-        &["`atoms` needs about", "lower --cells"],
+        &["`atoms` needs about", "one atom a cell, at least", "or --cells"],
     );
     small_job_follows_the_flag(
         dir.path(),
