@@ -41,8 +41,6 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    // Convolutions become cosine sums, so the search sees only pointwise fields.
-    let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     let format = match args.format {
         Some(f) => f,
         None => AtomFormat::from_path(&args.output)?,
@@ -63,6 +61,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     outputs.extend(args.curves.as_deref());
     let limits = args.common.limits(&outputs);
     budget::atom_search(args.res, args.cells, format).check(&limits)?;
+    // Convolutions become cosine sums, so the search sees only pointwise fields.
+    let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     let engine = super::backend::compute_engine(&args.common)?;
     let (mut crystal, report) = match &engine {
         Some(e) => {
