@@ -376,8 +376,12 @@ pub fn read_cube(path: &Path) -> Result<CubeField, FieldError> {
         }
     }
 
-    let n: usize = shape.iter().product();
-    let mut values = Vec::with_capacity(n);
+    let n = shape
+        .iter()
+        .try_fold(1usize, |p, &x| p.checked_mul(x))
+        .ok_or_else(|| bad("its grid has more points than can be counted"))?;
+    // The header's count is a claim; each value takes two bytes of text at least.
+    let mut values = Vec::with_capacity(n.min(rest.len() / 2 + 1));
     for word in rest.split_ascii_whitespace() {
         values.push(
             word.parse::<f32>()

@@ -153,15 +153,20 @@ pub fn read_vti(path: &Path) -> Result<([usize; 3], [f64; 3], Vec<f32>), FieldEr
         .get(count_at..count_at + count_bytes)
         .map(|b| b.iter().rev().fold(0u64, |n, &x| (n << 8) | x as u64))
         .ok_or_else(|| bad("the appended data is truncated"))?;
-    let n: usize = shape.iter().product();
-    if count != (n * item) as u64 {
+    let (n, need) = shape
+        .iter()
+        .try_fold(1usize, |p, &x| p.checked_mul(x))
+        .and_then(|n| Some((n, n.checked_mul(item)?)))
+        .ok_or_else(|| bad("its extent has more points than can be counted"))?;
+    if count != need as u64 {
         return Err(bad(&format!(
-            "the point array holds {count} bytes, not {} for {n} points",
-            n * item
+            "the point array holds {count} bytes, not {need} for {n} points"
         )));
     }
-    let data = bytes
-        .get(count_at + count_bytes..count_at + count_bytes + n * item)
+    let start = count_at + count_bytes;
+    let data = start
+        .checked_add(need)
+        .and_then(|end| bytes.get(start..end))
         .ok_or_else(|| bad("the appended data is truncated"))?;
     let x_fastest: Vec<f32> = if item == 4 {
         data.chunks_exact(4)

@@ -298,3 +298,15 @@ fn sizes_that_are_not_sizes_are_refused_with_an_example() {
         assert!(text(&o).contains("e.g. 8G or 512M"), "{}", text(&o));
     }
 }
+
+#[test]
+fn a_field_file_that_claims_a_huge_grid_is_read_as_what_it_holds() {
+    // Aborted with "memory allocation of 4000000000000000 bytes failed": the reader reserved
+    // what the header claimed.
+    let (dir, out) = setup(GYROID);
+    let cube = "c\nc\n0 0 0 0\n100000 0.1 0 0\n100000 0 0.1 0\n100000 0 0 0.1\n1 2\n";
+    write(dir.path(), "huge.cube", cube);
+    let o = cand_in(dir.path(), &["fit", "huge.cube", "--terms", "1", "-o", "out/fit.toml"]);
+    assert_refused(&o, &["huge.cube", "needs 1000000000000000 values but it holds 2"]);
+    assert_eq!(listing(&out), Vec::<String>::new());
+}
