@@ -94,7 +94,8 @@ pub struct Limits {
 impl Limits {
     /// The limits for a job writing into the directories of `outputs`: `max_memory` or the
     /// default share of physical memory, `max_disk` or the least free space among the outputs'
-    /// file systems.
+    /// file systems (outputs that exist and are not regular files, such as `/dev/stdout`, are
+    /// left out).
     pub fn new(max_memory: Option<u64>, max_disk: Option<u64>, outputs: &[&Path]) -> Limits {
         let memory = match max_memory {
             Some(bytes) => Limit {
@@ -110,6 +111,8 @@ impl Limits {
             }),
             None => outputs
                 .iter()
+                // A device or a pipe (`/dev/stdout`) takes no room on a file system.
+                .filter(|p| !std::fs::metadata(p).is_ok_and(|m| !m.is_file()))
                 .filter_map(|p| {
                     let dir = output_dir(p);
                     free_space(dir).map(|bytes| Limit {
@@ -949,6 +952,8 @@ mod tests {
         let l = Limits::new(Some(5), Some(7), &[Path::new("x.npy")]);
         assert_eq!((l.memory.bytes, l.disk.map(|d| d.bytes)), (5, Some(7)));
         assert_eq!(Limits::new(None, None, &[Path::new("/no/such/dir/x.npy")]).disk, None);
+        #[cfg(unix)]
+        assert_eq!(Limits::new(None, None, &[Path::new("/dev/null")]).disk, None);
         assert_eq!(output_dir(Path::new("a/b.npy")), Path::new("a"));
         assert_eq!(output_dir(Path::new("b.npy")), Path::new("."));
     }
