@@ -555,7 +555,13 @@ pub fn eval(domain: &Domain, tile_samples: u64, format: crate::field::FieldForma
     let tile = tile_samples.clamp(1, samples.max(1));
     Budget::new("`eval`", "lower --cells, --res or --tile-mib")
         .memory("samples per tile", tile, EVAL_BYTES_PER_TILE_SAMPLE)
-        .memory("tiles listed", samples.div_ceil(tile), TILE_BYTES)
+        // A tile cut across a row is at least a quarter full (two floors of at most a half):
+        // four times the even split.
+        .memory(
+            "tiles listed (at most)",
+            samples.div_ceil(tile).saturating_mul(4),
+            TILE_BYTES,
+        )
         .disk("samples", samples, field_bytes_per_sample(format))
         .disk("header (at most)", 1, HEADER_BYTES)
 }
@@ -848,6 +854,26 @@ mod tests {
         assert_eq!(crate::mesh::tables::MAX_TRIS as u64, MAX_TRIS_PER_CUBE);
         assert_eq!(crate::mesh::tables::MAX_CAP_TRIS as u64, MAX_CAP_TRIS_PER_SQUARE);
         assert_eq!(lattice_points(&d), 5 * 6 * 7);
+    }
+
+    #[test]
+    fn eval_plans_list_at_least_the_tiles_planned() {
+        for (cells, res, tile) in [
+            ([1, 1, 1], [7, 5, 3], 7),
+            ([2, 3, 1], [5, 4, 9], 30),
+            ([1; 3], [10; 3], 101),
+            ([1; 3], [3, 3, 19], 10),
+            ([1; 3], [9, 19, 1], 37),
+        ] {
+            let d = Domain::new(cells, res).unwrap();
+            let planned = crate::TilePlan::new(d, tile, 0).tiles.len() as u64;
+            let b = eval(&d, tile, crate::field::FieldFormat::Npy);
+            assert!(
+                b.memory[1].count >= planned,
+                "{cells:?} {res:?} {tile}: {planned} tiles"
+            );
+            assert_eq!(b.disk_bytes(), d.len() * 4 + HEADER_BYTES);
+        }
     }
 
     #[test]
