@@ -614,17 +614,48 @@ pub fn analyze(domain: &Domain) -> Budget {
     .memory("triangles (at most)", bound.triangles, 3 * TRIANGLE_BYTES + 30)
 }
 
-/// Bytes per sample of a foci or loci search: the field, its Laplacian or its Eq. 7 residual,
-/// and the flags of the candidate search, in f64.
-pub const SEARCH_BYTES_PER_SAMPLE: u64 = 32;
+/// Bytes per sample of a foci search: the field and its Laplacian in f64, and the flags of the
+/// candidate search (measured: about 8 at `--res 256`).
+pub const FOCI_BYTES_PER_SAMPLE: u64 = 32;
 
-/// `atoms`, before the search: the search grid of `res`³ samples of one cell, and a supercell
-/// of `cells` with at least one atom a cell, written as `format` (the basis is not known yet).
-pub fn atom_search(res: u32, cells: [u32; 3], format: crate::atoms::AtomFormat) -> Budget {
+/// Bytes per sample of a search for loci by intersection (Eq. 7 minima; measured: about 66 at
+/// `--res 128`).
+pub const INTERSECT_BYTES_PER_SAMPLE: u64 = 96;
+
+/// Bytes per sample of a search for loci by modulation, with its curves (measured: about 1000
+/// at `--res` 64 and 128).
+pub const MODULATION_BYTES_PER_SAMPLE: u64 = 1280;
+
+/// Bytes per search sample of an `[atoms]` method.
+pub fn search_bytes_per_sample(spec: Option<&crate::model::AtomsSpec>) -> u64 {
+    use crate::model::AtomsSpec::*;
+    match spec {
+        None | Some(Foci { .. }) => FOCI_BYTES_PER_SAMPLE,
+        Some(Intersect { .. }) => INTERSECT_BYTES_PER_SAMPLE,
+        Some(Modulation { .. }) => MODULATION_BYTES_PER_SAMPLE,
+        // Sets are searched one after another: the costliest one's peak.
+        Some(Sets(sets)) => sets
+            .iter()
+            .map(|set| match set {
+                Intersect { .. } => INTERSECT_BYTES_PER_SAMPLE,
+                Modulation { .. } => MODULATION_BYTES_PER_SAMPLE,
+                Foci { .. } => FOCI_BYTES_PER_SAMPLE,
+                // Model files cannot nest sets; a nested one counts at the costliest method.
+                Sets(_) => MODULATION_BYTES_PER_SAMPLE,
+            })
+            .max()
+            .unwrap_or(FOCI_BYTES_PER_SAMPLE),
+    }
+}
+
+/// `atoms`, before the search: the search grid of `res`³ samples of one cell at
+/// `bytes_per_sample` ([`search_bytes_per_sample`]), and a supercell of `cells` with at least
+/// one atom a cell, written as `format` (the basis is not known yet).
+pub fn atom_search(res: u32, bytes_per_sample: u64, cells: [u32; 3], format: crate::atoms::AtomFormat) -> Budget {
     let r = res as u64;
     let atoms = product(cells.map(u64::from));
     Budget::new("`atoms`", "lower --res or --cells")
-        .memory("search samples", product([r, r, r]), SEARCH_BYTES_PER_SAMPLE)
+        .memory("search samples", product([r, r, r]), bytes_per_sample)
         .memory(
             "blocks of atoms listed (one atom a cell, at least)",
             atoms.div_ceil(1 << 15),
@@ -930,7 +961,7 @@ mod tests {
     #[test]
     fn atom_plans_count_the_supercell_before_and_after_the_search() {
         use crate::atoms::AtomFormat;
-        let before = atom_search(32, [100_000; 3], AtomFormat::Extxyz);
+        let before = atom_search(32, FOCI_BYTES_PER_SAMPLE, [100_000; 3], AtomFormat::Extxyz);
         assert_eq!(before.disk_bytes(), 28 * 1_000_000_000_000_000);
         assert!(before.memory_bytes() > 200 << 30);
         let mut c = crate::atoms::Crystal::orthorhombic([2.87; 3]);
@@ -944,6 +975,25 @@ mod tests {
             atoms(&c, Some(1e9), false, [1; 3], AtomFormat::Pdb).memory_bytes(),
             u64::MAX
         );
+    }
+
+    #[test]
+    fn searches_cost_what_their_method_costs() {
+        let load = |text: &str| crate::Model::from_toml(text, "example").unwrap();
+        let per = |text: &str| search_bytes_per_sample(load(text).atoms.as_ref());
+        assert_eq!(
+            per(include_str!("../examples/fig14_bcc_from_p.toml")),
+            FOCI_BYTES_PER_SAMPLE
+        );
+        assert_eq!(
+            per(include_str!("../examples/fig12_sodalite.toml")),
+            INTERSECT_BYTES_PER_SAMPLE
+        );
+        assert_eq!(
+            per(include_str!("../examples/fig13_modulation_loci.toml")),
+            MODULATION_BYTES_PER_SAMPLE
+        );
+        assert_eq!(search_bytes_per_sample(None), FOCI_BYTES_PER_SAMPLE);
     }
 
     #[test]

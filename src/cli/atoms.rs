@@ -60,9 +60,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut outputs = vec![args.output.as_path()];
     outputs.extend(args.curves.as_deref());
     let limits = args.common.limits(&outputs);
-    budget::atom_search(args.res, args.cells, format).check(&limits)?;
+    let model = Model::load(&args.file)?;
+    let per_sample = budget::search_bytes_per_sample(model.atoms.as_ref());
+    budget::atom_search(args.res, per_sample, args.cells, format).check(&limits)?;
     // Convolutions become cosine sums, so the search sees only pointwise fields.
-    let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
+    let model = cand_gpu::spectral::lower(&model)?;
     let engine = super::backend::compute_engine(&args.common)?;
     let (mut crystal, report) = match &engine {
         Some(e) => {

@@ -310,3 +310,26 @@ fn a_field_file_that_claims_a_huge_grid_is_read_as_what_it_holds() {
     assert_refused(&o, &["huge.cube", "needs 1000000000000000 values but it holds 2"]);
     assert_eq!(listing(&out), Vec::<String>::new());
 }
+
+#[test]
+fn atoms_by_modulation_plan_their_costlier_search() {
+    // The modulation search holds about a kilobyte a sample: --res 512 would need 170 GB.
+    let (dir, out) = setup(GYROID);
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/fig13_modulation_loci.toml");
+    refused(
+        dir.path(),
+        &out,
+        &[
+            "atoms",
+            model,
+            "--res",
+            "512",
+            "-o",
+            "out/a.xyz",
+            "--max-memory",
+            "100G",
+        ],
+        "--max-memory",
+        &["134,217,728 search samples × 1280 B", "lower --res"],
+    );
+}
