@@ -1,6 +1,7 @@
 //! From a model's `[atoms]` section to a [`Crystal`]: foci (§5) or loci by intersection (§4.1)
 //! searched in one period, then placed in the physical cell.
 
+use super::cell::{reduce, Reduction};
 use super::crystal::Crystal;
 use super::curves::{curves, cuts, Polyline};
 use super::foci::{foci, FociError, Focus, Kind};
@@ -51,9 +52,53 @@ pub struct Report {
     /// For loci by modulation: the curves where the main surface meets the modulating one,
     /// over one period, in cell units.
     pub curves: Vec<Polyline>,
+    /// The functions' common period, in cells of the model, over which the sites were
+    /// searched: the cell before [`reduce`] cut it to the period of the sites.
+    pub period: [u32; 3],
+    /// How the searched period was cut down to the period of the sites.
+    pub reduction: Reduction,
 }
 
-/// The crystal a model's `[atoms]` section describes, searched on `res` samples per cell edge.
+impl Report {
+    /// A line on the crystal's cell: its lengths, how it relates to the functions' common
+    /// period, and the sites a primitive cell holds when the cell is centred.
+    pub fn cell_line(&self, crystal: &Crystal) -> String {
+        let (len, _) = crystal.lengths_angles();
+        let cell = len.map(|l| format!("{l:.4}")).join(" × ");
+        let p = self.period;
+        let searched = [0, 1, 2].map(|a| len[a] * self.reduction.divisions[a] as f64);
+        let mut line = if self.reduction.is_identity() {
+            format!(
+                "cell: {cell} Å, the period of the sites and of the functions ({}×{}×{} model cells)",
+                p[0], p[1], p[2]
+            )
+        } else {
+            let d = self.reduction.divisions;
+            format!(
+                "cell: {cell} Å, the period of the sites; the functions' common period is {}×{}×{} model cells \
+                 ({} Å), which holds {}×{}×{} of these cells",
+                p[0],
+                p[1],
+                p[2],
+                searched.map(|l| format!("{l:.4}")).join(" × "),
+                d[0],
+                d[1],
+                d[2]
+            )
+        };
+        if let Some(t) = self.reduction.translations.filter(|&t| t > 1) {
+            line.push_str(&format!(
+                "; the cell is centred ({t} lattice translations in it), a primitive cell holds {} site{}",
+                crystal.sites.len() / t,
+                if crystal.sites.len() / t == 1 { "" } else { "s" }
+            ));
+        }
+        line
+    }
+}
+
+/// The crystal a model's `[atoms]` section describes, searched on `res` samples per cell edge,
+/// in the cell of its sites' period (see [`super::cell`]).
 ///
 /// # Errors
 /// [`BuildError`] when there is no `[atoms]` section or the search cannot run or finds nothing.
@@ -70,6 +115,19 @@ pub type FociSearch<'a> = dyn Fn(&Model, &FociField, u32) -> Result<Vec<Focus>, 
 /// # Errors
 /// As [`crystal`], and the search's own errors.
 pub fn crystal_with(model: &Model, res: u32, search: &FociSearch) -> Result<(Crystal, Report), BuildError> {
+    let (searched, mut report) = unreduced(model, res, search)?;
+    report.period = [0, 1, 2].map(|a| {
+        let len = searched.cell[a].iter().map(|x| x * x).sum::<f64>().sqrt();
+        (len / model.cell[a]).round().max(1.0) as u32
+    });
+    let (crystal, reduction) = reduce(&searched);
+    report.reduction = reduction;
+    Ok((crystal, report))
+}
+
+/// As [`crystal_with`], in the cell of the functions' common period that was searched (sorted,
+/// not reduced): what [`super::sets::merge`] combines.
+pub(crate) fn unreduced(model: &Model, res: u32, search: &FociSearch) -> Result<(Crystal, Report), BuildError> {
     let mut report = Report::default();
     let crystal = match model.atoms.as_ref().ok_or(BuildError::NoAtoms)? {
         AtomsSpec::Foci { field, max, min } => {
@@ -125,7 +183,7 @@ pub fn crystal_with(model: &Model, res: u32, search: &FociSearch) -> Result<(Cry
             c
         }
         AtomsSpec::Sets(sets) => {
-            let (c, r) = super::sets::merge(model, sets, res)?;
+            let (c, r) = super::sets::merge(model, sets, res, search)?;
             report = r;
             c
         }

@@ -2,6 +2,7 @@
 
 pub mod bonds;
 pub mod build;
+pub mod cell;
 pub mod crystal;
 pub mod curves;
 pub mod elements;

@@ -1,28 +1,35 @@
 //! Several `[[atoms]]` sets in one crystal: each set is built on its own, then all are put in
-//! the smallest cell that holds a whole period of every set.
+//! the smallest cell that holds a whole period of every set. [`super::build::crystal`] then
+//! cuts that cell down to the period of all the sites together.
 
-use super::build::{crystal, BuildError, Report};
+use super::build::{unreduced, BuildError, FociSearch, Report};
 use super::crystal::{wrap, Crystal};
 use crate::model::{AtomsSpec, Model};
 
 /// Two sites closer than this (in cell fractions, per axis) are the same site.
 const SAME_SITE: f64 = 1e-6;
 
-/// The crystal of every set in `sets`, in a cell of the least common multiple of their
-/// periods; the report lists each set's classes in turn. Curves of modulation sets are not
+/// The crystal of every set in `sets` (foci searched by `search`), in a cell of the least
+/// common multiple of their functions' periods, not yet reduced; the report lists each set's
+/// classes in turn. Curves of modulation sets are not
 /// kept (their periods may differ).
 ///
 /// # Errors
 /// Whatever a set's own search reports, or [`BuildError::Overlap`] when two sets put a site
 /// at the same place.
-pub fn merge(model: &Model, sets: &[AtomsSpec], res: u32) -> Result<(Crystal, Report), BuildError> {
+pub fn merge(
+    model: &Model,
+    sets: &[AtomsSpec],
+    res: u32,
+    search: &FociSearch,
+) -> Result<(Crystal, Report), BuildError> {
     let mut built = Vec::with_capacity(sets.len());
     for set in sets {
         let one = Model {
             atoms: Some(set.clone()),
             ..model.clone()
         };
-        built.push(crystal(&one, res)?);
+        built.push(unreduced(&one, res, search)?);
     }
     // Each set's crystal is orthorhombic over a whole number of the model's cells.
     let period = |c: &Crystal| [0, 1, 2].map(|a| (c.cell[a][a] / model.cell[a]).round().max(1.0) as u64);
@@ -86,6 +93,7 @@ fn lcm(a: u64, b: u64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::atoms::build::crystal;
 
     fn model(atoms: &str) -> Model {
         let text = format!(
@@ -133,7 +141,11 @@ mod tests {
                     [model]\nphi = \"P\"\ncell = 10\n\
                     [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"CX\", \"CY\"]\nspecies = \"K\"\n\
                     [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"CX2\", \"CY\"]\nspecies = \"Na\"\n";
-        let (c, _) = crystal(&Model::from_toml(text, "m.toml").unwrap(), 32).unwrap();
+        let m = Model::from_toml(text, "m.toml").unwrap();
+        let (c, _) = merge(&m, m.atoms.as_ref().map(sets_of).unwrap(), 32, &|m, f, r| {
+            Ok(crate::atoms::foci::foci(m, f, r)?)
+        })
+        .unwrap();
         assert_eq!([c.cell[0][0], c.cell[1][1], c.cell[2][2]], [20.0, 10.0, 10.0]);
         let counts = c.counts();
         let k = |s: &str| counts[c.kinds.iter().position(|k| k == s).unwrap()];
@@ -143,6 +155,22 @@ mod tests {
             let x = [2.0 * s.frac[0], s.frac[1], s.frac[2]].map(|f| f * std::f64::consts::TAU);
             let p = x[0].cos() + x[1].cos() + x[2].cos();
             assert!(p.abs() < 1e-6, "site {:?} is off the P surface ({p})", s.frac);
+        }
+        // The sites together repeat every cell along x (the Na sit at every half-integer x)
+        // and every half cell along y: the crystal's cell is that period, not the functions'.
+        let (r, report) = crystal(&m, 32).unwrap();
+        assert_eq!([r.cell[0][0], r.cell[1][1], r.cell[2][2]], [10.0, 5.0, 10.0]);
+        assert_eq!(report.period, [2, 1, 1]);
+        assert_eq!(report.reduction.divisions, [2, 2, 1]);
+        let counts = r.counts();
+        let k = |s: &str| counts[r.kinds.iter().position(|k| k == s).unwrap()];
+        assert_eq!((k("K"), k("Na")), (4, 1));
+    }
+
+    fn sets_of(a: &AtomsSpec) -> &[AtomsSpec] {
+        match a {
+            AtomsSpec::Sets(s) => s,
+            _ => panic!("not [[atoms]] sets"),
         }
     }
 

@@ -110,6 +110,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             crystal.sites.len(),
             counts.join(", ")
         )?;
+        writeln!(err, "{}", report.cell_line(&crystal))?;
     }
     let comment = format!(
         "cand-gpu atoms {} --cells {}",
