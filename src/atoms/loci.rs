@@ -26,6 +26,21 @@ pub enum LociError {
     NoPeriod { axis: usize },
     #[error(transparent)]
     Eval(#[from] crate::cpu::EvalError),
+    /// The surfaces meet their levels in a curve or a surface, not in isolated points.
+    #[error(
+        "the three surfaces meet their levels in a {} through ({:.4}, {:.4}, {:.4}) of the period, not in \
+         isolated points, so a grid search finds a site per voxel along it and more as --res grows: \
+         choose three surfaces whose zero sets cross each other transversally (a surface intersected with \
+         itself, or with one that shares its zeros, gives no sites)",
+        super::isolation::shape(*dimension),
+        frac[0], frac[1], frac[2]
+    )]
+    NotIsolated {
+        /// 1 for a curve, 2 for a surface, 3 where the equations hold in a whole region.
+        dimension: usize,
+        /// A point of it, in fractions of the period.
+        frac: [f64; 3],
+    },
 }
 
 /// The smallest whole number of cells, per axis, over which all the surfaces repeat.
@@ -90,6 +105,18 @@ pub fn intersect(
             }
         }
     }
+    // A singular Jacobian at a site may be a touching point or a curve of solutions.
+    let eqs = equations(&owned, levels);
+    for l in &found {
+        let x = [0, 1, 2].map(|a| l.frac[a] * per[a] as f64);
+        let dimension = super::isolation::dimension(&eqs, x, tol);
+        if dimension > 0 {
+            return Err(LociError::NotIsolated {
+                dimension,
+                frac: l.frac.map(crate::atoms::crystal::tidy),
+            });
+        }
+    }
     for l in &mut found {
         l.frac = l.frac.map(crate::atoms::crystal::tidy);
     }
@@ -125,72 +152,18 @@ fn local_minima(g: &[f64], s: [usize; 3]) -> Vec<usize> {
 }
 
 /// Minimises Σ r_i² with r_i = φ_i(x) − b_i; returns the point and max |r_i|.
-fn levenberg_marquardt(s: &[PeriodicSurface], b: [f64; 3], mut x: [f64; 3]) -> ([f64; 3], f64) {
-    let resid = |x: [f64; 3]| [0, 1, 2].map(|i| s[i].eval(x) - b[i]);
-    let cost = |r: [f64; 3]| r.iter().map(|v| v * v).sum::<f64>();
-    let mut r = resid(x);
-    let mut mu = 1e-3;
-    for _ in 0..200 {
-        let j = [0, 1, 2].map(|i| s[i].gradient(x));
-        // Normal equations (JᵀJ + μ diag(JᵀJ) + μ·ε I) δ = −Jᵀr.
-        let mut a = [[0.0; 3]; 3];
-        let mut g = [0.0; 3];
-        for p in 0..3 {
-            for q in 0..3 {
-                a[p][q] = (0..3).map(|i| j[i][p] * j[i][q]).sum();
-            }
-            g[p] = -(0..3).map(|i| j[i][p] * r[i]).sum::<f64>();
-        }
-        let trace = (a[0][0] + a[1][1] + a[2][2]).max(1e-30);
-        let mut damped = a;
-        for p in 0..3 {
-            damped[p][p] += mu * (a[p][p] + 1e-6 * trace);
-        }
-        let Some(d) = solve(damped, g) else { break };
-        let trial = [0, 1, 2].map(|p| x[p] + d[p]);
-        let rt = resid(trial);
-        if cost(rt) < cost(r) {
-            x = trial;
-            r = rt;
-            mu = (mu * 0.3).max(1e-12);
-            if d.iter().map(|v| v.abs()).fold(0.0, f64::max) < 1e-15 {
-                break;
-            }
-        } else {
-            mu *= 10.0;
-            if mu > 1e12 {
-                break;
-            }
-        }
-    }
-    (x, r.iter().map(|v| v.abs()).fold(0.0, f64::max))
+fn levenberg_marquardt(s: &[PeriodicSurface], b: [f64; 3], x: [f64; 3]) -> ([f64; 3], f64) {
+    super::isolation::solve(&equations(s, b), x)
 }
 
-fn solve(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
-    // Gaussian elimination with partial pivoting.
-    let mut a = [
-        [m[0][0], m[0][1], m[0][2], b[0]],
-        [m[1][0], m[1][1], m[1][2], b[1]],
-        [m[2][0], m[2][1], m[2][2], b[2]],
-    ];
-    for c in 0..3 {
-        let p = (c..3).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        a.swap(c, p);
-        if a[c][c].abs() < 1e-300 {
-            return None;
-        }
-        for r in c + 1..3 {
-            let f = a[r][c] / a[c][c];
-            for k in c..4 {
-                a[r][k] -= f * a[c][k];
-            }
-        }
+/// The equations φ_i(x) − b_i = 0 and their Jacobian.
+fn equations<'a>(s: &'a [PeriodicSurface], b: [f64; 3]) -> impl Fn([f64; 3]) -> ([f64; 3], [[f64; 3]; 3]) + 'a {
+    move |x| {
+        (
+            [0, 1, 2].map(|i| s[i].eval(x) - b[i]),
+            [0, 1, 2].map(|i| s[i].gradient(x)),
+        )
     }
-    let mut x = [0.0; 3];
-    for r in (0..3).rev() {
-        x[r] = (a[r][3] - (r + 1..3).map(|k| a[r][k] * x[k]).sum::<f64>()) / a[r][r];
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@ pub mod curves;
 pub mod elements;
 pub mod foci;
 pub mod format;
+pub mod isolation;
 pub mod loci;
 pub mod sets;
 pub mod symmetry;
