@@ -39,6 +39,108 @@ pub enum FociError {
     Eval(#[from] crate::cpu::EvalError),
     #[error("the foci search needs at least 4 samples per cell edge (got {0})")]
     Resolution(u32),
+    /// The searched field does not vary: every sample is an extremum.
+    #[error(
+        "{field} is constant over the cell (it varies by at most {range:.3e}, against a magnitude bound of \
+         {bound:.3e}), so it has no isolated extrema to put sites on: check `phi` for terms that cancel \
+         (such as `A - A`), or search the foci of another field"
+    )]
+    Constant {
+        /// Which field: ρ = ∇²φ or φ.
+        field: &'static str,
+        /// An upper bound on max − min of the field (0 for an exactly constant grid).
+        range: f64,
+        /// The magnitude bound the range is measured against.
+        bound: f64,
+    },
+    /// A sampled field's foci depend on the grid.
+    #[error(
+        "the foci of {field} do not converge as the grid is refined: {} at --res {}, {} at --res {}. Either \
+         its extrema are not isolated points (planes or lines of extrema, as in a lamellar or rod field), \
+         or the grid is too coarse to resolve them: raise --res, and if the count keeps changing, the field \
+         has no isolated extrema to put sites on",
+        fine.1, fine.0, coarse.1, coarse.0
+    )]
+    NotConverged {
+        /// Which field: ρ = ∇²φ or φ.
+        field: &'static str,
+        /// The resolution searched and the foci found there.
+        fine: (u32, usize),
+        /// The second grid's resolution and the foci found there.
+        coarse: (u32, usize),
+    },
+    /// The extrema form curves or surfaces, not points.
+    #[error(
+        "the extrema of {field} are not isolated points: they form a {} through ({:.4}, {:.4}, {:.4}) of the \
+         cell, so a grid search finds a site per voxel along it and more as --res grows (the extrema of \
+         a lamellar field are planes, those of a rod field lines): add a term that varies along the flat \
+         direction, or place atoms by intersection (`method = \"intersect\"`)",
+        super::isolation::shape(*dimension),
+        frac[0], frac[1], frac[2]
+    )]
+    NotIsolated {
+        /// Which field: ρ = ∇²φ or φ.
+        field: &'static str,
+        /// 1 for a curve, 2 for a surface, 3 where the field is flat in a whole region.
+        dimension: usize,
+        /// A point of it, in cell fractions.
+        frac: [f64; 3],
+    },
+}
+
+impl FociError {
+    /// The error with the searched field named as `field` ([`refine`] of a cosine sum does
+    /// not know whether it is ρ or φ).
+    pub fn for_field(self, field: &FociField) -> FociError {
+        match self {
+            FociError::NotIsolated { dimension, frac, .. } => FociError::NotIsolated {
+                field: field_name(*field == FociField::Laplacian),
+                dimension,
+                frac,
+            },
+            e => e,
+        }
+    }
+}
+
+/// A variation below this fraction of a field's magnitude bound is no variation: about ten
+/// f32 roundings, so the CPU (f64) and the device (f32) decide alike.
+pub const CONSTANT_TOLERANCE: f64 = 1e-6;
+
+/// The name of the searched field, for messages.
+fn field_name(laplacian: bool) -> &'static str {
+    if laplacian {
+        "ρ = ∇²φ"
+    } else {
+        "φ"
+    }
+}
+
+/// Σ|c_k| over the non-constant wave vectors of `s` after like terms are combined
+/// (a cos(θ + p) + b cos(θ + q) is one complex amplitude a e^{ip} + b e^{iq}; the terms of −k
+/// join those of k), and Σ|a| over its non-constant terms before: the first bounds half the
+/// cosine sum's range, the second is its magnitude bound.
+fn varying_amplitude(s: &PeriodicSurface) -> (f64, f64) {
+    let mut combined: Vec<([i64; 3], f64, f64)> = Vec::new();
+    let mut bound = 0.0;
+    for t in &s.terms {
+        let q = [0, 1, 2].map(|a| (t.h[a] / t.lambda).round() as i64);
+        if q == [0; 3] {
+            continue;
+        }
+        bound += t.a.abs();
+        let flip = q.iter().find(|&&v| v != 0).is_some_and(|&v| v < 0);
+        let (key, p) = if flip { (q.map(|v| -v), -t.p) } else { (q, t.p) };
+        let (re, im) = (t.a * p.cos(), t.a * p.sin());
+        match combined.iter_mut().find(|c| c.0 == key) {
+            Some(c) => {
+                c.1 += re;
+                c.2 += im;
+            }
+            None => combined.push((key, re, im)),
+        }
+    }
+    (combined.iter().map(|c| c.1.hypot(c.2)).sum(), bound)
 }
 
 /// What a foci search samples and how it refines: decided from the model alone, so that the
@@ -75,7 +177,8 @@ pub struct Candidate {
 /// Checks that `model`'s field can be searched at `res` and decides how.
 ///
 /// # Errors
-/// [`FociError`] when the field is not periodic over one cell or `res` is below 4.
+/// [`FociError`] when the field is not periodic over one cell, `res` is below 4, or the field
+/// is a cosine sum whose terms cancel ([`FociError::Constant`]).
 pub fn search(model: &Model, field: &FociField, res: u32) -> Result<Search, FociError> {
     if res < 4 {
         return Err(FociError::Resolution(res));
@@ -84,9 +187,20 @@ pub fn search(model: &Model, field: &FociField, res: u32) -> Result<Search, Foci
         return Err(FociError::NotCellPeriodic);
     }
     let expr = model.field();
+    let analytic = |s: PeriodicSurface| {
+        let (varying, bound) = varying_amplitude(&s);
+        if bound == 0.0 || varying <= CONSTANT_TOLERANCE * bound {
+            return Err(FociError::Constant {
+                field: field_name(*field == FociField::Laplacian),
+                range: 2.0 * varying,
+                bound,
+            });
+        }
+        Ok(Search::Analytic(s))
+    };
     Ok(match (expr.as_cosine_sum(&model.surfaces), field) {
-        (Some(sum), FociField::Laplacian) => Search::Analytic(laplacian_surface(&sum)),
-        (Some(sum), FociField::Phi) => Search::Analytic(sum),
+        (Some(sum), FociField::Laplacian) => analytic(laplacian_surface(&sum))?,
+        (Some(sum), FociField::Phi) => analytic(sum)?,
         (None, f) => Search::Sampled {
             expr,
             surfaces: model.surfaces.clone(),
@@ -98,11 +212,46 @@ pub fn search(model: &Model, field: &FociField, res: u32) -> Result<Search, Foci
 /// The foci of `model`'s field over one cell, searched on a grid of `res` samples per edge.
 ///
 /// # Errors
-/// [`FociError`] when the field is not periodic over one cell or cannot be sampled.
+/// [`FociError`] when the field is not periodic over one cell, cannot be sampled, is constant
+/// or has extrema that are not isolated points.
 pub fn foci(model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, FociError> {
     let search = search(model, field, res)?;
     let grid = sample(&search, res)?;
-    Ok(refine(&search, &candidates(&grid, res as usize), res as usize))
+    let found = refine(&search, &candidates(&grid, res as usize), res as usize).map_err(|e| e.for_field(field))?;
+    if let Some(coarse) = convergence_res(&search, res) {
+        let grid = sample(&search, coarse)?;
+        let other = refine(&search, &candidates(&grid, coarse as usize), coarse as usize)?;
+        converged(&search, (res, found.len()), (coarse, other.len()))?;
+    }
+    Ok(found)
+}
+
+/// The second grid on which a sampled field's foci are counted (see [`converged`]): half
+/// the resolution, or twice it where half would be below 4. `None` for cosine sums, whose
+/// extrema [`refine`] tests for isolation exactly.
+pub fn convergence_res(search: &Search, res: u32) -> Option<u32> {
+    match search {
+        Search::Analytic(_) => None,
+        Search::Sampled { .. } => Some(if res / 2 >= 4 { res / 2 } else { res * 2 }),
+    }
+}
+
+/// Checks that a sampled field's foci do not depend on the grid: as many at `res` as on the
+/// second grid of [`convergence_res`]. Isolated extrema resolved by both grids give the same
+/// count; planes or lines of extrema give a site per voxel along them, a count that grows
+/// with the resolution.
+///
+/// # Errors
+/// [`FociError::NotConverged`] when the counts differ.
+pub fn converged(search: &Search, fine: (u32, usize), coarse: (u32, usize)) -> Result<(), FociError> {
+    match search {
+        Search::Sampled { laplacian, .. } if fine.1 != coarse.1 => Err(FociError::NotConverged {
+            field: field_name(*laplacian),
+            fine,
+            coarse,
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// The grid whose extrema seed the foci of `search`: `res`³ samples over one cell in C order,
@@ -132,7 +281,46 @@ pub fn sample(search: &Search, res: u32) -> Result<Vec<f64>, FociError> {
 /// Refines candidates found on a grid of `n` samples per edge into foci: Newton steps or a
 /// parabola by `search`, then merged modulo the cell and classed. The result does not depend
 /// on the candidates' order.
-pub fn refine(search: &Search, candidates: &[Candidate], n: usize) -> Vec<Focus> {
+///
+/// Both backends end here, so they refuse alike. A sampled grid's range is read off the
+/// candidates: the largest sample of a non-constant periodic grid is always a maximum
+/// candidate (on a plateau, the plateau's rim is), the smallest a minimum one.
+///
+/// # Errors
+/// [`FociError::Constant`] when the samples vary by no more than [`CONSTANT_TOLERANCE`] of
+/// the field's magnitude bound; [`FociError::NotIsolated`] when a cosine sum's extremum lies
+/// on a curve or surface of extrema (see [`super::isolation`]).
+pub fn refine(search: &Search, candidates: &[Candidate], n: usize) -> Result<Vec<Focus>, FociError> {
+    if let Search::Sampled {
+        expr,
+        surfaces,
+        laplacian,
+    } = search
+    {
+        let top = candidates.iter().filter(|c| c.kind == Kind::Max).map(|c| c.stencil[0]);
+        let bottom = candidates.iter().filter(|c| c.kind == Kind::Min).map(|c| c.stencil[0]);
+        let range = match (top.clone().reduce(f64::max), bottom.clone().reduce(f64::min)) {
+            (Some(t), Some(b)) => t - b,
+            _ => 0.0,
+        };
+        // A finite-difference Laplacian is bounded by 12 n² times φ's bound.
+        let phi_bound = expr.magnitude(surfaces, 1.0);
+        let mut bound = if *laplacian {
+            12.0 * (n * n) as f64 * phi_bound
+        } else {
+            phi_bound
+        };
+        if !bound.is_finite() {
+            bound = top.chain(bottom).map(f64::abs).fold(0.0, f64::max);
+        }
+        if !(range > CONSTANT_TOLERANCE * bound) {
+            return Err(FociError::Constant {
+                field: field_name(*laplacian),
+                range,
+                bound,
+            });
+        }
+    }
     let mut sorted = candidates.to_vec();
     // Merging keeps the first of equal values, so fix the order: device searches report
     // candidates in whatever order their threads ran.
@@ -152,8 +340,28 @@ pub fn refine(search: &Search, candidates: &[Candidate], n: usize) -> Vec<Focus>
         });
     }
     let mut merged = merge(found, 0.5 / n as f64);
+    if let Search::Analytic(s) = search {
+        // At a singular Hessian, a step along its null directions tells a degenerate but
+        // isolated extremum from a line or plane of them.
+        let gradient_bound: f64 = s
+            .terms
+            .iter()
+            .map(|t| t.a.abs() * t.wave_vector().iter().map(|k| k * k).sum::<f64>().sqrt())
+            .sum();
+        let eqs = |x: [f64; 3]| (s.gradient(x), s.hessian(x));
+        for f in &merged {
+            let dimension = super::isolation::dimension(&eqs, f.frac, 1e-9 * gradient_bound);
+            if dimension > 0 {
+                return Err(FociError::NotIsolated {
+                    field: "the searched field",
+                    dimension,
+                    frac: f.frac,
+                });
+            }
+        }
+    }
     classify(&mut merged);
-    merged
+    Ok(merged)
 }
 
 /// ∇² of a cosine sum: each term times −|k|²; the constant drops out.

@@ -65,6 +65,9 @@ pub fn solve(f: &Equations, mut x: [f64; 3]) -> ([f64; 3], f64) {
 /// point, 1 for a curve, 2 for a surface, 3 where r vanishes everywhere near `x`); a solver
 /// result within `tol` of zero counts as a solution.
 pub fn dimension(f: &Equations, x: [f64; 3], tol: f64) -> usize {
+    // Start from the solver's own solution, so that a site left a little off it (at its grid
+    // seed, say) is not mistaken for a neighbour on a curve.
+    let (x, _) = solve(f, x);
     let (_, j) = f(x);
     let m = Matrix3::from_fn(|r, c| j[r][c]);
     let e = SymmetricEigen::new(m.transpose() * m);

@@ -61,6 +61,9 @@ fn unit(s: &str) -> Result<Unit, String> {
 /// Counts what passes on to the file.
 struct Counted<'a> {
     inner: &'a mut dyn MeshSink,
+    model: &'a Model,
+    domain: Domain,
+    level: f64,
     vertices: u64,
     triangles: u64,
 }
@@ -77,6 +80,16 @@ impl MeshSink for Counted<'_> {
     }
 
     fn finish(&mut self) -> Result<(), cand_gpu::Error> {
+        // No triangles: the level is not crossed. Refuse, so the file is never committed.
+        if self.triangles == 0 {
+            let (lowest, highest) = cand_gpu::mesh::field_range(self.model, self.domain);
+            return Err(cand_gpu::mesh::MeshError::NoCrossing {
+                level: self.level,
+                lowest,
+                highest,
+            }
+            .into());
+        }
         self.inner.finish()
     }
 }
@@ -110,6 +123,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut file = create_sink(&args.output, &meta)?;
     let mut sink = Counted {
         inner: &mut file,
+        model: &model,
+        domain,
+        level: args.level,
         vertices: 0,
         triangles: 0,
     };

@@ -88,7 +88,11 @@ fn background(s: &str) -> Result<Background, String> {
 }
 
 /// One cell (or `cells`) of the model's surface as a render mesh, in Å.
-pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Result<Option<SurfaceMesh>> {
+///
+/// # Errors
+/// When the field does not cross its level over `cells` ([`cand_gpu::mesh::MeshError::NoCrossing`],
+/// with the field's range), and meshing errors.
+pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Result<SurfaceMesh> {
     let m = Mesher::new(
         model,
         Domain::new(cells, [res; 3])?,
@@ -96,13 +100,20 @@ pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Resul
     )?
     .mesh()?;
     if m.triangles.is_empty() {
-        return Ok(None);
+        // The field does not cross its level here: say so, with its range, rather than draw nothing.
+        let (lowest, highest) = cand_gpu::mesh::field_range(model, Domain::new(cells, [res; 3])?);
+        return Err(cand_gpu::mesh::MeshError::NoCrossing {
+            level: 0.0,
+            lowest,
+            highest,
+        }
+        .into());
     }
-    Ok(Some(SurfaceMesh {
+    Ok(SurfaceMesh {
         positions: m.positions,
         normals: m.normals,
         indices: m.triangles.into_iter().flatten().collect(),
-    }))
+    })
 }
 
 /// The scene `args` describe: the default scene, a model's lattice (with one or
@@ -119,7 +130,7 @@ fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
             let mesh = if args.no_surface {
                 None
             } else {
-                surface(&model, [1; 3], args.res)?
+                Some(surface(&model, [1; 3], args.res)?)
             };
             default_scene(args.cells.map_or(DEFAULT_CELLS, |c| c[0]), mesh, view)?
         }
@@ -131,9 +142,9 @@ fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
                     let reps = args.cells.unwrap_or([3; 3]);
                     let meshes = match args.no_surface {
                         true => Vec::new(),
-                        false => surface(&model, [1; 3], args.res)?
+                        false => surface(&model, [1; 3], args.res)
                             .map(|m| vec![surface_item(m, &model, args.surface_cells.unwrap_or([1; 3]))])
-                            .unwrap_or_default(),
+                            .map_err(|e| anyhow::anyhow!("{e}; to draw the atoms alone, add --no-surface"))?,
                     };
                     Scene {
                         lattice: Some(Lattice::new(crystal, reps)),
@@ -153,9 +164,7 @@ fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
                         "--bonds needs atoms, and `{}` has no [atoms] section: add one, or leave --bonds out",
                         path.display()
                     );
-                    let mesh = surface(&model, args.cells.unwrap_or([1; 3]), args.res)?.ok_or_else(|| {
-                        anyhow::anyhow!("the model's field has no zero set over these cells: nothing to draw")
-                    })?;
+                    let mesh = surface(&model, args.cells.unwrap_or([1; 3]), args.res)?;
                     Scene {
                         meshes: vec![MeshItem::new(mesh)],
                         ..Scene::default()

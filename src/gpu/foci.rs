@@ -110,7 +110,13 @@ impl GpuFoci {
         let search = foci::search(model, field, res)?;
         let grid = self.sample(&search, res)?;
         let found = self.candidates(&grid)?;
-        Ok(foci::refine(&search, &found, res as usize))
+        let fine = foci::refine(&search, &found, res as usize).map_err(|e| e.for_field(field))?;
+        if let Some(coarse) = foci::convergence_res(&search, res) {
+            let grid = self.sample(&search, coarse)?;
+            let other = foci::refine(&search, &self.candidates(&grid)?, coarse as usize)?;
+            foci::converged(&search, (res, fine.len()), (coarse, other.len()))?;
+        }
+        Ok(fine)
     }
 
     /// The grid whose extrema seed the foci of `search`, left on the device: the cosine sum,

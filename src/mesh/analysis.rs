@@ -138,8 +138,13 @@ impl Sampled {
     /// Everything at `level`.
     ///
     /// # Errors
-    /// [`MeshError::Level`] for a level that is not finite.
+    /// [`MeshError::Level`] for a level that is not finite, [`MeshError::NoCrossing`] for one
+    /// outside the samples' range (there is no surface to measure).
     pub fn measure(&self, level: f64) -> Result<Analysis, Error> {
+        let (lowest, highest) = self.range();
+        if level.is_finite() && !(lowest <= level && level <= highest) {
+            return Err(MeshError::NoCrossing { level, lowest, highest }.into());
+        }
         let mut tm = TileMesh::default();
         self.extract(level, true, &mut tm)?;
         let corner = |v: u32| Key(tm.keys[v as usize]).is_corner();
@@ -188,9 +193,28 @@ impl Sampled {
     ///
     /// # Errors
     /// [`MeshError::Fraction`] outside (0, 1); [`MeshError::Unreachable`] when the samples
-    /// cannot give it.
+    /// cannot give it; [`MeshError::FractionGap`] when the fraction jumps past it at one level
+    /// (by more than [`FRACTION_GAP`]).
     pub fn level_for_fraction(&self, fraction: f64) -> Result<f64, Error> {
-        bisect(self.range(), fraction, |level| self.fraction_below(level))
+        bisect(&self.brackets(fraction), fraction, |level| self.fraction_below(level))
+    }
+
+    /// Brackets for the bisection to `fraction`, tightest first: the samples' quantiles a
+    /// little either side of it (the fraction of samples below a level is close to the
+    /// fraction of volume), then the whole range. Bisecting the whole range of a field that
+    /// spans many orders of magnitude (`A^-2` near A's zeros) would stop far from the level.
+    fn brackets(&self, fraction: f64) -> Vec<(f64, f64)> {
+        let mut sorted: Vec<f32> = self.values.iter().copied().filter(|v| v.is_finite()).collect();
+        let mut out = Vec::new();
+        if !sorted.is_empty() && fraction.is_finite() {
+            sorted.sort_unstable_by(f32::total_cmp);
+            let q = |f: f64| sorted[((f.clamp(0.0, 1.0) * (sorted.len() - 1) as f64).round()) as usize] as f64;
+            for d in [0.02, 0.1] {
+                out.push((q(fraction - d), q(fraction + d)));
+            }
+        }
+        out.push(self.range());
+        out
     }
 
     /// The volume fraction of φ ≤ level with marching cubes on the device: the same meshes
@@ -223,25 +247,40 @@ impl Sampled {
     /// # Errors
     /// As [`level_for_fraction`](Self::level_for_fraction); device errors.
     pub fn level_for_fraction_on(&self, marcher: &GpuMarcher, fraction: f64) -> Result<f64, Error> {
-        bisect(self.range(), fraction, |level| self.fraction_below_on(marcher, level))
+        bisect(&self.brackets(fraction), fraction, |level| {
+            self.fraction_below_on(marcher, level)
+        })
     }
 }
 
-/// The level in `range` at which the (growing) fraction `below(level)` reaches `fraction`.
-fn bisect(range: (f64, f64), fraction: f64, mut below: impl FnMut(f64) -> Result<f64, Error>) -> Result<f64, Error> {
+/// The level at which the (growing) fraction `below(level)` reaches `fraction`, bisecting
+/// the first of `brackets` (the last is the samples' whole range) whose ends enclose it.
+fn bisect(
+    brackets: &[(f64, f64)],
+    fraction: f64,
+    mut below: impl FnMut(f64) -> Result<f64, Error>,
+) -> Result<f64, Error> {
     if !(fraction > 0.0 && fraction < 1.0) {
         return Err(MeshError::Fraction { got: fraction }.into());
     }
-    let (mut lo, mut hi) = range;
-    let (f_lo, f_hi) = (below(lo)?, below(hi)?);
-    if !(f_lo <= fraction && fraction <= f_hi) {
+    let mut found = None;
+    let mut whole = (0.0, 0.0);
+    for &(lo, hi) in brackets {
+        let (f_lo, f_hi) = (below(lo)?, below(hi)?);
+        whole = (f_lo, f_hi);
+        if f_lo <= fraction && fraction <= f_hi {
+            found = Some((lo, hi));
+            break;
+        }
+    }
+    let Some((mut lo, mut hi)) = found else {
         return Err(MeshError::Unreachable {
             want: fraction,
-            lowest: f_lo,
-            highest: f_hi,
+            lowest: whole.0,
+            highest: whole.1,
         }
         .into());
-    }
+    };
     // The fraction grows with the level; 60 halvings reach f64 resolution of any range.
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
@@ -254,8 +293,25 @@ fn bisect(range: (f64, f64), fraction: f64, mut below: impl FnMut(f64) -> Result
             hi = mid;
         }
     }
-    Ok(0.5 * (lo + hi))
+    // A field too steep for the grid (or infinite) makes the fraction jump: the bisection
+    // then closes in on the jump, not on the fraction asked for.
+    let level = 0.5 * (lo + hi);
+    let (below_lo, above_hi) = (below(lo)?, below(hi)?);
+    if (above_hi - below_lo).abs() > FRACTION_GAP {
+        return Err(MeshError::FractionGap {
+            want: fraction,
+            level,
+            below: below_lo,
+            above: above_hi,
+        }
+        .into());
+    }
+    Ok(level)
 }
+
+/// Volume fractions on either side of the converged level that differ by more than this
+/// are a jump in the fraction, not a rounding error.
+pub const FRACTION_GAP: f64 = 1e-4;
 
 /// χ, components and closedness of the wall triangles welded by periodic keys.
 fn topology(walls: &[[u32; 3]], keys: &[u64], shape: [u64; 3]) -> Topology {

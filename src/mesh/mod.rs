@@ -38,6 +38,7 @@ pub mod write;
 
 pub use analysis::{analyze, level_for_fraction, Analysis, Sampled, Topology};
 pub use mesher::{Mesher, MESH_BYTES_PER_SAMPLE};
+pub use sample::{field_range, RANGE_SAMPLES};
 pub use write::{create_sink, MeshBytes, MeshFile, MeshFormat, MeshMeta, Unit};
 
 use std::collections::HashMap;
@@ -110,6 +111,25 @@ pub enum MeshError {
     /// No field level gives the asked volume fraction.
     #[error("no level gives a volume fraction of {want} (the field's samples give {lowest} to {highest}); choose a fraction in that range or raise --res")]
     Unreachable { want: f64, lowest: f64, highest: f64 },
+    /// The bisection closed in on a level where the volume fraction jumps past the target.
+    #[error(
+        "no level gives a volume fraction of {want}: the fraction jumps from {below:.6} to {above:.6} at level \
+         {level:.9}, where the field is too steep (or infinite) for the grid to resolve; choose a fraction \
+         outside that gap, or raise --res"
+    )]
+    FractionGap {
+        want: f64,
+        level: f64,
+        below: f64,
+        above: f64,
+    },
+    /// The field never reaches the level over the domain: there is no surface.
+    #[error(
+        "the field never reaches level {level} over the domain: its samples range from {lowest:.6} to \
+         {highest:.6}, so there is no surface at that level; choose a level in that range (relative to the \
+         model's own level) or check `phi`"
+    )]
+    NoCrossing { level: f64, lowest: f64, highest: f64 },
     /// The output path's extension names no mesh format.
     #[error("cannot tell the mesh format of `{}`: use the extension .stl, .ply, .obj or .glb", .path.display())]
     UnknownFormat { path: PathBuf },

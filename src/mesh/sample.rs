@@ -307,3 +307,34 @@ pub(crate) fn check_source(source: &dyn TileSource, shape: [u64; 3], wrap: bool)
     }
     Ok(())
 }
+
+/// Samples per axis, at most, that [`field_range`] takes over a domain.
+pub const RANGE_SAMPLES: u64 = 96;
+
+/// The smallest and largest finite value of `model`'s field (φ less the model's level) on a
+/// lattice of at most [`RANGE_SAMPLES`] points per axis spanning `domain` (its own lattice
+/// when that is no finer), evaluated pointwise in f64: what an error says when a level
+/// finds no surface. (∞, −∞) when no sample is finite.
+pub fn field_range(model: &Model, domain: crate::grid::Domain) -> (f64, f64) {
+    let field = model.field();
+    let shape = domain.shape();
+    let n = shape.map(|s| s.clamp(1, RANGE_SAMPLES));
+    let mut range = (f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..n[0] {
+        for j in 0..n[1] {
+            for k in 0..n[2] {
+                let idx = [i, j, k];
+                // Spread the points over the whole lattice, ends included.
+                let r = [0, 1, 2].map(|a| {
+                    let at = if n[a] > 1 { idx[a] * shape[a] / (n[a] - 1) } else { 0 };
+                    at as f64 / domain.res[a] as f64
+                });
+                let v = field.eval(&model.surfaces, r);
+                if v.is_finite() {
+                    range = (range.0.min(v), range.1.max(v));
+                }
+            }
+        }
+    }
+    range
+}
