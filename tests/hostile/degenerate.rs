@@ -1,1 +1,235 @@
 //! Degenerate models: constant fields, non-isolated intersections, non-finite samples, crystal cells.
+//!
+//! Each degenerate model is refused on both backends with a message that says what is
+//! degenerate and what to do, and leaves nothing in the output folder.
+
+use super::{assert_refused, cand_in, listing, text, write};
+use std::path::Path;
+
+/// The backends a command runs on here: the CPU, and the GPU where an adapter exists
+/// (`CAND_REQUIRE_GPU=1` makes a missing one a failure).
+fn backends() -> Vec<&'static str> {
+    let mut v = vec!["cpu"];
+    if super::common::engine().is_some() {
+        v.push("gpu");
+    }
+    v
+}
+
+/// A folder with `model` written as `m.toml` and an empty `out/` for the outputs.
+fn setup(model: &str) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "m.toml", model);
+    std::fs::create_dir(dir.path().join("out")).unwrap();
+    dir
+}
+
+/// Runs `args` on every backend and asserts a clean refusal naming every one of `needles`,
+/// with nothing left in `out/`.
+#[track_caller]
+fn refused_on_every_backend(dir: &Path, args: &[&str], needles: &[&str]) {
+    for b in backends() {
+        let mut all = args.to_vec();
+        all.extend(["--backend", b]);
+        let o = cand_in(dir, &all);
+        assert_refused(&o, needles);
+        assert!(
+            listing(&dir.join("out")).is_empty(),
+            "{b}: {:?}",
+            listing(&dir.join("out"))
+        );
+    }
+}
+
+const P: &str = "[surfaces]\nA = { preset = \"P\" }\nL = { preset = \"lamellar\" }\nR = { preset = \"rod\" }\n";
+
+fn foci_model(phi: &str) -> String {
+    format!("{P}[model]\nphi = \"{phi}\"\n[atoms]\nmethod = \"foci\"\nspecies = {{ max = \"Si\", min = \"O\" }}\n")
+}
+
+#[test]
+fn foci_of_a_constant_field_are_refused() {
+    // A cosine sum whose terms cancel, and a sampled field that is exactly zero.
+    for phi in ["A - A", "abs(A - A)", "A*A - A*A"] {
+        let dir = setup(&foci_model(phi));
+        refused_on_every_backend(
+            dir.path(),
+            &["atoms", "m.toml", "-o", "out/a.xyz"],
+            &["is constant over the cell", "no isolated extrema", "terms that cancel"],
+        );
+    }
+}
+
+#[test]
+fn an_intersection_that_is_not_a_set_of_points_is_refused() {
+    for (surfaces, shape) in [("\"A\", \"A\", \"A\"", "surface"), ("\"A\", \"X\", \"A\"", "curve")] {
+        let model = format!(
+            "{P}X = {{ preset = \"X1\" }}\n[model]\nphi = \"A\"\n[atoms]\nmethod = \"intersect\"\n\
+             surfaces = [{surfaces}]\nspecies = \"Si\"\n"
+        );
+        let dir = setup(&model);
+        for res in ["16", "32"] {
+            refused_on_every_backend(
+                dir.path(),
+                &["atoms", "m.toml", "--res", res, "-o", "out/a.xyz"],
+                &[
+                    &format!("meet their levels in a {shape}"),
+                    "not in isolated points",
+                    "transversally",
+                ],
+            );
+        }
+    }
+}
+
+#[test]
+fn foci_on_planes_or_lines_are_refused() {
+    // Cosine sums: the Hessian's null directions show the planes and lines exactly.
+    for (phi, shape) in [("L", "surface"), ("R", "curve")] {
+        let dir = setup(&foci_model(phi));
+        refused_on_every_backend(
+            dir.path(),
+            &["atoms", "m.toml", "-o", "out/a.xyz"],
+            &[
+                "are not isolated points",
+                &format!("they form a {shape}"),
+                "lamellar",
+                "method = \"intersect\"",
+            ],
+        );
+    }
+    // A sampled field (not a cosine sum): its count of foci changes with the grid.
+    let dir = setup(&foci_model("abs(L)"));
+    refused_on_every_backend(
+        dir.path(),
+        &["atoms", "m.toml", "-o", "out/a.xyz"],
+        &[
+            "do not converge as the grid is refined",
+            "at --res 32",
+            "at --res 16",
+            "raise --res",
+        ],
+    );
+}
+
+#[test]
+fn a_level_the_field_never_crosses_is_refused() {
+    let dir = setup(&format!("{P}[model]\nphi = \"A\"\n"));
+    let needles = [
+        "never reaches level 5",
+        "range from -3.000000 to 3.000000",
+        "choose a level",
+    ];
+    for kind in [&[][..], &["--solid"][..], &["--sheet", "0.1"][..]] {
+        let mut args = vec!["mesh", "m.toml", "--level", "5", "--res", "16", "-o", "out/m.stl"];
+        args.extend(kind);
+        if kind.first() == Some(&"--solid") {
+            // The solid φ ≤ 5 is the whole box: a right answer, not a degenerate one. Its
+            // complement is empty.
+            args.extend(["--side", "above"]);
+        }
+        refused_on_every_backend(dir.path(), &args, &needles);
+    }
+    refused_on_every_backend(
+        dir.path(),
+        &["analyze", "m.toml", "--level", "5", "--res", "16"],
+        &needles,
+    );
+    // render draws on the adapter whatever the backend; a model with atoms whose surface
+    // does not exist says how to draw the atoms alone.
+    if super::common::engine().is_some() {
+        let dir = setup(&format!("{P}[model]\nphi = \"A + 5\"\n"));
+        let o = cand_in(dir.path(), &["render", "m.toml", "--size", "32x32", "-o", "out/m.png"]);
+        assert_refused(&o, &["never reaches level 0", "from 2.000000 to 8.000000"]);
+        assert!(listing(&dir.path().join("out")).is_empty());
+        let dir = setup(&format!(
+            "{P}[model]\nphi = \"A + 5\"\n[atoms]\nmethod = \"foci\"\nspecies = {{ max = \"Si\", min = \"O\" }}\n"
+        ));
+        let o = cand_in(dir.path(), &["render", "m.toml", "--size", "32x32", "-o", "out/m.png"]);
+        assert_refused(
+            &o,
+            &["never reaches level 0", "from 2.000000 to 8.000000", "--no-surface"],
+        );
+        assert!(listing(&dir.path().join("out")).is_empty());
+    }
+}
+
+#[test]
+fn a_volume_fraction_that_cannot_be_reached_says_so_and_a_reachable_one_is_reached() {
+    // max(A, 1) is 1 on 77 % of the cell: no level leaves less than that below it.
+    let dir = setup(&format!("{P}[model]\nphi = \"max(A, 1)\"\n"));
+    refused_on_every_backend(
+        dir.path(),
+        &["analyze", "m.toml", "--volume-fraction", "0.3", "--res", "32"],
+        &[
+            "no level gives a volume fraction of 0.3",
+            "choose a fraction in that range",
+        ],
+    );
+    // A^-2 spans 1/9 to ~10³¹: the bisection starts from the samples' quantiles, so it
+    // reaches ½ instead of stopping at a level that fills 0.98.
+    let dir = setup(&format!("{P}[model]\nphi = \"A^-2\"\n"));
+    for b in backends() {
+        let o = cand_in(
+            dir.path(),
+            &[
+                "analyze",
+                "m.toml",
+                "--volume-fraction",
+                "0.5",
+                "--res",
+                "32",
+                "--backend",
+                b,
+            ],
+        );
+        let t = text(&o);
+        assert!(o.status.success(), "{b}: {t}");
+        let line = t.lines().find(|l| l.contains("volume fraction φ ≤ level")).unwrap();
+        let f: f64 = line.split_whitespace().last().unwrap().parse().unwrap();
+        assert!((f - 0.5).abs() < 1e-3, "{b}: {t}");
+    }
+}
+
+#[test]
+fn the_sodalite_cell_holds_the_twelve_t_sites_of_im3m() {
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fig12_sodalite.toml");
+    let dir = tempfile::tempdir().unwrap();
+    for b in backends() {
+        let o = cand_in(
+            dir.path(),
+            &[
+                "atoms",
+                model.to_str().unwrap(),
+                "--cells",
+                "1",
+                "-o",
+                "s.xyz",
+                "--backend",
+                b,
+            ],
+        );
+        let t = text(&o);
+        assert!(o.status.success(), "{b}: {t}");
+        assert!(t.contains("Im-3m (No. 229)"), "{b}: {t}");
+        assert!(t.contains("basis: 12 sites per cell (12 Si)"), "{b}: {t}");
+        // Both periods are reported: the sites' and the functions' (X2 repeats every 2 cells).
+        assert!(
+            t.contains("cell: 8.8700 × 8.8700 × 8.8700 Å, the period of the sites"),
+            "{b}: {t}"
+        );
+        assert!(t.contains("common period is 2×2×2 model cells"), "{b}: {t}");
+        assert!(t.contains("a primitive cell holds 6 sites"), "{b}: {t}");
+        let xyz = std::fs::read_to_string(dir.path().join("s.xyz")).unwrap();
+        let mut lines = xyz.lines();
+        assert_eq!(lines.next(), Some("12"));
+        assert!(
+            lines
+                .next()
+                .unwrap()
+                .starts_with("Lattice=\"8.87000000 0.00000000 0.00000000 0.00000000 8.87000000"),
+            "{xyz}"
+        );
+        assert_eq!(lines.filter(|l| l.starts_with("Si ")).count(), 12);
+    }
+}
