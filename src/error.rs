@@ -23,6 +23,18 @@ pub enum Error {
     Spectral(#[from] crate::spectral::SpectralError),
     #[error(transparent)]
     Render(#[from] crate::render::RenderError),
+    /// Samples that are not finite numbers: a pole of the field (a division by zero, a
+    /// negative power of zero) or a value beyond f32's range, on a lattice point.
+    #[error(
+        "{count} of {total} samples are not finite numbers: the field has a pole (a division by zero or a \
+         negative power of zero) or overflows f32 on the grid; change `phi` (for example keep a denominator away from zero: `1 / (A^2 + 0.01)`) or the grid"
+    )]
+    NonFinite {
+        /// Samples that are ±∞ or NaN.
+        count: u64,
+        /// Samples taken.
+        total: u64,
+    },
     /// A bug in cand-gpu itself.
     #[error("internal error: {0} (please report it)")]
     Internal(String),

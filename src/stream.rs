@@ -64,6 +64,9 @@ pub fn stream(
         });
         let mut done = 0;
         let mut eval_result = Ok(());
+        // Non-finite samples are counted on the host, where both backends' samples arrive;
+        // after the first, tiles are still sampled (to count them all) but no longer written.
+        let mut non_finite = 0u64;
         for tile in &plan.tiles {
             let mut buf = spare.try_recv().unwrap_or_default();
             buf.resize(tile.len() as usize, 0.0);
@@ -71,7 +74,8 @@ pub fn stream(
                 eval_result = Err(e);
                 break;
             }
-            if to_writer.send((*tile, buf)).is_err() {
+            non_finite += count_non_finite(&buf);
+            if non_finite == 0 && to_writer.send((*tile, buf)).is_err() {
                 break; // the writer failed; its error is reported below
             }
             done += tile.len();
@@ -82,7 +86,19 @@ pub fn stream(
             .join()
             .map_err(|_| Error::Internal("the writer thread panicked".into()))??;
         eval_result?;
+        if non_finite > 0 {
+            // The sink is dropped unfinished: its temporary file goes with it.
+            return Err(Error::NonFinite {
+                count: non_finite,
+                total,
+            });
+        }
         sink.finish()?;
         Ok(())
     })
+}
+
+/// The samples of `values` that are ±∞ or NaN.
+pub fn count_non_finite(values: &[f32]) -> u64 {
+    values.iter().filter(|v| !v.is_finite()).count() as u64
 }

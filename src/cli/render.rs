@@ -101,7 +101,7 @@ pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Resul
     .mesh()?;
     if m.triangles.is_empty() {
         // The field does not cross its level here: say so, with its range, rather than draw nothing.
-        let (lowest, highest) = cand_gpu::mesh::field_range(model, Domain::new(cells, [res; 3])?);
+        let (lowest, highest) = cand_gpu::mesh::field_range(model, Domain::new(cells, [res; 3])?)?;
         return Err(cand_gpu::mesh::MeshError::NoCrossing {
             level: 0.0,
             lowest,

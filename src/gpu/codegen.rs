@@ -267,7 +267,9 @@ impl Gen<'_> {
                     Binary::Add => format!("{a} + {b}"),
                     Binary::Sub => format!("{a} - {b}"),
                     Binary::Mul | Binary::Xor => format!("{a} * {b}"),
-                    Binary::Div => format!("{a} / {b}"),
+                    // WGSL promises nothing for x / 0 (some devices give 0): IEEE values
+                    // there, as on the CPU (wgsl/common.wgsl).
+                    Binary::Div => format!("div_ieee({a}, {b})"),
                     Binary::UnionMin => format!("min({a}, {b})"),
                     Binary::UnionMax => format!("max({a}, {b})"),
                     Binary::DifferenceMin => format!("max({a}, -{b})"),

@@ -84,13 +84,21 @@ impl Sampled {
     /// Samples `model` over `domain` (all `(shape + 1)³` lattice points at once).
     ///
     /// # Errors
-    /// What [`Mesher::new`] rejects, and sampling errors.
+    /// What [`Mesher::new`] rejects, sampling errors, and [`Error::NonFinite`] when a sample
+    /// is ±∞ or NaN (volumes and areas would be meaningless).
     pub fn new(model: &Model, domain: Domain) -> Result<Self, Error> {
         let mut options = MeshOptions::new(MeshKind::Solid(Side::Below));
         options.normals = false;
         options.keys = true;
         let mesher = Mesher::new(model, domain, options)?;
         let values = mesher.sample(0, domain.shape()[0] as usize + 1)?;
+        let count = crate::stream::count_non_finite(&values);
+        if count > 0 {
+            return Err(Error::NonFinite {
+                count,
+                total: values.len() as u64,
+            });
+        }
         Ok(Sampled {
             mesher,
             values,

@@ -314,12 +314,17 @@ pub const RANGE_SAMPLES: u64 = 96;
 /// The smallest and largest finite value of `model`'s field (φ less the model's level) on a
 /// lattice of at most [`RANGE_SAMPLES`] points per axis spanning `domain` (its own lattice
 /// when that is no finer), evaluated pointwise in f64: what an error says when a level
-/// finds no surface. (∞, −∞) when no sample is finite.
-pub fn field_range(model: &Model, domain: crate::grid::Domain) -> (f64, f64) {
+/// finds no surface.
+///
+/// # Errors
+/// [`Error::NonFinite`] when any of those samples is ±∞ or NaN: the range of such a field
+/// says nothing, its poles do.
+pub fn field_range(model: &Model, domain: crate::grid::Domain) -> Result<(f64, f64), Error> {
     let field = model.field();
     let shape = domain.shape();
     let n = shape.map(|s| s.clamp(1, RANGE_SAMPLES));
     let mut range = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut non_finite = 0;
     for i in 0..n[0] {
         for j in 0..n[1] {
             for k in 0..n[2] {
@@ -332,9 +337,17 @@ pub fn field_range(model: &Model, domain: crate::grid::Domain) -> (f64, f64) {
                 let v = field.eval(&model.surfaces, r);
                 if v.is_finite() {
                     range = (range.0.min(v), range.1.max(v));
+                } else {
+                    non_finite += 1;
                 }
             }
         }
     }
-    range
+    if non_finite > 0 {
+        return Err(Error::NonFinite {
+            count: non_finite,
+            total: n.iter().product(),
+        });
+    }
+    Ok(range)
 }

@@ -166,9 +166,9 @@ fn a_volume_fraction_that_cannot_be_reached_says_so_and_a_reachable_one_is_reach
             "choose a fraction in that range",
         ],
     );
-    // A^-2 spans 1/9 to ~10³¹: the bisection starts from the samples' quantiles, so it
-    // reaches ½ instead of stopping at a level that fills 0.98.
-    let dir = setup(&format!("{P}[model]\nphi = \"A^-2\"\n"));
+    // 1 / (A² + 10⁻³⁰) spans 1/9 to 10³⁰: the bisection starts from the samples' quantiles,
+    // so it reaches ½ instead of stopping at a level that fills 0.98.
+    let dir = setup(&format!("{P}[model]\nphi = \"1 / (A^2 + 1e-30)\"\n"));
     for b in backends() {
         let o = cand_in(
             dir.path(),
@@ -189,6 +189,13 @@ fn a_volume_fraction_that_cannot_be_reached_says_so_and_a_reachable_one_is_reach
         let f: f64 = line.split_whitespace().last().unwrap().parse().unwrap();
         assert!((f - 0.5).abs() < 1e-3, "{b}: {t}");
     }
+    // A^-2 itself has poles on the surface: samples there overflow, and are counted.
+    let dir = setup(&format!("{P}[model]\nphi = \"A^-2\"\n"));
+    refused_on_every_backend(
+        dir.path(),
+        &["analyze", "m.toml", "--volume-fraction", "0.5", "--res", "32"],
+        &["36 of 35937 samples are not finite numbers"],
+    );
 }
 
 #[test]
@@ -231,5 +238,34 @@ fn the_sodalite_cell_holds_the_twelve_t_sites_of_im3m() {
             "{xyz}"
         );
         assert_eq!(lines.filter(|l| l.starts_with("Si ")).count(), 12);
+    }
+}
+
+#[test]
+fn non_finite_samples_are_refused_alike_on_both_backends() {
+    // A pole everywhere (x / 0, a negative power of zero, 0 / 0), and one that a max does not
+    // hide: the CPU's f64 gives ±∞ or NaN, the device the same IEEE values (WGSL alone
+    // promises nothing for x / 0), and the host counts them for either backend.
+    for phi in ["1 / (A - A)", "(A - A)^-2", "(A - A) / (A - A)", "max(1 / (A - A), A)"] {
+        let dir = setup(&format!("{P}[model]\nphi = \"{phi}\"\n"));
+        let needles = ["samples are not finite numbers", "a division by zero", "change `phi`"];
+        let all = ["4096 of 4096 samples", needles[0], needles[1], needles[2]];
+        refused_on_every_backend(dir.path(), &["eval", "m.toml", "--res", "16", "-o", "out/f.npy"], &all);
+        refused_on_every_backend(dir.path(), &["eval", "m.toml", "--res", "16", "-o", "out/f.vti"], &all);
+        refused_on_every_backend(
+            dir.path(),
+            &["mesh", "m.toml", "--res", "16", "-o", "out/m.stl"],
+            &needles,
+        );
+        refused_on_every_backend(dir.path(), &["analyze", "m.toml", "--res", "16"], &needles);
+    }
+    // min(∞, A) is A on both backends, as IEEE 754 says: a right answer, written.
+    let dir = setup(&format!("{P}[model]\nphi = \"min(1 / (A - A), A)\"\n"));
+    for b in backends() {
+        let o = cand_in(
+            dir.path(),
+            &["eval", "m.toml", "--res", "16", "-o", "out/f.npy", "--backend", b],
+        );
+        assert!(o.status.success(), "{b}: {}", text(&o));
     }
 }
