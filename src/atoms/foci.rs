@@ -611,6 +611,34 @@ mod tests {
     }
 
     #[test]
+    fn constant_fields_and_flat_extrema_are_refused() {
+        let m = |phi: &str| {
+            model(&format!(
+                "[surfaces]\nA = {{ preset = \"P\" }}\nL = {{ preset = \"lamellar\" }}\nR = {{ preset = \"rod\" }}\n\
+                 [model]\nphi = \"{phi}\"\n"
+            ))
+        };
+        for phi in ["A - A", "2 * A - A - A", "abs(A - A)"] {
+            for field in [FociField::Laplacian, FociField::Phi] {
+                let e = foci(&m(phi), &field, 16).unwrap_err();
+                assert!(matches!(e, FociError::Constant { .. }), "{phi}: {e}");
+            }
+        }
+        for (phi, dim) in [("L", 2), ("R", 1)] {
+            match foci(&m(phi), &FociField::Laplacian, 16) {
+                Err(FociError::NotIsolated { dimension, field, .. }) => {
+                    assert_eq!((dimension, field), (dim, "ρ = ∇²φ"), "{phi}")
+                }
+                other => panic!("{phi}: {other:?}"),
+            }
+        }
+        let e = foci(&m("abs(L)"), &FociField::Phi, 16).unwrap_err();
+        assert!(matches!(e, FociError::NotConverged { .. }), "{e}");
+        // A field that only nearly cancels is still a field: A's foci.
+        assert_eq!(foci(&m("A - 0.5 * A"), &FociField::Laplacian, 16).unwrap().len(), 2);
+    }
+
+    #[test]
     fn non_periodic_fields_are_refused() {
         let m = model("[surfaces]\nX = { preset = \"X2\" }\n[model]\nphi = \"X\"\n");
         assert_eq!(foci(&m, &FociField::Laplacian, 16), Err(FociError::NotCellPeriodic));

@@ -195,6 +195,18 @@ mod tests {
     }
 
     #[test]
+    fn surfaces_that_meet_in_curves_or_surfaces_are_refused() {
+        let p = find("P").unwrap().0.surface(1);
+        let x1 = find("X1").unwrap().0.surface(1);
+        for res in [12, 16, 24] {
+            let e = intersect([&p, &p, &p], [0.0; 3], res).unwrap_err();
+            assert!(matches!(e, LociError::NotIsolated { dimension: 2, .. }), "{e}");
+            let e = intersect([&p, &x1, &p], [0.0; 3], res).unwrap_err();
+            assert!(matches!(e, LociError::NotIsolated { dimension: 1, .. }), "{e}");
+        }
+    }
+
+    #[test]
     fn grid_surfaces_set_the_period() {
         let p = find("P").unwrap().0.surface(1);
         let x2 = find("X2").unwrap().0.surface(1);
