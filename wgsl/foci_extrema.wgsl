@@ -1,6 +1,6 @@
 // wgsl/foci_extrema.wgsl: the seeds of foci (§5). A sample that is >= (<=) all 26 periodic
 // neighbours and > (<) at least one is a maximum (minimum), the rule of
-// atoms::foci::candidates. Candidates are compacted with an atomic counter; the counter keeps
+// atoms::foci::candidates; a sample that is not finite is always one. Candidates are compacted with an atomic counter; the counter keeps
 // counting past the buffer's capacity, so the host sees an overflow and searches again with a
 // bigger buffer instead of losing candidates.
 //
@@ -70,7 +70,9 @@ fn extrema(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
         }
     }
     var kind = 2u;
-    if (ge && gt) {
+    // A non-finite sample (±∞ or NaN, by its bits: WGSL may assume finite floats) is always
+    // reported, as a maximum, so the host can count and refuse it.
+    if ((bitcast<u32>(c) & 0x7fffffffu) >= 0x7f800000u || (ge && gt)) {
         kind = 0u;
     } else if (le && lt) {
         kind = 1u;

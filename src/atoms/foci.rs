@@ -39,6 +39,18 @@ pub enum FociError {
     Eval(#[from] crate::cpu::EvalError),
     #[error("the foci search needs at least 4 samples per cell edge (got {0})")]
     Resolution(u32),
+    /// Samples of the searched field that are ±∞ or NaN (a pole of φ, or of its Laplacian).
+    #[error(
+        "{count} of {total} samples of the searched field are not finite numbers: the field has a pole (a \
+         division by zero or a negative power of zero) or overflows f32 on the grid, so its extrema there \
+         mean nothing; change `phi` (for example keep a denominator away from zero: `1 / (A^2 + 0.01)`)"
+    )]
+    NonFinite {
+        /// Samples that are ±∞ or NaN.
+        count: u64,
+        /// Samples searched.
+        total: u64,
+    },
     /// The searched field does not vary: every sample is an extremum.
     #[error(
         "{field} is constant over the cell (it varies by at most {range:.3e}, against a magnitude bound of \
@@ -287,10 +299,18 @@ pub fn sample(search: &Search, res: u32) -> Result<Vec<f64>, FociError> {
 /// candidate (on a plateau, the plateau's rim is), the smallest a minimum one.
 ///
 /// # Errors
+/// [`FociError::NonFinite`] when a sample is ±∞ or NaN (every such sample is a candidate);
 /// [`FociError::Constant`] when the samples vary by no more than [`CONSTANT_TOLERANCE`] of
 /// the field's magnitude bound; [`FociError::NotIsolated`] when a cosine sum's extremum lies
 /// on a curve or surface of extrema (see [`super::isolation`]).
 pub fn refine(search: &Search, candidates: &[Candidate], n: usize) -> Result<Vec<Focus>, FociError> {
+    let count = candidates.iter().filter(|c| !c.stencil[0].is_finite()).count() as u64;
+    if count > 0 {
+        return Err(FociError::NonFinite {
+            count,
+            total: (n as u64).pow(3),
+        });
+    }
     if let Search::Sampled {
         expr,
         surfaces,
@@ -407,7 +427,8 @@ pub fn periodic_laplacian(g: &[f64], n: usize) -> Vec<f64> {
 /// The samples of a periodic grid (C order, `n` per edge) that are ≥ (≤) all 26 periodic
 /// neighbours and > (<) at least one, in index order: maxima (minima). A sample that is both
 /// (impossible unless all neighbours are equal, which the strict part excludes) counts as a
-/// maximum. `wgsl/foci_extrema.wgsl` applies the same rule.
+/// maximum. A sample that is not finite is always a candidate (a maximum), so that
+/// [`refine`] counts and refuses it. `wgsl/foci_extrema.wgsl` applies the same rule.
 pub fn candidates(g: &[f64], n: usize) -> Vec<Candidate> {
     let at = |i: usize, j: usize, k: usize| g[(i % n * n + j % n) * n + k % n];
     let mut out = Vec::new();
@@ -430,7 +451,7 @@ pub fn candidates(g: &[f64], n: usize) -> Vec<Candidate> {
                         }
                     }
                 }
-                let kind = if ge && gt {
+                let kind = if !c.is_finite() || (ge && gt) {
                     Kind::Max
                 } else if le && lt {
                     Kind::Min

@@ -258,6 +258,16 @@ fn non_finite_samples_are_refused_alike_on_both_backends() {
             &needles,
         );
         refused_on_every_backend(dir.path(), &["analyze", "m.toml", "--res", "16"], &needles);
+        // The foci search sees every non-finite sample: each is a candidate on both backends.
+        let dir = setup(&foci_model(phi));
+        refused_on_every_backend(
+            dir.path(),
+            &["atoms", "m.toml", "--res", "16", "-o", "out/a.xyz"],
+            &[
+                "4096 of 4096 samples of the searched field are not finite numbers",
+                "change `phi`",
+            ],
+        );
     }
     // min(∞, A) is A on both backends, as IEEE 754 says: a right answer, written.
     let dir = setup(&format!("{P}[model]\nphi = \"min(1 / (A - A), A)\"\n"));
