@@ -333,7 +333,7 @@ pub fn refine(search: &Search, candidates: &[Candidate], n: usize) -> Result<Vec
         if !bound.is_finite() {
             bound = top.chain(bottom).map(f64::abs).fold(0.0, f64::max);
         }
-        if !(range > CONSTANT_TOLERANCE * bound) {
+        if range.is_nan() || range <= CONSTANT_TOLERANCE * bound {
             return Err(FociError::Constant {
                 field: field_name(*laplacian),
                 range,

@@ -103,10 +103,11 @@ pub fn gauss(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
         if a[c][c].abs() < 1e-300 {
             return None;
         }
-        for r in c + 1..3 {
-            let f = a[r][c] / a[c][c];
-            for k in c..4 {
-                a[r][k] -= f * a[c][k];
+        let pivot = a[c];
+        for row in &mut a[c + 1..] {
+            let f = row[c] / pivot[c];
+            for (x, p) in row[c..].iter_mut().zip(&pivot[c..]) {
+                *x -= f * p;
             }
         }
     }
