@@ -66,6 +66,9 @@ fn table(n: u32) -> u32 {
 @group(0) @binding(7) var<storage, read_write> inside_bits: array<u32>;
 // Per row of cubes, in volume mode: the signed volume of its triangles (mesh::signed_volume).
 @group(0) @binding(8) var<storage, read_write> partials: array<f32>;
+// Lattice points whose sample is ±∞ or NaN, counted by `classify` from the samples' bits
+// (WGSL may assume finite floats, bits it cannot): the host refuses such a field.
+@group(0) @binding(9) var<storage, read_write> non_finite: atomic<u32>;
 
 fn item(gid: vec3<u32>) -> u32 {
     return gid.x + gid.y * mc.wg_x * WG;
@@ -125,6 +128,12 @@ fn classify(@builtin(global_invocation_id) gid: vec3<u32>) {
         // The far lattice point of a periodic row is its sample 0.
         if (mc.wrap != 0u && last >= k && last < k + 4u) {
             v[last - k] = field[base].x;
+        }
+        let bad = (bitcast<vec4<u32>>(v) & vec4<u32>(0x7fffffffu)) >= vec4<u32>(0x7f800000u);
+        let lanes = select(vec4<u32>(0u), vec4<u32>(1u), bad & (vec4<u32>(k) + vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(mc.nz1)));
+        let nf = lanes.x + lanes.y + lanes.z + lanes.w;
+        if (nf > 0u) {
+            atomicAdd(&non_finite, nf);
         }
         // One sign test, as the CPU reference: NaN compares false, so it is outside.
         let ins = select(vec4<u32>(0u), vec4<u32>(1u), mc.sign * v <= vec4<f32>(mc.sign * mc.level));

@@ -90,6 +90,7 @@ struct Buffers {
     partials: Grow,
     staging: Grow,
     totals: Grow,
+    non_finite: Grow,
 }
 
 /// Records one compute pass of dispatches: (pipeline, its bind group, workgroup grid).
@@ -157,7 +158,7 @@ impl GpuMarcher {
             wgpu::BufferBindingType::Uniform,
             storage(true),
         ];
-        bindings.extend([storage(false); 6]);
+        bindings.extend([storage(false); 7]);
         let mut p = kernels::compile_shared(
             inner,
             "the marching-cubes kernels",
@@ -237,6 +238,7 @@ impl GpuMarcher {
         }
         out.triangles
             .extend(rest.triangles.iter().map(|t| t.map(|v| v + offset)));
+        out.non_finite += rest.non_finite;
         Ok(())
     }
 
@@ -407,7 +409,7 @@ impl GpuMarcher {
             };
             kernels::uniform(inner, "cand-gpu marching-cubes slab", bytemuck::bytes_of(&u))
         };
-        let bind = |pipeline: &wgpu::ComputePipeline, u: &wgpu::Buffer, buffers: [&wgpu::Buffer; 7]| {
+        let bind = |pipeline: &wgpu::ComputePipeline, u: &wgpu::Buffer, buffers: [&wgpu::Buffer; 8]| {
             let mut entries = vec![kernels::entry(0, u, None), kernels::entry(1, &self.tables, None)];
             entries.extend(
                 buffers
@@ -423,39 +425,60 @@ impl GpuMarcher {
         };
         let map_read = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
         let (gc, g) = (launch(planes as u64 * ny1 * words)?, launch(planes as u64 * ny1)?);
-        let (counts, slots, bits, totals, submission) = inner.scoped(&what, slot_bytes + n_all * 4, || {
-            let counts = b.counts.get(device, "cand-gpu mesh counts", storage, n_all * 4);
-            let bits = b.bits.get(
-                device,
-                "cand-gpu mesh inside bits",
-                storage,
-                planes as u64 * ny1 * words * 4,
-            );
-            let slots = b.slots.get(device, "cand-gpu mesh vertex slots", storage, slot_bytes);
-            // Bound but unused by `count`: placeholders until the totals are known.
-            let vertices = b.vertices.get(device, "cand-gpu mesh vertices", storage, 16);
-            let triangles = b.triangles.get(device, "cand-gpu mesh triangles", storage, 16);
-            let partials = b.partials.get(device, "cand-gpu mesh volumes", storage, 16);
-            let totals = b.totals.get(device, "cand-gpu mesh totals", map_read, 16);
-            let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits, &partials];
-            let uc = uniform(planes as u64 * ny1 * words, gc, false);
-            let u = uniform(planes as u64 * ny1, g, false);
-            let group_c = bind(&self.classify, &uc, buffers);
-            let group = bind(&self.count, &u, buffers);
-            let mut e = device.create_command_encoder(&Default::default());
-            record(&mut e, &[(&self.classify, &group_c, gc), (&self.count, &group, g)]);
-            let total = self.scanner.encode(inner, &mut e, &counts, n_all as u32)?;
-            // The in-plane vertices of plane 0 (shared with the previous slab), all vertices,
-            // and vertices plus triangles.
-            e.copy_buffer_to_buffer(&counts, ny1 * 4, &totals, 0, 4);
-            e.copy_buffer_to_buffer(&counts, n_v * 4, &totals, 4, 4);
-            e.copy_buffer_to_buffer(&total, 0, &totals, 8, 4);
-            Ok::<_, GpuError>((counts, slots, bits, totals, inner.queue.submit([e.finish()])))
-        })??;
-        let [shared, nv, all] = read_mapped(inner, &totals, 12, submission, &what, |bytes| {
+        let (counts, slots, bits, totals, non_finite, submission) =
+            inner.scoped(&what, slot_bytes + n_all * 4, || {
+                let counts = b.counts.get(device, "cand-gpu mesh counts", storage, n_all * 4);
+                let bits = b.bits.get(
+                    device,
+                    "cand-gpu mesh inside bits",
+                    storage,
+                    planes as u64 * ny1 * words * 4,
+                );
+                let slots = b.slots.get(device, "cand-gpu mesh vertex slots", storage, slot_bytes);
+                // Bound but unused by `count`: placeholders until the totals are known.
+                let vertices = b.vertices.get(device, "cand-gpu mesh vertices", storage, 16);
+                let triangles = b.triangles.get(device, "cand-gpu mesh triangles", storage, 16);
+                let partials = b.partials.get(device, "cand-gpu mesh volumes", storage, 16);
+                let totals = b.totals.get(device, "cand-gpu mesh totals", map_read, 16);
+                let non_finite = b.non_finite.get(device, "cand-gpu mesh non-finite count", storage, 4);
+                inner.queue.write_buffer(&non_finite, 0, &[0u8; 4]);
+                let buffers = [
+                    &field_buf,
+                    &counts,
+                    &slots,
+                    &vertices,
+                    &triangles,
+                    &bits,
+                    &partials,
+                    &non_finite,
+                ];
+                let uc = uniform(planes as u64 * ny1 * words, gc, false);
+                let u = uniform(planes as u64 * ny1, g, false);
+                let group_c = bind(&self.classify, &uc, buffers);
+                let group = bind(&self.count, &u, buffers);
+                let mut e = device.create_command_encoder(&Default::default());
+                record(&mut e, &[(&self.classify, &group_c, gc), (&self.count, &group, g)]);
+                let total = self.scanner.encode(inner, &mut e, &counts, n_all as u32)?;
+                // The in-plane vertices of plane 0 (shared with the previous slab), all vertices,
+                // and vertices plus triangles.
+                e.copy_buffer_to_buffer(&counts, ny1 * 4, &totals, 0, 4);
+                e.copy_buffer_to_buffer(&counts, n_v * 4, &totals, 4, 4);
+                e.copy_buffer_to_buffer(&total, 0, &totals, 8, 4);
+                e.copy_buffer_to_buffer(&non_finite, 0, &totals, 12, 4);
+                Ok::<_, GpuError>((
+                    counts,
+                    slots,
+                    bits,
+                    totals,
+                    non_finite,
+                    inner.queue.submit([e.finish()]),
+                ))
+            })??;
+        let [shared, nv, all, bad] = read_mapped(inner, &totals, 16, submission, &what, |bytes| {
             let w: &[u32] = bytemuck::cast_slice(bytes);
-            [w[0], w[1], w[2]]
+            [w[0], w[1], w[2], w[3]]
         })?;
+        out.non_finite = bad as u64;
         let (nv, nt) = (nv as u64, (all - nv) as u64);
 
         // 3. Emit, then read back.
@@ -480,7 +503,16 @@ impl GpuMarcher {
             let triangles = b.triangles.get(device, "cand-gpu mesh triangles", storage, tri_bytes);
             let partials = b.partials.get(device, "cand-gpu mesh volumes", storage, part_bytes);
             let staging = b.staging.get(device, "cand-gpu mesh readback", map_read, staged);
-            let buffers = [&field_buf, &counts, &slots, &vertices, &triangles, &bits, &partials];
+            let buffers = [
+                &field_buf,
+                &counts,
+                &slots,
+                &vertices,
+                &triangles,
+                &bits,
+                &partials,
+                &non_finite,
+            ];
             let uv = uniform(planes as u64 * ny1, gv, false);
             let ut = uniform(cube_rows, gt, volume.is_some());
             let group_v = bind(&self.vertices, &uv, buffers);

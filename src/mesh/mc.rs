@@ -118,6 +118,9 @@ pub struct TileMesh {
     pub triangles: Vec<[u32; 3]>,
     /// Leading vertices owned by the previous slab (the in-plane vertices of plane `x0`).
     pub shared: usize,
+    /// Lattice points of the slab whose sample is ±∞ or NaN (both backends count them; the
+    /// mesher refuses a slab that has any).
+    pub non_finite: u64,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -142,6 +145,7 @@ pub fn extract(
     let plane = ny * nz;
     let planes = slab.planes;
     assert_eq!(slab.values.len(), planes * plane, "a slab holds whole planes");
+    out.non_finite = slab.values.iter().filter(|v| !v.is_finite()).count() as u64;
     let Scratch {
         inside,
         mask,

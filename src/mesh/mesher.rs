@@ -296,6 +296,14 @@ impl Mesher {
                     result = Err(e);
                     break;
                 }
+                // Both backends count the slab's non-finite samples; a pole is no surface.
+                if tm.non_finite > 0 {
+                    result = Err(Error::NonFinite {
+                        count: tm.non_finite,
+                        total: planes as u64 * plane as u64,
+                    });
+                    break;
+                }
                 let added = (tm.positions.len() - tm.shared) as u64;
                 let start = first - tm.shared as u64;
                 first += added;

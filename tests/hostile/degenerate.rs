@@ -269,6 +269,18 @@ fn non_finite_samples_are_refused_alike_on_both_backends() {
             ],
         );
     }
+    // 1 / A has its poles on the surface: at res 16 some lattice points hit them (more in
+    // f32 than in f64, so the counts differ; the refusal does not), whichever backend meshes.
+    let dir = setup(&format!("{P}[model]\nphi = \"1 / A\"\n"));
+    for kind in [&[][..], &["--solid"][..]] {
+        let mut args = vec!["mesh", "m.toml", "--res", "16", "-o", "out/m.ply"];
+        args.extend(kind);
+        refused_on_every_backend(
+            dir.path(),
+            &args,
+            &["of 4913 samples are not finite numbers", "change `phi`"],
+        );
+    }
     // min(∞, A) is A on both backends, as IEEE 754 says: a right answer, written.
     let dir = setup(&format!("{P}[model]\nphi = \"min(1 / (A - A), A)\"\n"));
     for b in backends() {
