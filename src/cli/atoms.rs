@@ -12,7 +12,8 @@ use std::time::Instant;
 pub struct Args {
     /// The model file (TOML) with an [atoms] section.
     pub file: PathBuf,
-    /// Unit cells in the supercell along a, b, c: `80` means 80,80,80.
+    /// Unit cells in the supercell along a, b, c: `80` means 80,80,80. The unit cell is the
+    /// period of the sites (printed as `cell:`), which may be smaller than the functions'.
     #[arg(long, value_parser = triple, default_value = "1", value_name = "N|N1,N2,N3")]
     pub cells: [u32; 3],
     /// Output file: .xyz/.extxyz, .lmp/.data (LAMMPS), .cif, .vasp or POSCAR, .pdb.

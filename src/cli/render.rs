@@ -26,7 +26,8 @@ pub struct Args {
     /// View direction [uvw] in the cell's basis, e.g. 111, 001, "1 1 0", "-1 1 0"; default "-4 -3 2".
     #[arg(long)]
     pub view: Option<String>,
-    /// Cells to show: the lattice of an [atoms] section, or the surface of a model without one.
+    /// Cells to show: the lattice of an [atoms] section (cells of the crystal, the period of
+    /// its sites, which `atoms` prints), or the surface of a model without one.
     #[arg(long, value_parser = triple, value_name = "N|N1,N2,N3")]
     pub cells: Option<[u32; 3]>,
     /// Samples per cell edge for the surface mesh.
@@ -41,9 +42,9 @@ pub struct Args {
     /// Leave the surface out (for a model with an [atoms] section).
     #[arg(long)]
     pub no_surface: bool,
-    /// Cells of the surface drawn with the lattice of a model file's [atoms] section, from the
-    /// lattice's corner (default: one); e.g. the same as --cells to show the surface through
-    /// every atom it carries.
+    /// Cells of the model's surface drawn with the lattice of a model file's [atoms] section,
+    /// from the lattice's corner (default: one); e.g. the same as --cells, when the crystal's
+    /// cell is the model's, to show the surface through every atom it carries.
     #[arg(long, value_parser = triple, value_name = "N|N1,N2,N3", conflicts_with = "no_surface")]
     pub surface_cells: Option<[u32; 3]>,
     /// Draw bonds as cylinders between atoms closer than CUTOFF Å (as `cand-gpu atoms --bonds`).
