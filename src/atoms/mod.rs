@@ -2,11 +2,13 @@
 
 pub mod bonds;
 pub mod build;
+pub mod cell;
 pub mod crystal;
 pub mod curves;
 pub mod elements;
 pub mod foci;
 pub mod format;
+pub mod isolation;
 pub mod loci;
 pub mod sets;
 pub mod symmetry;
