@@ -8,6 +8,11 @@ use std::process::ExitCode;
 fn main() -> ExitCode {
     // Before any thread starts: keeps the Vulkan loader's XDG_RUNTIME_DIR warning out of our output.
     cand_gpu::gpu::quiet_loader();
+    // Ctrl-C, `kill` or a closed terminal removes every unfinished output and exits 130, 143 or 129.
+    if let Err(e) = cand_gpu::output::clean_up_on_signals() {
+        eprintln!("error: cannot install the signal handlers that remove unfinished outputs: {e}");
+        return ExitCode::FAILURE;
+    }
     match cli::run(cli::Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         // A reader that stops early (`| head`) is not an error.

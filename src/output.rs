@@ -1,15 +1,26 @@
-//! Files that appear only when complete: [`AtomicFile`].
+//! Files that appear only when complete: [`AtomicFile`]; outputs checked before work starts:
+//! [`check_paths`]; and no temporary file left behind by a signal: [`clean_up_on_signals`].
 //!
 //! Output is written under a hidden temporary name beside its final path and renamed onto
 //! that path by [`AtomicFile::commit`]. A rename within one directory is atomic, so a reader
 //! (or a user after a crash or Ctrl-C) sees either the previous file or the finished one,
-//! never a half-written file.
+//! never a half-written file. Every temporary name that exists is held in one registry of the
+//! process; [`clean_up_on_signals`] removes them all on SIGINT, SIGTERM or SIGHUP and exits
+//! with 128 + the signal's number (130, 143, 129), as a shell reports a run killed by it.
 
+use std::collections::BTreeMap;
+use std::ffi::OsString;
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, BufWriter, ErrorKind, Write};
-use std::os::unix::fs::FileExt;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::os::fd::FromRawFd;
+use std::os::unix::ffi::{OsStrExt, OsStringExt};
+use std::os::unix::fs::{FileExt, MetadataExt};
+use std::path::{Component, Path, PathBuf};
+use std::sync::{Mutex, MutexGuard};
+
+/// The longest file name (in bytes) that the common Linux and macOS file systems take
+/// (`NAME_MAX`); temporary names are cut to fit it.
+pub const NAME_MAX: usize = 255;
 
 /// An output file that cannot be created, written or put in place. Each variant names the
 /// path the user asked for (not the temporary name) and, where it can tell, what to do.
@@ -30,6 +41,30 @@ pub enum OutputError {
         path: PathBuf,
         /// The underlying failure.
         io: io::Error,
+    },
+    /// An output is the same file as an input, or as another output of the same run.
+    #[error(
+        "`{}` ({flag}) is the same file as {what} `{}`: {why}; give {flag} another path",
+        .path.display(),
+        .other.display()
+    )]
+    Clash {
+        /// The output asked for.
+        path: PathBuf,
+        /// The option that names it, e.g. `-o`.
+        flag: String,
+        /// The input or output it clashes with.
+        other: PathBuf,
+        /// What that other path is, e.g. "the model file" or "the output of --curves".
+        what: String,
+        /// What writing it would do.
+        why: &'static str,
+    },
+    /// The run is being stopped by a signal; no new output is started.
+    #[error("cannot create `{}`: the run is being interrupted", .path.display())]
+    Interrupted {
+        /// The path asked for.
+        path: PathBuf,
     },
     /// The finished file could not be renamed onto its path.
     #[error("cannot move the finished file into place at `{}`: {}", .path.display(), os_message(.io))]
@@ -72,6 +107,49 @@ fn write_hint(e: &io::Error) -> &'static str {
     }
 }
 
+/// The temporary files that exist, by the number in their names, with the paths they will
+/// take; and whether a signal is stopping the run. One lock guards both, so a file is never
+/// created, renamed or removed while the signal path cleans up.
+struct Registry {
+    live: BTreeMap<u64, (PathBuf, PathBuf)>,
+    next: u64,
+    closing: bool,
+}
+
+static REGISTRY: Mutex<Registry> = Mutex::new(Registry {
+    live: BTreeMap::new(),
+    next: 0,
+    closing: false,
+});
+
+/// The registry, also after a panic elsewhere: its data stays consistent under the lock.
+fn registry() -> MutexGuard<'static, Registry> {
+    REGISTRY.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// The temporary files of this process that exist now, each with the path it will take.
+pub fn live_temp_files() -> Vec<(PathBuf, PathBuf)> {
+    registry().live.values().cloned().collect()
+}
+
+/// The hidden temporary name for an output called `name`: `.NAME.PID.N.tmp`, with `NAME` cut
+/// (at a character boundary where the name is UTF-8) so that the whole fits in [`NAME_MAX`]
+/// bytes.
+fn temp_name(name: &std::ffi::OsStr, n: u64) -> OsString {
+    let suffix = format!(".{}.{n}.tmp", std::process::id());
+    let room = NAME_MAX - 1 - suffix.len();
+    let bytes = name.as_bytes();
+    let mut cut = bytes.len().min(room);
+    while cut > 0 && cut < bytes.len() && bytes[cut] & 0xC0 == 0x80 {
+        cut -= 1;
+    }
+    let mut tmp = Vec::with_capacity(NAME_MAX);
+    tmp.push(b'.');
+    tmp.extend_from_slice(&bytes[..cut]);
+    tmp.extend_from_slice(suffix.as_bytes());
+    OsString::from_vec(tmp)
+}
+
 /// A file written under a temporary name in the same directory and renamed onto its path when
 /// complete; dropped without [`commit`](Self::commit), it is removed, so a failed run leaves
 /// nothing half-written.
@@ -85,6 +163,7 @@ fn write_hint(e: &io::Error) -> &'static str {
 pub struct AtomicFile {
     path: PathBuf,
     tmp: PathBuf,
+    id: u64,
     writer: BufWriter<File>,
     committed: bool,
 }
@@ -111,21 +190,28 @@ impl AtomicFile {
             ))
         })?;
         // Several files may be in flight at once (threads, or one path written twice): the pid
-        // and a counter keep their temporary names apart.
-        static COUNTER: AtomicU64 = AtomicU64::new(0);
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let mut tmp_name = std::ffi::OsString::from(".");
-        tmp_name.push(name);
-        tmp_name.push(format!(".{}.{n}.tmp", std::process::id()));
-        let tmp = path.with_file_name(tmp_name);
+        // and a counter keep their temporary names apart. The file is created under the
+        // registry's lock, so the signal path either sees it or stops it from being made.
+        let mut reg = registry();
+        if reg.closing {
+            return Err(OutputError::Interrupted {
+                path: path.to_path_buf(),
+            });
+        }
+        let id = reg.next;
+        reg.next += 1;
+        let tmp = path.with_file_name(temp_name(name, id));
         let file = OpenOptions::new()
             .write(true)
             .create_new(true)
             .open(&tmp)
             .map_err(fail)?;
+        reg.live.insert(id, (tmp.clone(), path.to_path_buf()));
+        drop(reg);
         Ok(AtomicFile {
             path: path.to_path_buf(),
             tmp,
+            id,
             writer: BufWriter::new(file),
             committed: false,
         })
@@ -158,14 +244,6 @@ impl AtomicFile {
             .map_err(|io| self.write_error(io))
     }
 
-    /// Sets the file's length; a file sized up front holds zeros where nothing was written.
-    ///
-    /// # Errors
-    /// [`OutputError::Write`] naming the file's path.
-    pub fn set_len(&self, len: u64) -> Result<(), OutputError> {
-        self.writer.get_ref().set_len(len).map_err(|io| self.write_error(io))
-    }
-
     /// Wraps an I/O failure from [`file`](Self::file) or [`writer`](Self::writer) so that it
     /// names the file's path.
     pub fn write_error(&self, io: io::Error) -> OutputError {
@@ -183,10 +261,17 @@ impl AtomicFile {
     /// does; either way the temporary file is removed.
     pub fn commit(mut self) -> Result<(), OutputError> {
         self.writer.flush().map_err(|io| self.write_error(io))?;
+        let mut reg = registry();
+        if reg.closing {
+            return Err(OutputError::Interrupted {
+                path: self.path.clone(),
+            });
+        }
         fs::rename(&self.tmp, &self.path).map_err(|io| OutputError::Commit {
             path: self.path.clone(),
             io,
         })?;
+        reg.live.remove(&self.id);
         self.committed = true;
         Ok(())
     }
@@ -195,10 +280,153 @@ impl AtomicFile {
 impl Drop for AtomicFile {
     fn drop(&mut self) {
         if !self.committed {
+            let mut reg = registry();
             // Best effort: a drop cannot report failure, and the name is hidden anyway.
             let _ = fs::remove_file(&self.tmp);
+            reg.live.remove(&self.id);
         }
     }
+}
+
+/// The signals after which [`clean_up_on_signals`] removes the temporary files: Ctrl-C, `kill`
+/// and a closed terminal.
+pub const CLEANUP_SIGNALS: [i32; 3] = [
+    signal_hook::consts::SIGINT,
+    signal_hook::consts::SIGTERM,
+    signal_hook::consts::SIGHUP,
+];
+
+/// Removes every temporary file of the process when SIGINT, SIGTERM or SIGHUP arrives, says so
+/// on stderr, and exits with 128 + the signal's number: 130, 143 or 129.
+///
+/// The signals are taken by `signal-hook`, whose handler only wakes a thread started here;
+/// that thread does the cleanup in ordinary code. It holds the registry's lock from the
+/// cleanup to the exit, so no output is created or renamed into place after it. A program
+/// calls this once, at start, before it creates outputs; a library that embeds cand-gpu and
+/// handles signals itself leaves it out.
+///
+/// # Errors
+/// The OS error when the handlers cannot be installed or the thread cannot start.
+pub fn clean_up_on_signals() -> io::Result<()> {
+    let mut signals = signal_hook::iterator::Signals::new(CLEANUP_SIGNALS)?;
+    std::thread::Builder::new().name("cand-signals".into()).spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            let removed = remove_all_temp_files();
+            let name = match signal {
+                signal_hook::consts::SIGINT => "SIGINT",
+                signal_hook::consts::SIGTERM => "SIGTERM",
+                _ => "SIGHUP",
+            };
+            // Straight to file descriptor 2, not through `io::stderr()`: the thread that is
+            // interrupted may hold that handle's lock for its whole run.
+            // SAFETY: the Rust runtime opens descriptors 0 to 2 (on /dev/null if need be)
+            // before `main`, so 2 is an open descriptor; `ManuallyDrop` leaves it open.
+            let mut err = std::mem::ManuallyDrop::new(unsafe { File::from_raw_fd(2) });
+            // Below a progress line, when one is drawn.
+            if std::io::IsTerminal::is_terminal(&*err) {
+                let _ = writeln!(err);
+            }
+            let _ = write!(err, "interrupted by {name}");
+            if !removed.is_empty() {
+                let names: Vec<String> = removed.iter().map(|p| format!("`{}`", p.display())).collect();
+                let _ = write!(err, ": removed the unfinished {}", names.join(", "));
+            }
+            let _ = writeln!(err);
+            // `_exit`: no at-exit hooks run while other threads still hold the device.
+            signal_hook::low_level::exit(128 + signal);
+        }
+    })?;
+    Ok(())
+}
+
+/// Removes every temporary file and stops new ones from being made; returns the outputs
+/// they were for. The registry's lock is kept (leaked) until the process exits.
+fn remove_all_temp_files() -> Vec<PathBuf> {
+    let mut reg = registry();
+    reg.closing = true;
+    let mut outputs = Vec::new();
+    for (tmp, path) in reg.live.values() {
+        if fs::remove_file(tmp).is_ok() {
+            outputs.push(path.clone());
+        }
+    }
+    reg.live.clear();
+    std::mem::forget(reg);
+    outputs
+}
+
+/// What a path names, for telling whether two paths are one file: the device and inode of an
+/// existing file (through symlinks and hard links), else the absolute path with `.`, `..` and
+/// symlinks of its existing directories resolved.
+#[derive(Debug, PartialEq, Eq)]
+enum Identity {
+    Inode(u64, u64),
+    Path(PathBuf),
+}
+
+fn identity(path: &Path) -> Identity {
+    if let Ok(m) = fs::metadata(path) {
+        return Identity::Inode(m.dev(), m.ino());
+    }
+    let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut normal = PathBuf::new();
+    for c in absolute.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                normal.pop();
+            }
+            other => normal.push(other),
+        }
+    }
+    // The deepest existing ancestor, with its symlinks resolved, then the rest as written.
+    let mut rest = Vec::new();
+    let mut base = normal.as_path();
+    while let Some(parent) = base.parent() {
+        rest.push(base.file_name().unwrap_or_default().to_os_string());
+        base = parent;
+        if let Ok(real) = fs::canonicalize(base) {
+            let mut p = real;
+            p.extend(rest.iter().rev());
+            return Identity::Path(p);
+        }
+    }
+    Identity::Path(normal)
+}
+
+/// Checks, before any work, that no output of a run is one of its inputs or another of its
+/// outputs: writing it would destroy the input, or one output would replace the other.
+///
+/// `inputs` pairs each input path with what it is ("the model file"); `outputs` pairs each
+/// output path with the option that names it (`-o`, `--curves`). Two paths are one file when
+/// they reach the same device and inode (through symlinks, hard links, `./a` and `a`); for
+/// files that do not exist yet, when their normalised absolute paths agree.
+///
+/// # Errors
+/// [`OutputError::Clash`] naming the output, its option, the other path and the fix.
+pub fn check_paths(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Result<(), OutputError> {
+    let inputs: Vec<_> = inputs.iter().map(|(what, p)| (*what, *p, identity(p))).collect();
+    let outputs: Vec<_> = outputs.iter().map(|(flag, p)| (*flag, *p, identity(p))).collect();
+    for (i, (flag, path, id)) in outputs.iter().enumerate() {
+        let clash = |other: &Path, what: String, why| OutputError::Clash {
+            path: path.to_path_buf(),
+            flag: flag.to_string(),
+            other: other.to_path_buf(),
+            what,
+            why,
+        };
+        if let Some((what, other, _)) = inputs.iter().find(|(_, _, input)| input == id) {
+            return Err(clash(other, what.to_string(), "writing it would destroy the input"));
+        }
+        if let Some((other_flag, other, _)) = outputs[..i].iter().find(|(_, _, o)| o == id) {
+            return Err(clash(
+                other,
+                format!("the output of {other_flag}"),
+                "one output would replace the other",
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -298,5 +526,95 @@ mod tests {
         let err = AtomicFile::create(dir.path()).unwrap_err();
         assert!(err.to_string().contains("is a directory"), "{err}");
         assert!(entries(dir.path()).is_empty());
+    }
+
+    #[test]
+    fn temp_names_fit_name_max_whatever_the_output_name() {
+        let dir = tempfile::tempdir().unwrap();
+        for name in [
+            "a".repeat(254),
+            format!("{}.npy", "é".repeat(125)),
+            "b".repeat(NAME_MAX),
+        ] {
+            let path = dir.path().join(&name);
+            let tmp = temp_name(path.file_name().unwrap(), u64::MAX);
+            assert!(tmp.len() <= NAME_MAX, "{} bytes", tmp.len());
+            assert!(tmp.to_str().is_some(), "cut inside a character: {tmp:?}");
+            let mut f = AtomicFile::create(&path).unwrap();
+            f.writer().write_all(b"x").unwrap();
+            f.commit().unwrap();
+            assert_eq!(entries(dir.path()), [name.clone()]);
+            fs::remove_file(&path).unwrap();
+        }
+    }
+
+    #[test]
+    fn the_registry_holds_each_temp_file_until_commit_or_drop() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.bin");
+        let live = |p: &Path| live_temp_files().iter().filter(|(_, out)| out == p).count();
+        let a = AtomicFile::create(&path).unwrap();
+        let b = AtomicFile::create(&path).unwrap();
+        assert_eq!(live(&path), 2);
+        let tmp: Vec<PathBuf> = live_temp_files()
+            .into_iter()
+            .filter(|(_, o)| o == &path)
+            .map(|t| t.0)
+            .collect();
+        assert!(tmp.iter().all(|t| t.exists() && t.parent() == Some(dir.path())));
+        a.commit().unwrap();
+        assert_eq!(live(&path), 1);
+        drop(b);
+        assert_eq!(live(&path), 0);
+        assert_eq!(entries(dir.path()), ["r.bin"]);
+    }
+
+    #[test]
+    fn an_output_may_not_be_an_input_or_another_output() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let model = d.join("m.toml");
+        fs::write(&model, "x").unwrap();
+        std::os::unix::fs::symlink(&model, d.join("link.toml")).unwrap();
+        fs::hard_link(&model, d.join("hard.toml")).unwrap();
+        fs::create_dir(d.join("sub")).unwrap();
+        let input = [("the model file", model.as_path())];
+        for same in [
+            model.clone(),
+            d.join("link.toml"),
+            d.join("hard.toml"),
+            d.join("sub/../m.toml"),
+            d.join("./m.toml"),
+        ] {
+            let e = check_paths(&input, &[("-o", &same)]).unwrap_err().to_string();
+            assert_eq!(
+                e,
+                format!(
+                    "`{}` (-o) is the same file as the model file `{}`: writing it would destroy the input; \
+                     give -o another path",
+                    same.display(),
+                    model.display()
+                )
+            );
+        }
+        // Outputs that do not exist yet, named two ways.
+        let (a, b) = (d.join("o.obj"), d.join("sub/../o.obj"));
+        let e = check_paths(&input, &[("--curves", &a), ("-o", &b)])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("(-o) is the same file as the output of --curves"), "{e}");
+        assert!(e.contains("one output would replace the other"), "{e}");
+        check_paths(&input, &[("--curves", &a), ("-o", &d.join("o.xyz"))]).unwrap();
+        check_paths(&[], &[("-o", &d.join("sub/m.toml"))]).unwrap();
+    }
+
+    #[test]
+    fn relative_paths_are_compared_as_absolute_ones() {
+        let cwd = std::env::current_dir().unwrap();
+        let name = format!("not-there-{}.npy", std::process::id());
+        let (a, b) = (PathBuf::from(&name), PathBuf::from(format!("./{name}")));
+        assert_eq!(identity(&a), identity(&b));
+        assert_eq!(identity(&a), identity(&cwd.join(&name)));
+        assert!(check_paths(&[("the field", &a)], &[("-o", &b)]).is_err());
     }
 }

@@ -263,8 +263,9 @@ pub(super) fn create(path: &Path, meta: &FieldMeta) -> Result<CubeSink, FieldErr
     let header = header(meta);
     let file = AtomicFile::create(path)?;
     file.write_at(0, header.as_bytes())?;
+    // Not sized up front: the file grows with the tiles, so an interrupted run leaves no
+    // full-size sparse file.
     let data_start = header.len() as u64;
-    file.set_len(data_start + shape[0] * shape[1] * row_len(shape[2]))?;
     Ok(CubeSink {
         file,
         shape,

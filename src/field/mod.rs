@@ -305,12 +305,15 @@ fn read_all(path: &Path) -> Result<Vec<u8>, FieldError> {
 }
 
 /// The binary formats (npy, raw, vti): a header, f32 samples in C order of either (x, y, z) or
-/// (z, y, x), and a trailer, all at offsets fixed when the file is created.
+/// (z, y, x), and a trailer, all at offsets fixed when the file is created. The file grows
+/// with the tiles (which come in file order) and gets its trailer at `finish`: it is never
+/// sized ahead of what was written, so an interrupted run leaves no full-size sparse file.
 struct BinarySink {
     file: AtomicFile,
     shape: [u64; 3],
     x_fastest: bool,
     data_start: u64,
+    trailer: Vec<u8>,
     written: u64,
     transposed: Vec<f32>,
     bytes: Vec<u8>,
@@ -326,15 +329,13 @@ impl BinarySink {
     ) -> Result<Self, FieldError> {
         let file = AtomicFile::create(path)?;
         let data_start = header.len() as u64;
-        let data_end = data_start + shape.iter().product::<u64>() * 4;
         file.write_at(0, header)?;
-        file.write_at(data_end, trailer)?;
-        file.set_len(data_end + trailer.len() as u64)?;
         Ok(BinarySink {
             file,
             shape,
             x_fastest,
             data_start,
+            trailer: trailer.to_vec(),
             written: 0,
             transposed: Vec::new(),
             bytes: Vec::new(),
@@ -391,6 +392,8 @@ impl FieldSink for BinarySink {
                 expected,
             });
         }
+        let data_end = self.data_start + expected * 4;
+        self.file.write_at(data_end, &self.trailer)?;
         Ok(self.file.commit()?)
     }
 }
@@ -566,6 +569,44 @@ pub(crate) mod tests {
         })
         .unwrap();
         assert_eq!(runs, 1);
+    }
+
+    /// The size of the one temporary file that is being written to `path`.
+    fn temp_len(path: &Path) -> u64 {
+        let tmp: Vec<_> = crate::output::live_temp_files()
+            .into_iter()
+            .filter(|(_, out)| out == path)
+            .collect();
+        assert_eq!(tmp.len(), 1, "{tmp:?}");
+        fs::metadata(&tmp[0].0).unwrap().len()
+    }
+
+    #[test]
+    fn files_grow_with_their_tiles_and_are_never_sized_ahead() {
+        let dir = tempfile::tempdir().unwrap();
+        for format in FieldFormat::ALL {
+            // 6400³ samples would be 1 TB: creating the sink writes the header alone.
+            let path = dir.path().join(format!("huge.{}", format.extension()));
+            let sink = create_sink(&path, &meta([100; 3], [64; 3])).unwrap();
+            assert!(temp_len(&path) < 4096, "{format:?}: {} bytes", temp_len(&path));
+            drop(sink);
+            let path = dir.path().join(format!("slab.{}", format.extension()));
+            let m = meta([1; 3], [8, 8, 8]);
+            let mut sink = create_sink(&path, &m).unwrap();
+            let header = temp_len(&path);
+            let mut size = [8; 3];
+            size[sink.slab_axis()] = 1;
+            let tile = Tile { start: [0; 3], size };
+            sink.write_tile(&tile, &vec![1.0; 64]).unwrap();
+            let after = temp_len(&path);
+            let per_sample = if format == FieldFormat::Cube { 14 } else { 4 };
+            assert!(
+                after > header && after <= header + 64 * per_sample,
+                "{format:?}: {header} then {after} bytes"
+            );
+            drop(sink);
+        }
+        assert!(only_file(dir.path()).is_empty());
     }
 
     #[test]
