@@ -19,20 +19,35 @@ pub enum CurveWriteError {
     Output(#[from] crate::output::OutputError),
 }
 
+/// Checks that `path`'s extension names a curve format (`.obj` or `.glb`), so a run can
+/// refuse a bad name before any work.
+///
+/// # Errors
+/// [`CurveWriteError::UnknownFormat`], listing the known extensions.
+pub fn check_curve_path(path: &Path) -> Result<(), CurveWriteError> {
+    curve_format(path).map(|_| ())
+}
+
+/// `true` for GLB, `false` for OBJ.
+fn curve_format(path: &Path) -> Result<bool, CurveWriteError> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("obj") => Ok(false),
+        Some("glb") => Ok(true),
+        _ => Err(CurveWriteError::UnknownFormat {
+            path: path.display().to_string(),
+        }),
+    }
+}
+
 /// Writes `lines` (cell units) scaled by `cell` to `path`: `.obj` or `.glb` from the name.
 ///
 /// # Errors
 /// [`CurveWriteError`] for an unknown extension or an unwritable path; no partial file is left.
 pub fn write_curves(path: &Path, lines: &[Polyline], cell: [f64; 3]) -> Result<(), CurveWriteError> {
-    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-    let bytes = match ext.as_deref() {
-        Some("obj") => obj(lines, cell),
-        Some("glb") => glb(lines, cell),
-        _ => {
-            return Err(CurveWriteError::UnknownFormat {
-                path: path.display().to_string(),
-            })
-        }
+    let bytes = match curve_format(path)? {
+        false => obj(lines, cell),
+        true => glb(lines, cell),
     };
     let mut file = AtomicFile::create(path)?;
     file.file().write_all(&bytes).map_err(|source| CurveWriteError::Io {

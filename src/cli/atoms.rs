@@ -3,6 +3,7 @@
 use super::args::{triple, Common};
 use cand_gpu::atoms::{bonds, build, symmetry, AtomFormat, Supercell};
 use cand_gpu::gpu::{GpuError, GpuFoci, GpuSupercell};
+use cand_gpu::output::check_paths;
 use cand_gpu::Model;
 use std::io::Write;
 use std::path::PathBuf;
@@ -18,7 +19,7 @@ pub struct Args {
     /// Output file: .xyz/.extxyz, .lmp/.data (LAMMPS), .cif, .vasp or POSCAR, .pdb.
     #[arg(long, short)]
     pub output: PathBuf,
-    /// The format, when the file name does not say.
+    /// The format, when the file name does not say (a name that says another one is an error).
     #[arg(long, value_enum)]
     pub format: Option<AtomFormat>,
     /// List the bonds shorter than this (Å) and print coordination statistics.
@@ -41,12 +42,24 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
+    let mut outputs = vec![("-o", args.output.as_path())];
+    if let Some(curves) = &args.curves {
+        cand_gpu::atoms::write_curves::check_curve_path(curves)?;
+        outputs.insert(0, ("--curves", curves.as_path()));
+    }
+    check_paths(&[("the model file", &args.file)], &outputs)?;
+    let format = match (args.format, AtomFormat::from_path(&args.output)) {
+        (Some(f), Ok(named)) if f != named => anyhow::bail!(
+            "`{}` names the {} format but --format asks for {}: give the file a name that matches, or leave --format out",
+            args.output.display(),
+            named.name(),
+            f.name()
+        ),
+        (Some(f), _) => f,
+        (None, named) => named?,
+    };
     // Convolutions become cosine sums, so the search sees only pointwise fields.
     let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
-    let format = match args.format {
-        Some(f) => f,
-        None => AtomFormat::from_path(&args.output)?,
-    };
     if let Some(cutoff) = args.bonds {
         anyhow::ensure!(
             cutoff.is_finite() && cutoff > 0.0,

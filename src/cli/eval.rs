@@ -2,7 +2,8 @@
 
 use super::args::{triple, Common};
 use super::backend;
-use cand_gpu::field::{create_sink, FieldMeta};
+use cand_gpu::field::{create_sink, FieldFormat, FieldMeta};
+use cand_gpu::output::check_paths;
 use cand_gpu::{stream, Domain, Model};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -29,6 +30,8 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
+    check_paths(&[("the model file", &args.file)], &[("-o", &args.output)])?;
+    FieldFormat::from_path(&args.output)?;
     let model = Model::load(&args.file)?;
     let domain = Domain::new(args.cells, args.res)?;
     let meta = FieldMeta {

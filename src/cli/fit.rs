@@ -3,7 +3,7 @@
 use super::args::triple;
 use anyhow::{bail, Context};
 use cand_gpu::field::{cube::BOHR_ANGSTROM, read_cube, read_npy, read_vti, FieldFormat};
-use cand_gpu::output::AtomicFile;
+use cand_gpu::output::{check_paths, AtomicFile};
 use cand_gpu::spectral::{self, Fit};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -19,12 +19,19 @@ pub struct Args {
     /// Periodic cells the grid spans along x, y, z: `2` means 2,2,2.
     #[arg(long, value_parser = triple, default_value = "1", value_name = "N|N1,N2,N3")]
     pub cells: [u32; 3],
-    /// The model file to write (TOML).
+    /// The model file to write (TOML): a name ending in .toml.
     #[arg(long, short)]
     pub output: PathBuf,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    check_paths(&[("the field", &args.field)], &[("-o", &args.output)])?;
+    if !args.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
+        bail!(
+            "cannot tell the format of `{}` from its extension: fit writes a model file, use .toml (e.g. -o fit.toml)",
+            args.output.display()
+        );
+    }
     if args.terms == 0 {
         bail!("--terms 0 asks for no terms: give at least 1, e.g. --terms 8");
     }

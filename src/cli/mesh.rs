@@ -3,9 +3,10 @@
 use super::args::{triple, Common};
 use super::backend;
 use cand_gpu::mesh::{
-    create_sink, MeshInfo, MeshKind, MeshMeta, MeshOptions, MeshSink, MeshTile, Mesher, Side, Unit,
+    create_sink, MeshFormat, MeshInfo, MeshKind, MeshMeta, MeshOptions, MeshSink, MeshTile, Mesher, Side, Unit,
     MESH_BYTES_PER_SAMPLE,
 };
+use cand_gpu::output::check_paths;
 use cand_gpu::{Domain, Model};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -83,6 +84,8 @@ impl MeshSink for Counted<'_> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
+    check_paths(&[("the model file", &args.file)], &[("-o", &args.output)])?;
+    MeshFormat::from_path(&args.output)?;
     // Convolutions become cosine sums first, as for every backend.
     let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     let domain = Domain::new(args.cells, args.res)?;

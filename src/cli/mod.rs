@@ -47,7 +47,7 @@ pub enum Command {
     Mesh(mesh::Args),
     /// Measure a model's surface: area, volume fractions, surface-to-volume, Euler characteristic, genus.
     Analyze(analyze::Args),
-    /// Render a model (or, with no file, the default scene) to a PNG, offscreen.
+    /// Render a model (or, with no file, the default scene) to a PNG or JPEG, offscreen.
     Render(render::Args),
     /// The GPU adapters found, the one chosen, its limits and features.
     Info(info::Args),

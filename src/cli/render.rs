@@ -3,10 +3,11 @@
 use super::args::{triple, Common};
 use super::progress::Stage;
 use cand_gpu::mesh::{MeshKind, MeshOptions, Mesher};
+use cand_gpu::output::check_paths;
 use cand_gpu::render::bonds::{lattice_bonds, max_bonds_per_cell, MAX_BONDS_CPU};
 use cand_gpu::render::{
-    default_camera, default_scene, Background, ClipBox, Color, Lattice, MeshItem, Projection, RenderSettings, Renderer,
-    Scene, SurfaceMesh, View, DEFAULT_CELLS, DEFAULT_MODEL, DEFAULT_VIEW,
+    default_camera, default_scene, Background, ClipBox, Color, ImageFormat, Lattice, MeshItem, Projection, RenderError,
+    RenderSettings, Renderer, Scene, SurfaceMesh, View, DEFAULT_CELLS, DEFAULT_MODEL, DEFAULT_VIEW,
 };
 use cand_gpu::{Domain, Model};
 use std::path::PathBuf;
@@ -17,7 +18,7 @@ pub struct Args {
     /// The model file (TOML). Without one: the CsCl-type lattice from the P surface's foci,
     /// 80×80×80 cells (1,024,000 atoms), with one cell's P surface.
     pub file: Option<PathBuf>,
-    /// The PNG to write.
+    /// The image to write: .png, or .jpg/.jpeg (JPEG, which has no transparent background).
     #[arg(long, short, default_value = "cand.png")]
     pub output: PathBuf,
     /// Image size in pixels, WIDTHxHEIGHT.
@@ -190,6 +191,15 @@ fn surface_item(mesh: SurfaceMesh, model: &Model, cells: [u32; 3]) -> MeshItem {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
+    let inputs: Vec<(&str, &std::path::Path)> = args.file.iter().map(|f| ("the model file", f.as_path())).collect();
+    check_paths(&inputs, &[("-o", &args.output)])?;
+    let format = ImageFormat::from_path(&args.output)?;
+    if !format.has_alpha() && matches!(args.background, Background::Transparent) {
+        return Err(RenderError::NoAlpha {
+            path: args.output.clone(),
+        }
+        .into());
+    }
     let (width, height) = args.size;
     let view = View::parse(args.view.as_deref().unwrap_or(DEFAULT_VIEW))?;
     if let Some(cutoff) = args.bonds {
@@ -244,8 +254,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             (image, None)
         }
     };
-    let stage = Stage::start(&args.common, "writing the PNG");
-    let saved = image.save_png(&args.output);
+    let stage = Stage::start(&args.common, &format!("writing the {}", format.name()));
+    let saved = image.save(&args.output);
     stage.done();
     saved?;
     if !args.common.quiet {

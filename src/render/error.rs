@@ -87,13 +87,29 @@ pub enum RenderError {
     #[error(transparent)]
     Gpu(#[from] GpuError),
 
-    /// The PNG encoder failed.
-    #[error("cannot encode the PNG for `{path}`: {message}")]
-    Png {
+    /// The image encoder failed.
+    #[error("cannot encode the {format} for `{path}`: {message}")]
+    Encode {
+        /// The format: "PNG" or "JPEG".
+        format: &'static str,
         /// The file being written.
         path: String,
         /// The encoder's message.
         message: String,
+    },
+
+    /// The output's extension names no image format.
+    #[error("cannot tell the image format of `{}` from its extension: use one of {}", .path.display(), crate::render::ImageFormat::LIST)]
+    UnknownFormat {
+        /// The output asked for.
+        path: std::path::PathBuf,
+    },
+
+    /// A transparent background asked of a format without an alpha channel.
+    #[error("`{}` is a JPEG, which has no transparency: write a .png for --background transparent, or give a colour", .path.display())]
+    NoAlpha {
+        /// The output asked for.
+        path: std::path::PathBuf,
     },
 
     /// The file could not be written.

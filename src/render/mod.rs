@@ -8,7 +8,7 @@
 //!   orthographic or perspective, framed so the whole scene is visible.
 //! * [`Renderer`]: pipelines made once per device; [`Renderer::upload`] puts a scene on the
 //!   device once; [`Renderer::render`] draws it from any camera into an [`Image`], which
-//!   [`Image::save_png`] writes atomically. Each render reports [`Timings`] per stage.
+//!   [`Image::save`] writes a PNG or a JPEG atomically. Each render reports [`Timings`] per stage.
 //! * [`default_scene`]: the CsCl-type lattice from the P surface's foci with one cell's P
 //!   surface; [`bench_default`] times it from model file to PNG.
 //! * [`bonds`]: the bonds to draw for a cutoff, refused before the search when the device
@@ -66,7 +66,7 @@ pub use default::{
     DEFAULT_RADIUS_SCALE, DEFAULT_VIEW, FOCI_RES,
 };
 pub use error::RenderError;
-pub use output::{padded_row_bytes, Image};
+pub use output::{padded_row_bytes, Image, ImageFormat};
 pub use renderer::{Antialias, RenderSettings, Renderer, AO_MAX_PIXELS, MAX_INSTANCES_PER_DRAW, MAX_QUERIES};
 pub use scene::{ClipBox, Lattice, MeshItem, Scene, SurfaceMesh, FRAME_MARGIN};
 pub use style::{

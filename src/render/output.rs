@@ -1,4 +1,4 @@
-//! The finished [`Image`]: 8-bit sRGB pixels in memory, and its PNG.
+//! The finished [`Image`]: 8-bit sRGB pixels in memory, and its PNG or JPEG ([`ImageFormat`]).
 
 use std::io::Write;
 use std::path::Path;
@@ -43,23 +43,102 @@ impl Image {
         }
     }
 
+    /// Encodes the image as baseline JPEG (quality 92) into `w`. JPEG has no alpha channel:
+    /// the colours are written as they are, so give it an opaque image.
+    ///
+    /// # Errors
+    /// The encoder's error, e.g. when `w` fails.
+    pub fn write_jpeg(&self, w: impl Write) -> Result<(), image::ImageError> {
+        use image::codecs::jpeg::JpegEncoder;
+        use image::{ExtendedColorType, ImageEncoder};
+        let rgb: Vec<u8> = self.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        JpegEncoder::new_with_quality(w, 92).write_image(&rgb, self.width, self.height, ExtendedColorType::Rgb8)
+    }
+
     /// Writes the PNG to `path`; the file appears only when complete, so a failed run leaves
     /// none.
     ///
     /// # Errors
-    /// [`RenderError::Output`] when the file cannot be created or written,
-    /// [`RenderError::Png`] when encoding fails.
+    /// As [`save`](Self::save).
     pub fn save_png(&self, path: &Path) -> Result<(), RenderError> {
+        self.save_as(path, ImageFormat::Png)
+    }
+
+    /// Writes the image to `path` in the format its extension names (see [`ImageFormat`]);
+    /// the file appears only when complete, so a failed run leaves none.
+    ///
+    /// # Errors
+    /// [`RenderError::UnknownFormat`] for an extension that names no image format,
+    /// [`RenderError::NoAlpha`] for a transparent image in a JPEG, [`RenderError::Output`]
+    /// when the file cannot be created or written, [`RenderError::Encode`] when encoding fails.
+    pub fn save(&self, path: &Path) -> Result<(), RenderError> {
+        let format = ImageFormat::from_path(path)?;
+        if format == ImageFormat::Jpeg && !self.opaque {
+            return Err(RenderError::NoAlpha {
+                path: path.to_path_buf(),
+            });
+        }
+        self.save_as(path, format)
+    }
+
+    fn save_as(&self, path: &Path, format: ImageFormat) -> Result<(), RenderError> {
         let mut file = AtomicFile::create(path)?;
-        self.write_png(file.writer()).map_err(|e| match e {
+        let encoded = match format {
+            ImageFormat::Png => self.write_png(file.writer()),
+            ImageFormat::Jpeg => self.write_jpeg(file.writer()),
+        };
+        encoded.map_err(|e| match e {
             image::ImageError::IoError(io) => RenderError::Output(file.write_error(io)),
-            other => RenderError::Png {
+            other => RenderError::Encode {
+                format: format.name(),
                 path: path.display().to_string(),
                 message: other.to_string(),
             },
         })?;
         file.commit()?;
         Ok(())
+    }
+}
+
+/// The image formats a render is written in, each named by its extensions (case-insensitive).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// PNG (`.png`): lossless, RGB or RGBA.
+    Png,
+    /// Baseline JPEG (`.jpg`, `.jpeg`): lossy, RGB, no transparency.
+    Jpeg,
+}
+
+impl ImageFormat {
+    /// The extensions, as listed to users.
+    pub const LIST: &'static str = ".png, .jpg, .jpeg";
+
+    /// The format named by `path`'s extension.
+    ///
+    /// # Errors
+    /// [`RenderError::UnknownFormat`], listing the known extensions.
+    pub fn from_path(path: &Path) -> Result<Self, RenderError> {
+        let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("png") => Ok(ImageFormat::Png),
+            Some("jpg" | "jpeg") => Ok(ImageFormat::Jpeg),
+            _ => Err(RenderError::UnknownFormat {
+                path: path.to_path_buf(),
+            }),
+        }
+    }
+
+    /// The format's name: "PNG" or "JPEG".
+    pub fn name(self) -> &'static str {
+        match self {
+            ImageFormat::Png => "PNG",
+            ImageFormat::Jpeg => "JPEG",
+        }
+    }
+
+    /// Whether the format keeps an alpha channel (a transparent background).
+    pub fn has_alpha(self) -> bool {
+        self == ImageFormat::Png
     }
 }
 
@@ -119,6 +198,31 @@ mod tests {
         let missing = dir.path().join("no").join("a.png");
         let e = img.save_png(&missing).unwrap_err().to_string();
         assert!(e.contains("create the directory first"), "{e}");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn jpeg_is_a_real_jpeg_and_formats_come_from_extensions() {
+        let img = Image {
+            width: 16,
+            height: 8,
+            rgba: (0..16 * 8).flat_map(|i| [i as u8, 255 - i as u8, 40, 255]).collect(),
+            opaque: true,
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.JPG");
+        img.save(&path).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[..3], [0xFF, 0xD8, 0xFF], "JPEG magic");
+        let decoded = image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg).unwrap();
+        assert_eq!((decoded.width(), decoded.height()), (16, 8));
+        assert_eq!(ImageFormat::from_path(Path::new("x.jpeg")).unwrap(), ImageFormat::Jpeg);
+        assert_eq!(ImageFormat::from_path(Path::new("x.Png")).unwrap(), ImageFormat::Png);
+        let e = img.save(&dir.path().join("a.gif")).unwrap_err().to_string();
+        assert!(e.contains("use one of .png, .jpg, .jpeg"), "{e}");
+        let clear = Image { opaque: false, ..img };
+        let e = clear.save(&dir.path().join("b.jpg")).unwrap_err().to_string();
+        assert!(e.contains("no transparency"), "{e}");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 }

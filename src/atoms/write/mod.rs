@@ -49,10 +49,8 @@ impl AtomFormat {
     /// # Errors
     /// [`AtomWriteError::UnknownFormat`] when the name says nothing known.
     pub fn from_path(path: &Path) -> Result<Self, AtomWriteError> {
+        // The extension first, so that `POSCAR.xyz` is the XYZ file its extension says.
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        if name == "POSCAR" || name == "CONTCAR" || name.starts_with("POSCAR") {
-            return Ok(AtomFormat::Poscar);
-        }
         let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
         match ext.as_deref() {
             Some("xyz" | "extxyz") => Ok(AtomFormat::Extxyz),
@@ -60,6 +58,7 @@ impl AtomFormat {
             Some("cif") => Ok(AtomFormat::Cif),
             Some("vasp" | "poscar") => Ok(AtomFormat::Poscar),
             Some("pdb") => Ok(AtomFormat::Pdb),
+            _ if name == "POSCAR" || name == "CONTCAR" || name.starts_with("POSCAR") => Ok(AtomFormat::Poscar),
             _ => Err(AtomWriteError::UnknownFormat {
                 path: path.display().to_string(),
             }),
