@@ -112,12 +112,14 @@ fn write_hint(e: &io::Error) -> &'static str {
 /// created, renamed or removed while the signal path cleans up.
 struct Registry {
     live: BTreeMap<u64, (PathBuf, PathBuf)>,
+    dirs: BTreeMap<u64, PathBuf>,
     next: u64,
     closing: bool,
 }
 
 static REGISTRY: Mutex<Registry> = Mutex::new(Registry {
     live: BTreeMap::new(),
+    dirs: BTreeMap::new(),
     next: 0,
     closing: false,
 });
@@ -351,8 +353,54 @@ fn remove_all_temp_files() -> Vec<PathBuf> {
         }
     }
     reg.live.clear();
+    for dir in reg.dirs.values() {
+        let _ = fs::remove_dir_all(dir);
+    }
+    reg.dirs.clear();
     std::mem::forget(reg);
     outputs
+}
+
+/// A directory for scratch files in the system's temporary directory, removed with all it
+/// holds when dropped, and by the signal cleanup of [`clean_up_on_signals`].
+#[derive(Debug)]
+pub struct ScratchDir {
+    path: PathBuf,
+    id: u64,
+}
+
+impl ScratchDir {
+    /// Creates `PREFIX-PID-N` in the system's temporary directory.
+    ///
+    /// # Errors
+    /// The OS error when the directory cannot be created, or [`ErrorKind::Interrupted`] when
+    /// a signal is stopping the run.
+    pub fn new(prefix: &str) -> io::Result<Self> {
+        let mut reg = registry();
+        if reg.closing {
+            return Err(io::Error::new(ErrorKind::Interrupted, "the run is being interrupted"));
+        }
+        let id = reg.next;
+        reg.next += 1;
+        let path = std::env::temp_dir().join(format!("{prefix}-{}-{id}", std::process::id()));
+        fs::create_dir(&path)?;
+        reg.dirs.insert(id, path.clone());
+        Ok(ScratchDir { path, id })
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for ScratchDir {
+    fn drop(&mut self) {
+        let mut reg = registry();
+        // Best effort, as for an unfinished AtomicFile.
+        let _ = fs::remove_dir_all(&self.path);
+        reg.dirs.remove(&self.id);
+    }
 }
 
 /// What a path names, for telling whether two paths are one file: the device and inode of an
@@ -616,5 +664,17 @@ mod tests {
         assert_eq!(identity(&a), identity(&b));
         assert_eq!(identity(&a), identity(&cwd.join(&name)));
         assert!(check_paths(&[("the field", &a)], &[("-o", &b)]).is_err());
+    }
+
+    #[test]
+    fn a_scratch_dir_goes_with_everything_in_it() {
+        let dir = ScratchDir::new("cand-gpu-test-scratch").unwrap();
+        let path = dir.path().to_path_buf();
+        fs::write(path.join("a"), "x").unwrap();
+        fs::create_dir(path.join("b")).unwrap();
+        assert!(registry().dirs.values().any(|d| d == &path));
+        drop(dir);
+        assert!(!path.exists());
+        assert!(!registry().dirs.values().any(|d| d == &path));
     }
 }

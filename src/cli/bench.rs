@@ -131,8 +131,9 @@ fn peak_rss() -> u64 {
 }
 
 fn atoms(cells: u32, runs: usize, common: &Common) -> anyhow::Result<()> {
-    let dir = std::env::temp_dir().join(format!("cand-gpu-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
+    // Removed when dropped, also after an error or a signal.
+    let scratch = cand_gpu::output::ScratchDir::new("cand-gpu-bench")?;
+    let dir = scratch.path();
     let model_path = dir.join("bcc.toml");
     std::fs::write(&model_path, BCC)?;
     // The device is opened once, as an application would; kernels are compiled in every
@@ -232,7 +233,7 @@ fn atoms(cells: u32, runs: usize, common: &Common) -> anyhow::Result<()> {
         };
         row(&format!("model → {} file", format.name()), cpu, gpu, Some(size));
     }
-    std::fs::remove_dir_all(&dir)?;
+    drop(scratch);
     println!("baselines (one core, this kind of machine): LAMMPS create_atoms + write_data 2.59 s; ASE build 4.85 s + extxyz write 8.70 s");
     Ok(())
 }

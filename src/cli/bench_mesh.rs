@@ -28,11 +28,9 @@ fn mesher(n: u32, normals: bool) -> anyhow::Result<Mesher> {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let dir = tempfile_dir()?;
-    let result = report(args, &dir);
-    // The bench's own error matters more than a temporary directory left behind.
-    let _ = std::fs::remove_dir_all(&dir);
-    result
+    // Removed when dropped, also after an error or a signal.
+    let scratch = cand_gpu::output::ScratchDir::new("cand-gpu-bench-mesh")?;
+    report(args, scratch.path())
 }
 
 fn report(args: &Args, dir: &std::path::Path) -> anyhow::Result<()> {
@@ -79,10 +77,4 @@ fn report(args: &Args, dir: &std::path::Path) -> anyhow::Result<()> {
          VTK 9.7 vtkFlyingEdges3D 256³ 0.096 s (629k triangles), scikit-image 0.26 marching_cubes 256³ 0.43 s"
     );
     Ok(())
-}
-
-fn tempfile_dir() -> anyhow::Result<std::path::PathBuf> {
-    let dir = std::env::temp_dir().join(format!("cand-gpu-bench-mesh-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    Ok(dir)
 }

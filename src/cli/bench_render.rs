@@ -39,13 +39,10 @@ const TARGET: f64 = 1.5;
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let runs = args.runs.max(1);
-    let dir = std::env::temp_dir().join(format!("cand-gpu-bench-render-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let out = dir.join("bench.png");
-    let result = report(&args, runs, &out);
-    // The bench's own error matters more than a temporary directory left behind.
-    let _ = std::fs::remove_dir_all(&dir);
-    result
+    // Removed when dropped, also after an error or a signal.
+    let scratch = cand_gpu::output::ScratchDir::new("cand-gpu-bench-render")?;
+    let out = scratch.path().join("bench.png");
+    report(&args, runs, &out)
 }
 
 fn report(args: &Args, runs: usize, out: &Path) -> anyhow::Result<()> {
