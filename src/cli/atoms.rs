@@ -3,9 +3,10 @@
 use super::args::{triple, Common};
 use cand_gpu::atoms::{bonds, build, symmetry, AtomFormat, Supercell};
 use cand_gpu::gpu::{GpuError, GpuFoci, GpuSupercell};
+use cand_gpu::output::check_paths;
 use cand_gpu::{budget, Model};
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(clap::Args, Debug)]
@@ -19,7 +20,7 @@ pub struct Args {
     /// Output file: .xyz/.extxyz, .lmp/.data (LAMMPS), .cif, .vasp or POSCAR, .pdb.
     #[arg(long, short)]
     pub output: PathBuf,
-    /// The format, when the file name does not say.
+    /// The format, when the file name does not say (a name that says another one is an error).
     #[arg(long, value_enum)]
     pub format: Option<AtomFormat>,
     /// List the bonds shorter than this (Å) and print coordination statistics.
@@ -42,9 +43,21 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    let format = match args.format {
-        Some(f) => f,
-        None => AtomFormat::from_path(&args.output)?,
+    let mut outputs = vec![("-o", args.output.as_path())];
+    if let Some(curves) = &args.curves {
+        cand_gpu::atoms::write_curves::check_curve_path(curves)?;
+        outputs.insert(0, ("--curves", curves.as_path()));
+    }
+    check_paths(&[("the model file", &args.file)], &outputs)?;
+    let format = match (args.format, AtomFormat::from_path(&args.output)) {
+        (Some(f), Ok(named)) if f != named => anyhow::bail!(
+            "`{}` names the {} format but --format asks for {}: give the file a name that matches, or leave --format out",
+            args.output.display(),
+            named.name(),
+            f.name()
+        ),
+        (Some(f), _) => f,
+        (None, named) => named?,
     };
     if let Some(cutoff) = args.bonds {
         anyhow::ensure!(
@@ -58,9 +71,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--bridge takes an element symbol such as O, not `{b}`"
         );
     }
-    let mut outputs = vec![args.output.as_path()];
-    outputs.extend(args.curves.as_deref());
-    let limits = args.common.limits(&outputs);
+    let paths: Vec<&Path> = outputs.iter().map(|&(_, p)| p).collect();
+    let limits = args.common.limits(&paths);
     let model = Model::load(&args.file)?;
     let per_sample = budget::search_bytes_per_sample(model.atoms.as_ref());
     budget::atom_search(args.res, per_sample, args.cells, format).check(&limits)?;

@@ -3,6 +3,7 @@
 use super::args::{triple, Common};
 use super::backend;
 use cand_gpu::field::{create_sink, FieldFormat, FieldMeta};
+use cand_gpu::output::check_paths;
 use cand_gpu::{budget, stream, Domain, Model};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -29,6 +30,8 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
+    check_paths(&[("the model file", &args.file)], &[("-o", &args.output)])?;
+    FieldFormat::from_path(&args.output)?;
     let model = Model::load(&args.file)?;
     let domain = Domain::new(args.cells, args.res)?;
     let tile_samples = budget::samples_in_mib(args.tile_mib, 4);

@@ -3,9 +3,10 @@
 use super::args::{triple, Common};
 use super::backend;
 use cand_gpu::mesh::{
-    create_sink, MeshInfo, MeshKind, MeshMeta, MeshOptions, MeshSink, MeshTile, Mesher, Side, Unit,
+    create_sink, MeshFormat, MeshInfo, MeshKind, MeshMeta, MeshOptions, MeshSink, MeshTile, Mesher, Side, Unit,
     MESH_BYTES_PER_SAMPLE,
 };
+use cand_gpu::output::check_paths;
 use cand_gpu::{budget, Domain, Model};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -96,6 +97,8 @@ impl MeshSink for Counted<'_> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
+    check_paths(&[("the model file", &args.file)], &[("-o", &args.output)])?;
+    MeshFormat::from_path(&args.output)?;
     // Convolutions become cosine sums first, as for every backend.
     let domain = Domain::new(args.cells, args.res)?;
     let tile_samples = budget::samples_in_mib(args.tile_mib, MESH_BYTES_PER_SAMPLE);
