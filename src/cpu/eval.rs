@@ -19,6 +19,10 @@ pub enum EvalError {
     ConvNotSupported,
     #[error("the output holds {got} values but the tile has {want} samples")]
     OutputSize { want: u64, got: usize },
+    /// The tree crosses a limit of [`crate::model::limits`] (which model files are held to
+    /// when they are loaded): evaluation recurses once per level.
+    #[error("{0}: build a smaller tree (model files are checked for this when they are loaded)")]
+    Limits(String),
 }
 
 /// One surface's terms grouped by |kz|: the per-row work of the separable method.
@@ -110,8 +114,10 @@ impl Evaluator {
     /// Prepares `expr` over `surfaces` for sampling `domain`.
     ///
     /// # Errors
-    /// [`EvalError::ConvNotSupported`] when the expression contains a convolution.
+    /// [`EvalError::ConvNotSupported`] when the expression contains a convolution,
+    /// [`EvalError::Limits`] when it is deeper or larger than [`crate::model::limits`] allow.
     pub fn new(expr: &Expr, surfaces: &[PeriodicSurface], domain: Domain) -> Result<Self, EvalError> {
+        expr.check_limits().map_err(EvalError::Limits)?;
         if expr.has_conv() {
             return Err(EvalError::ConvNotSupported);
         }

@@ -40,8 +40,73 @@ pub struct Program {
 /// The largest integer exponent: exponents are stored as f32, exact up to 2²⁴.
 const MAX_EXPONENT: i32 = 1 << 24;
 
+/// The most numbers one kernel reads: they fill one uniform buffer of f32, and 64 KiB is the
+/// binding size every WebGPU adapter supports.
+pub const MAX_PARAMS: usize = 16 << 10;
+
 /// Checks that `expr` can be sampled pointwise over `n_surfaces` surfaces.
+///
+/// # Errors
+/// [`GpuError::Model`] naming what cannot be sampled: a tree beyond [`crate::model::limits`],
+/// a convolution, an exponent beyond ±2²⁴, a bad surface index.
 pub fn check(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
+    expr.check_limits().map_err(GpuError::model)?;
+    check_nodes(expr, n_surfaces)
+}
+
+/// Checks that every GPU adapter can sample `expr` over `surfaces`: [`check`], and the limits
+/// that hold on any device ([`MAX_PARAMS`] numbers; the distinct z frequencies that fit one
+/// 64 KiB uniform window per row). Needs no device, so `check` can say before a run whether
+/// the GPU will refuse what the CPU samples.
+///
+/// # Errors
+/// [`GpuError::Model`] naming the limit crossed.
+pub fn check_portable(expr: &Expr, surfaces: &[PeriodicSurface]) -> Result<(), GpuError> {
+    check(expr, surfaces.len())?;
+    let slots = slots(expr);
+    check_params(slots.len() + numbers(expr))?;
+    // The window every adapter offers (64 KiB), at the coarsest offset alignment WebGPU allows.
+    let worst = KernelConfig {
+        workgroup: 64,
+        blocks: 1,
+        window_vec4: 4096,
+        uniform_align: 256,
+        storage_align: 256,
+        max_binding: 128 << 20,
+        max_buffer: 256 << 20,
+        max_groups_per_dim: 65535,
+        cpu_threads: 0,
+    };
+    super::plan::rows_per_window(&worst, ModelPlan::new(&slots, surfaces).coef_vec4_per_row())?;
+    Ok(())
+}
+
+/// The numbers the expression itself gives the kernel (the surfaces' levels come on top).
+fn numbers(expr: &Expr) -> usize {
+    let mut count = 0;
+    let mut stack = vec![expr];
+    while let Some(e) = stack.pop() {
+        count += match e {
+            Expr::Num(_) | Expr::Pow(..) | Expr::Modulate(..) => 1,
+            Expr::Intersection(_, bs) => bs.len(),
+            _ => 0,
+        };
+        stack.extend(e.children());
+    }
+    count
+}
+
+fn check_params(count: usize) -> Result<(), GpuError> {
+    if count > MAX_PARAMS {
+        return Err(GpuError::model(format!(
+            "the model gives the GPU kernel {count} numbers; it reads at most {MAX_PARAMS} (one 64 KiB uniform \
+             buffer): use the CPU backend (--backend cpu), or fewer constants and surfaces"
+        )));
+    }
+    Ok(())
+}
+
+fn check_nodes(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
     match expr {
         Expr::Conv(..) => Err(GpuError::model(
             "conv(…) needs FFT convolution, which the GPU engine does not evaluate; remove conv from the expression",
@@ -61,7 +126,7 @@ pub fn check(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
             xs.len(),
             bs.len()
         ))),
-        _ => expr.children().into_iter().try_for_each(|c| check(c, n_surfaces)),
+        _ => expr.children().into_iter().try_for_each(|c| check_nodes(c, n_surfaces)),
     }
 }
 
@@ -100,6 +165,7 @@ pub fn generate(expr: &Expr, surfaces: &[PeriodicSurface], cfg: &KernelConfig) -
     }
     let result = g.emit(expr);
     let params = g.params;
+    check_params(params.len())?;
     let nslot = slots.len().max(1);
     let nparam = params.len().max(1);
     let mut phi = String::new();

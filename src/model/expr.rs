@@ -113,9 +113,17 @@ impl Expr {
         }
     }
 
-    /// True when a node below or at this one satisfies `f`.
+    /// True when a node below or at this one satisfies `f`. Works on any depth (an explicit
+    /// stack, no recursion).
     pub fn any(&self, f: &impl Fn(&Expr) -> bool) -> bool {
-        f(self) || self.children().into_iter().any(|c| c.any(f))
+        let mut stack = vec![self];
+        while let Some(e) = stack.pop() {
+            if f(e) {
+                return true;
+            }
+            stack.extend(e.children());
+        }
+        false
     }
 
     /// Whether the expression contains a convolution.
@@ -128,9 +136,56 @@ impl Expr {
         self.any(&|e| matches!(e, Expr::Coord(_)))
     }
 
-    /// Depth of the tree: a leaf has depth 0.
+    /// Depth of the tree: a leaf has depth 0. Works on any depth (an explicit stack, no
+    /// recursion), so it can measure a tree before [`MAX_DEPTH`](super::limits::MAX_DEPTH)
+    /// is checked.
     pub fn depth(&self) -> usize {
-        self.children().into_iter().map(|c| c.depth() + 1).max().unwrap_or(0)
+        let mut deepest = 0;
+        let mut stack = vec![(self, 0usize)];
+        while let Some((e, d)) = stack.pop() {
+            deepest = deepest.max(d);
+            stack.extend(e.children().into_iter().map(|c| (c, d + 1)));
+        }
+        deepest
+    }
+
+    /// The number of nodes in the tree (a leaf is one; each level of an intersection counts
+    /// as one). Works on any depth.
+    pub fn size(&self) -> usize {
+        let mut count = 0;
+        let mut stack = vec![self];
+        while let Some(e) = stack.pop() {
+            count += 1;
+            if let Expr::Intersection(_, levels) = e {
+                count += levels.len();
+            }
+            stack.extend(e.children());
+        }
+        count
+    }
+
+    /// Whether the tree keeps the [`limits`](super::limits) that model files are held to:
+    /// [`MAX_DEPTH`](super::limits::MAX_DEPTH) and [`MAX_NODES`](super::limits::MAX_NODES).
+    /// The recursive walks of the engine (evaluators, code generation, printing) rely on them;
+    /// [`Model::from_toml`](super::Model::from_toml) enforces them with a place in the file,
+    /// and the evaluators check them again for trees built in code.
+    ///
+    /// # Errors
+    /// A message naming the limit crossed and the tree's depth or size.
+    pub fn check_limits(&self) -> Result<(), String> {
+        use super::limits::{MAX_DEPTH, MAX_NODES};
+        let (depth, size) = (self.depth(), self.size());
+        if depth > MAX_DEPTH {
+            return Err(format!(
+                "the expression nests {depth} levels deep; the limit is {MAX_DEPTH} (cand_gpu::model::limits::MAX_DEPTH)"
+            ));
+        }
+        if size > MAX_NODES {
+            return Err(format!(
+                "the expression holds {size} nodes; the limit is {MAX_NODES} (cand_gpu::model::limits::MAX_NODES)"
+            ));
+        }
+        Ok(())
     }
 
     /// The expression's value at r (cell units).

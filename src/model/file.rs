@@ -24,7 +24,8 @@
 
 use super::diagnostic::{Diagnostic, ModelError};
 use super::expr::{Binary, Expr};
-use super::parse::{self, is_identifier, RESERVED};
+use super::limits::MAX_FILE_BYTES;
+use super::parse::{self, is_identifier, Scope, RESERVED};
 use super::presets;
 use super::surface::{PeriodicSurface, Term};
 use std::collections::HashMap;
@@ -115,17 +116,38 @@ impl Model {
         }
     }
 
-    /// Reads and validates a model file.
+    /// Reads and validates a model file. At most [`MAX_FILE_BYTES`] are read: a larger file,
+    /// or an endless stream such as `/dev/zero`, is refused without being read whole.
     ///
     /// # Errors
-    /// [`LoadError::Io`] when the file cannot be read, [`LoadError::Model`] with every
-    /// mistake found, each with its line and column.
+    /// [`LoadError::Io`] when the file cannot be read, [`LoadError::TooLarge`] above the limit,
+    /// [`LoadError::Model`] with every mistake found, each with its line and column (text
+    /// that is not UTF-8 is one of them, at its first invalid byte).
     pub fn load(path: &std::path::Path) -> Result<Self, LoadError> {
-        let text = std::fs::read_to_string(path).map_err(|e| LoadError::Io {
-            path: path.display().to_string(),
-            source: e,
-        })?;
-        Model::from_toml(&text, &path.display().to_string()).map_err(LoadError::Model)
+        use std::io::Read as _;
+        let origin = path.display().to_string();
+        let io = |source| LoadError::Io {
+            path: origin.clone(),
+            source,
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
+        let too_large = || LoadError::TooLarge {
+            path: origin.clone(),
+            limit: MAX_FILE_BYTES,
+        };
+        if file.metadata().is_ok_and(|m| m.is_file() && m.len() > MAX_FILE_BYTES) {
+            return Err(too_large());
+        }
+        let mut bytes = Vec::new();
+        file.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes).map_err(io)?;
+        if bytes.len() as u64 > MAX_FILE_BYTES {
+            return Err(too_large());
+        }
+        let text = match String::from_utf8(bytes) {
+            Ok(t) => t,
+            Err(e) => return Err(LoadError::Model(not_utf8(e.as_bytes(), e.utf8_error(), &origin))),
+        };
+        Model::from_toml(&text, &origin).map_err(LoadError::Model)
     }
 
     /// Parses and validates model-file text; `origin` names it in messages.
@@ -143,7 +165,12 @@ impl Model {
             Err(e) => {
                 let span = e.span().unwrap_or(0..0);
                 let message = e.message().trim_end().to_string();
-                return Err(fail(vec![Diagnostic::new(span, format!("TOML syntax: {message}"))]));
+                let mut d = Diagnostic::new(span, format!("TOML syntax: {message}"));
+                if message.contains("recurs") {
+                    // The toml crate's own limit on nested arrays and inline tables.
+                    d = d.with_help("model files nest arrays and tables a few levels deep (`H = [[1, 0, 0]]`); remove the extra brackets or braces");
+                }
+                return Err(fail(vec![d]));
             }
         };
         let mut l = Loader {
@@ -154,6 +181,8 @@ impl Model {
             surfaces: Vec::new(),
             index: HashMap::new(),
             rejected: Vec::new(),
+            resolving: Vec::new(),
+            limit_reported: false,
         };
         let model = l.model(root.get_ref(), root.span());
         if l.diags.is_empty() {
@@ -193,8 +222,26 @@ impl Model {
 pub enum LoadError {
     #[error("cannot read model file `{path}`: {source}")]
     Io { path: String, source: std::io::Error },
+    #[error("model file `{path}` is larger than {} MiB, the most cand-gpu reads", limit >> 20)]
+    TooLarge { path: String, limit: u64 },
     #[error("{0}")]
     Model(ModelError),
+}
+
+/// The error for bytes that are not UTF-8: a diagnostic at the first invalid byte, quoting
+/// the text with invalid bytes replaced.
+fn not_utf8(bytes: &[u8], e: std::str::Utf8Error, origin: &str) -> ModelError {
+    let at = e.valid_up_to();
+    let bad = bytes.get(at).copied().unwrap_or(0);
+    ModelError {
+        origin: origin.to_string(),
+        text: String::from_utf8_lossy(bytes).into_owned(),
+        diagnostics: vec![Diagnostic::new(
+            at..at + 1,
+            format!("the file is not UTF-8 text: byte {at} is 0x{bad:02X}"),
+        )
+        .with_help("model files are UTF-8 (TOML): save the file as UTF-8, or remove the byte")],
+    }
 }
 
 type Val<'i> = Spanned<DeValue<'i>>;
@@ -209,6 +256,10 @@ struct Loader<'t> {
     index: HashMap<String, usize>,
     /// Surfaces that were defined but rejected: already reported, so not unknown.
     rejected: Vec<String>,
+    /// The derived entries being resolved, outermost first: the path of a cycle.
+    resolving: Vec<String>,
+    /// Whether a limit (depth, size) was reported: one such error says it.
+    limit_reported: bool,
 }
 
 #[derive(Clone)]
@@ -354,7 +405,7 @@ impl<'t> Loader<'t> {
                 Some(v) => {
                     if let Some(src) = self.string(v, "[model] phi") {
                         let src = src.to_string();
-                        model.phi = self.expression(&src, v.span());
+                        model.phi = self.expression(&src, v.span(), 0);
                     }
                 }
                 None => self.err(
@@ -384,7 +435,7 @@ impl<'t> Loader<'t> {
             .collect();
         pending.sort_unstable();
         for name in pending {
-            let _ = self.resolve(&name);
+            let _ = self.resolve(&name, 0);
         }
         if let Some(a) = root.get("atoms") {
             model.atoms = match a.get_ref() {
@@ -565,15 +616,25 @@ impl<'t> Loader<'t> {
         ok.then(|| PeriodicSurface::new((0..a.len()).map(|k| Term::new(a[k], h[k], p[k], l[k])).collect()))
     }
 
-    /// Parses an expression held in the TOML string at `span`, with its errors placed in the file.
-    fn expression(&mut self, src: &str, span: Range<usize>) -> Expr {
+    /// Parses an expression held in the TOML string at `span`, at nesting level `depth`, with
+    /// its errors placed in the file.
+    fn expression(&mut self, src: &str, span: Range<usize>, depth: usize) -> Expr {
         let offset = span.start + string_prefix_len(&self.text[span.clone()]);
-        let result = parse::parse(src, &mut |name: &str| self.resolve(name));
+        let result = parse::parse_in(src, self, depth);
         match result {
             Ok(e) => e,
             Err(errors) => {
                 for e in errors {
-                    let d = Diagnostic::new(offset + e.span.start..offset + e.span.end, e.message);
+                    let mut message = e.message;
+                    if e.limit {
+                        if std::mem::replace(&mut self.limit_reported, true) {
+                            continue;
+                        }
+                        if !self.resolving.is_empty() {
+                            message = format!("{message} (through derived surfaces {})", path(&self.resolving));
+                        }
+                    }
+                    let d = Diagnostic::new(offset + e.span.start..offset + e.span.end, message);
                     self.diags.push(match e.help {
                         Some(h) => d.with_help(h),
                         None => d,
@@ -584,7 +645,7 @@ impl<'t> Loader<'t> {
         }
     }
 
-    fn resolve(&mut self, name: &str) -> Result<Expr, String> {
+    fn resolve(&mut self, name: &str, depth: usize) -> Result<Expr, (String, Option<String>)> {
         if let Some(&i) = self.index.get(name) {
             return Ok(Expr::Surface(i));
         }
@@ -593,10 +654,25 @@ impl<'t> Loader<'t> {
         }
         match self.derived.get(name).cloned() {
             Some(Derived::Done(e)) => Ok(e),
-            Some(Derived::Resolving) => Err(format!("`{name}` refers to itself")),
+            Some(Derived::Resolving) => {
+                let from = self.resolving.iter().position(|n| n == name).unwrap_or(0);
+                let mut cycle = self.resolving[from..].to_vec();
+                cycle.push(name.to_string());
+                Err((
+                    if cycle.len() > 2 {
+                        format!("`{name}` refers to itself: {}", path(&cycle))
+                    } else {
+                        format!("`{name}` refers to itself")
+                    },
+                    Some("a derived surface cannot use itself, directly or through others: define one of them from periodic surfaces".into()),
+                ))
+            }
             Some(Derived::Pending { source, span }) => {
                 self.derived.insert(name.to_string(), Derived::Resolving);
-                let e = self.expression(&source, span);
+                self.resolving.push(name.to_string());
+                // The expression's own level counts the link: one level per derived surface.
+                let e = self.expression(&source, span, depth);
+                self.resolving.pop();
                 self.derived.insert(name.to_string(), Derived::Done(e.clone()));
                 Ok(e)
             }
@@ -614,7 +690,7 @@ impl<'t> Loader<'t> {
                 } else {
                     known.join(", ")
                 };
-                Err(format!("unknown surface `{name}` (the surfaces are: {list})"))
+                Err((format!("unknown surface `{name}` (the surfaces are: {list})"), None))
             }
         }
     }
@@ -781,6 +857,83 @@ impl<'t> Loader<'t> {
             }
         }
     }
+}
+
+impl Scope for Loader<'_> {
+    fn resolve(&mut self, name: &str, depth: usize) -> Result<Expr, (String, Option<String>)> {
+        Loader::resolve(self, name, depth)
+    }
+
+    fn check_conv(&mut self, a: &Expr, b: &Expr) -> Result<(), (String, String)> {
+        for operand in [a, b] {
+            if let Some(problem) = conv_operand_problem(operand, &self.surfaces, &self.names) {
+                return Err(problem);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Names joined by arrows; a long path keeps its ends.
+fn path(names: &[String]) -> String {
+    if names.len() <= 8 {
+        return names.join(" → ");
+    }
+    let n = names.len();
+    format!(
+        "{} → … ({} more) … → {}",
+        names[..3].join(" → "),
+        n - 6,
+        names[n - 3..].join(" → ")
+    )
+}
+
+/// Why an operand of `conv` cannot be convolved over one cell, if it cannot: the message and
+/// its help. The convolution integrates over one periodic cell, so an operand must repeat
+/// over it: no coordinates, and only surfaces whose every term has a whole h/λ (a cosine sum
+/// whose terms cancel is judged as the sum). Convolutions inside an operand are periodic.
+/// The same rules as `cand_gpu::spectral::lower`, applied at load time with a place.
+fn conv_operand_problem(e: &Expr, surfaces: &[PeriodicSurface], names: &[String]) -> Option<(String, String)> {
+    let help = "conv(a, b) integrates over one cell: convolve surfaces whose terms repeat over it \
+                (each h/λ a whole vector), and operations on them, without x, y, z";
+    let shown = {
+        let text = e.to_source(names);
+        match text.char_indices().nth(60) {
+            Some((cut, _)) => format!("{}…", &text[..cut]),
+            None => text,
+        }
+    };
+    if let Some(sum) = e.as_cosine_sum(surfaces) {
+        return (!sum.is_cell_periodic()).then(|| {
+            (
+                format!("the operand `{shown}` of conv(…) does not repeat over one cell"),
+                help.to_string(),
+            )
+        });
+    }
+    let mut stack = vec![e];
+    while let Some(x) = stack.pop() {
+        match x {
+            Expr::Conv(..) => continue,
+            Expr::Coord(_) => {
+                return Some((
+                    format!(
+                        "the operand `{shown}` of conv(…) uses the coordinates, so it does not repeat over the cell"
+                    ),
+                    help.to_string(),
+                ))
+            }
+            Expr::Surface(i) if surfaces.get(*i).is_some_and(|s| !s.is_cell_periodic()) => {
+                let name = names.get(*i).map_or("?", String::as_str);
+                return Some((
+                    format!("the operand `{shown}` of conv(…) uses `{name}`, which does not repeat over one cell"),
+                    help.to_string(),
+                ));
+            }
+            _ => stack.extend(x.children()),
+        }
+    }
+    None
 }
 
 /// Bytes before a TOML string's contents: its quotes, and the newline a multi-line string

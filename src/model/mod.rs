@@ -5,6 +5,7 @@
 pub mod diagnostic;
 pub mod expr;
 pub mod file;
+pub mod limits;
 pub mod parse;
 pub mod presets;
 pub mod surface;

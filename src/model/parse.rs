@@ -13,6 +13,7 @@
 //! `sheet`. `intersection(A, B, C, levels = [b1, b2, b3])` takes the levels of Eq. 7.
 
 use super::expr::{Binary, Expr, Extremum};
+use super::limits::{MAX_DEPTH, MAX_EXPONENT, MAX_NODES};
 use std::ops::Range;
 
 /// A mistake in an expression, with the byte range it covers in the expression's text.
@@ -22,6 +23,8 @@ pub struct ParseError {
     pub message: String,
     /// What would have been right there, when one thing would.
     pub help: Option<String>,
+    /// Whether the expression crossed one of the [`limits`](super::limits) (depth, size).
+    pub limit: bool,
 }
 
 impl ParseError {
@@ -30,12 +33,29 @@ impl ParseError {
             span,
             message: message.into(),
             help: None,
+            limit: false,
         }
     }
 
     fn help(mut self, help: impl Into<String>) -> Self {
         self.help = Some(help.into());
         self
+    }
+
+    /// The error for an expression that nests deeper than [`MAX_DEPTH`] at `span`.
+    pub fn too_deep(span: Range<usize>) -> Self {
+        ParseError {
+            limit: true,
+            ..ParseError::new(
+                span,
+                format!("the expression nests more than {MAX_DEPTH} levels deep here"),
+            )
+            .help(format!(
+                "model files nest at most {MAX_DEPTH} levels (parentheses, calls, unary minus, derived \
+                     surfaces and each `+ - * /` of a chain count); a sum of many surfaces is one surface: \
+                     list all their terms in one `A`, `H`, `P`, `L` entry"
+            ))
+        }
     }
 }
 
@@ -74,6 +94,8 @@ enum Tok {
     Int(i64),
     Name(String),
     Sym(char),
+    /// Text that is no token; the lexer holds the error.
+    Bad,
     End,
 }
 
@@ -83,22 +105,45 @@ fn describe(t: &Tok) -> String {
         Tok::Int(v) => format!("number `{v}`"),
         Tok::Name(n) => format!("`{n}`"),
         Tok::Sym(c) => format!("`{c}`"),
+        Tok::Bad => "invalid text".into(),
         Tok::End => "end of expression".into(),
     }
 }
 
-fn lex(src: &str) -> Result<Vec<(Tok, Range<usize>)>, ParseError> {
-    let bytes = src.as_bytes();
-    let mut out = Vec::new();
-    let mut i = 0;
-    while i < bytes.len() {
-        let c = bytes[i];
-        let start = i;
-        if c.is_ascii_whitespace() {
-            i += 1;
-            continue;
+/// Tokens on demand, so that a parse that stops early (at a limit) has read no further.
+struct Lexer<'s> {
+    src: &'s str,
+    at: usize,
+    /// The first lexical error; the lexer yields only the end after it.
+    error: Option<ParseError>,
+}
+
+impl Lexer<'_> {
+    fn next(&mut self) -> (Tok, Range<usize>) {
+        match self.lex() {
+            Ok(t) => t,
+            Err(e) => {
+                let span = e.span.clone();
+                self.error = Some(e);
+                self.at = self.src.len();
+                (Tok::Bad, span)
+            }
         }
-        if c.is_ascii_digit() || (c == b'.' && bytes.get(i + 1).is_some_and(u8::is_ascii_digit)) {
+    }
+
+    fn lex(&mut self) -> Result<(Tok, Range<usize>), ParseError> {
+        let (src, bytes) = (self.src, self.src.as_bytes());
+        let mut i = self.at;
+        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        let start = i;
+        if i == bytes.len() {
+            self.at = i;
+            return Ok((Tok::End, i..i));
+        }
+        let c = bytes[i];
+        let tok = if c.is_ascii_digit() || (c == b'.' && bytes.get(i + 1).is_some_and(u8::is_ascii_digit)) {
             while i < bytes.len() && (bytes[i].is_ascii_digit() || bytes[i] == b'.') {
                 i += 1;
             }
@@ -124,39 +169,68 @@ fn lex(src: &str) -> Result<Vec<(Tok, Range<usize>)>, ParseError> {
                 Ok(Tok::Num(v)) if !v.is_finite() => {
                     return Err(ParseError::new(start..i, format!("`{text}` is not a finite number")))
                 }
-                Ok(t) => out.push((t, start..i)),
+                Ok(t) => t,
                 Err(_) => return Err(ParseError::new(start..i, format!("`{text}` is not a number"))),
             }
         } else if c.is_ascii_alphabetic() || c == b'_' {
             while i < bytes.len() && (bytes[i].is_ascii_alphanumeric() || bytes[i] == b'_') {
                 i += 1;
             }
-            out.push((Tok::Name(src[start..i].to_string()), start..i));
+            Tok::Name(src[start..i].to_string())
         } else if b"+-*/^(),=[]".contains(&c) {
             i += 1;
-            out.push((Tok::Sym(c as char), start..i));
+            Tok::Sym(c as char)
         } else {
             let ch = src[i..].chars().next().unwrap_or('?');
             return Err(
                 ParseError::new(i..i + ch.len_utf8(), format!("unexpected character `{ch}`"))
                     .help("expressions use numbers, names, + - * / ^, parentheses and function calls"),
             );
-        }
+        };
+        self.at = i;
+        Ok((tok, start..i))
     }
-    out.push((Tok::End, src.len()..src.len()));
-    Ok(out)
 }
 
 /// How a name in an expression resolves: to a subexpression, or to a message that says why
 /// it cannot.
 pub type Resolver<'a> = dyn FnMut(&str) -> Result<Expr, String> + 'a;
 
-struct Parser<'r, 'a> {
-    toks: Vec<(Tok, Range<usize>)>,
-    pos: usize,
-    resolve: &'r mut Resolver<'a>,
+/// What the parser asks of the model it reads for: what names stand for, and whether a
+/// convolution can be computed.
+pub trait Scope {
+    /// What `name` stands for, or a message (and a help) that says why it stands for
+    /// nothing. `depth` is the nesting level of the name: a derived surface parses its own
+    /// text from there ([`parse_in`]), so chains of derived surfaces count toward [`MAX_DEPTH`].
+    fn resolve(&mut self, name: &str, depth: usize) -> Result<Expr, (String, Option<String>)>;
+
+    /// Whether `conv(a, b)` can be computed; if not, the message and its help.
+    fn check_conv(&mut self, _a: &Expr, _b: &Expr) -> Result<(), (String, String)> {
+        Ok(())
+    }
+}
+
+impl<F: FnMut(&str) -> Result<Expr, String>> Scope for F {
+    fn resolve(&mut self, name: &str, _depth: usize) -> Result<Expr, (String, Option<String>)> {
+        self(name).map_err(|m| (m, None))
+    }
+}
+
+/// A parsed subexpression and the height of its tree.
+type Node = (Expr, usize);
+
+struct Parser<'s, 'r> {
+    lexer: Lexer<'s>,
+    prev: (Tok, Range<usize>),
+    cur: (Tok, Range<usize>),
+    ahead: Option<(Tok, Range<usize>)>,
+    scope: &'r mut dyn Scope,
     /// Name errors, collected so that one run reports all of them.
     errors: Vec<ParseError>,
+    /// The nesting level of the parser's recursion (starts at the caller's).
+    depth: usize,
+    /// Nodes built so far.
+    nodes: usize,
 }
 
 /// Parses `src`, resolving names through `resolve`.
@@ -164,22 +238,42 @@ struct Parser<'r, 'a> {
 /// # Errors
 /// Every error found: a syntax error ends the parse, unknown names are all reported.
 pub fn parse(src: &str, resolve: &mut Resolver<'_>) -> Result<Expr, Vec<ParseError>> {
-    let toks = lex(src).map_err(|e| vec![e])?;
+    let mut scope = |name: &str| resolve(name);
+    parse_in(src, &mut scope, 0)
+}
+
+/// Parses `src` at nesting level `depth` (0 for a top-level expression) in `scope`.
+///
+/// # Errors
+/// Every error found: a syntax error or a crossed limit ([`MAX_DEPTH`], [`MAX_NODES`],
+/// [`MAX_EXPONENT`]) ends the parse; unknown names and impossible convolutions are all reported.
+pub fn parse_in(src: &str, scope: &mut dyn Scope, depth: usize) -> Result<Expr, Vec<ParseError>> {
+    let mut lexer = Lexer {
+        src,
+        at: 0,
+        error: None,
+    };
+    let cur = lexer.next();
     let mut p = Parser {
-        toks,
-        pos: 0,
-        resolve,
+        lexer,
+        prev: (Tok::End, 0..0),
+        cur,
+        ahead: None,
+        scope,
         errors: Vec::new(),
+        depth,
+        nodes: 0,
     };
     let result = p.expr().and_then(|e| {
         p.expect_end()?;
         Ok(e)
     });
     match result {
-        Ok(e) if p.errors.is_empty() => Ok(e),
+        Ok((e, _)) if p.errors.is_empty() => Ok(e),
         Ok(_) => Err(p.errors),
         Err(e) => {
-            p.errors.push(e);
+            // A syntax error at invalid text is the lexer's error.
+            p.errors.push(p.lexer.error.take().unwrap_or(e));
             Err(p.errors)
         }
     }
@@ -188,13 +282,20 @@ pub fn parse(src: &str, resolve: &mut Resolver<'_>) -> Result<Expr, Vec<ParseErr
 const EXPECT_OPERAND: &str = "a number, a surface name, a function call or `(`";
 
 impl Parser<'_, '_> {
-    /// The current token; past the end, the end token (the lexer always ends with one).
     fn current(&self) -> &(Tok, Range<usize>) {
-        &self.toks[self.pos.min(self.toks.len() - 1)]
+        &self.cur
     }
 
     fn peek(&self) -> &Tok {
         &self.current().0
+    }
+
+    /// The token after the current one.
+    fn peek_second(&mut self) -> &Tok {
+        if self.ahead.is_none() {
+            self.ahead = Some(self.lexer.next());
+        }
+        &self.ahead.as_ref().expect("filled above").0
     }
 
     fn span(&self) -> Range<usize> {
@@ -202,8 +303,13 @@ impl Parser<'_, '_> {
     }
 
     fn bump(&mut self) -> (Tok, Range<usize>) {
-        let t = self.current().clone();
-        self.pos += 1;
+        let next = match self.ahead.take() {
+            Some(t) => t,
+            None if self.cur.0 == Tok::End || self.cur.0 == Tok::Bad => self.cur.clone(),
+            None => self.lexer.next(),
+        };
+        let t = std::mem::replace(&mut self.cur, next);
+        self.prev = t.clone();
         t
     }
 
@@ -239,20 +345,58 @@ impl Parser<'_, '_> {
         }
     }
 
-    fn expr(&mut self) -> Result<Expr, ParseError> {
+    /// One level deeper into the recursion, at the current token.
+    fn enter(&mut self) -> Result<(), ParseError> {
+        self.depth += 1;
+        if self.depth > MAX_DEPTH {
+            return Err(ParseError::too_deep(self.span()));
+        }
+        Ok(())
+    }
+
+    /// Counts `count` new nodes whose tree is `height` high, built at `at`.
+    fn built(&mut self, count: usize, height: usize, at: Range<usize>) -> Result<(), ParseError> {
+        self.nodes += count;
+        if height > MAX_DEPTH {
+            return Err(ParseError::too_deep(at));
+        }
+        if self.nodes > MAX_NODES {
+            return Err(ParseError {
+                limit: true,
+                ..ParseError::new(at, format!("the expression holds more than {MAX_NODES} nodes here")).help(format!(
+                    "model files hold at most {MAX_NODES} nodes per expression, counting each use of a \
+                         derived surface as a copy of it; use fewer or smaller pieces"
+                ))
+            });
+        }
+        Ok(())
+    }
+
+    /// A node over `children`, built at `at`.
+    fn node(&mut self, e: Expr, children: &[usize], at: Range<usize>) -> Result<Node, ParseError> {
+        let height = children.iter().max().map_or(0, |h| h + 1);
+        self.built(1, height, at)?;
+        Ok((e, height))
+    }
+
+    fn expr(&mut self) -> Result<Node, ParseError> {
+        self.enter()?;
         let mut lhs = self.term()?;
         loop {
             let op = match self.peek() {
                 Tok::Sym('+') => Binary::Add,
                 Tok::Sym('-') => Binary::Sub,
-                _ => return Ok(lhs),
+                _ => break,
             };
-            self.bump();
-            lhs = Expr::binary(op, lhs, self.term()?);
+            let at = self.bump().1;
+            let rhs = self.term()?;
+            lhs = self.node(Expr::binary(op, lhs.0, rhs.0), &[lhs.1, rhs.1], at)?;
         }
+        self.depth -= 1;
+        Ok(lhs)
     }
 
-    fn term(&mut self) -> Result<Expr, ParseError> {
+    fn term(&mut self) -> Result<Node, ParseError> {
         let mut lhs = self.unary()?;
         loop {
             let op = match self.peek() {
@@ -260,76 +404,100 @@ impl Parser<'_, '_> {
                 Tok::Sym('/') => Binary::Div,
                 _ => return Ok(lhs),
             };
-            self.bump();
-            lhs = Expr::binary(op, lhs, self.unary()?);
+            let at = self.bump().1;
+            let rhs = self.unary()?;
+            lhs = self.node(Expr::binary(op, lhs.0, rhs.0), &[lhs.1, rhs.1], at)?;
         }
     }
 
-    fn unary(&mut self) -> Result<Expr, ParseError> {
-        if self.eat('-') {
+    fn unary(&mut self) -> Result<Node, ParseError> {
+        if *self.peek() == Tok::Sym('-') {
+            self.enter()?;
+            let at = self.bump().1;
+            let (e, h) = self.unary()?;
+            self.depth -= 1;
             // A negative literal stays a number, so that printing and parsing agree.
-            return Ok(match self.unary()? {
-                Expr::Num(v) if !matches!(self.toks[(self.pos - 1).min(self.toks.len() - 1)].0, Tok::Sym(')')) => {
-                    Expr::Num(-v)
-                }
-                e => Expr::Neg(Box::new(e)),
-            });
+            return match e {
+                Expr::Num(v) if self.prev.0 != Tok::Sym(')') => Ok((Expr::Num(-v), h)),
+                e => self.node(Expr::Neg(Box::new(e)), &[h], at),
+            };
         }
         self.power()
     }
 
-    fn power(&mut self) -> Result<Expr, ParseError> {
-        let base = self.atom()?;
-        if !self.eat('^') {
-            return Ok(base);
+    fn power(&mut self) -> Result<Node, ParseError> {
+        let (base, h) = self.atom()?;
+        if *self.peek() != Tok::Sym('^') {
+            return Ok((base, h));
         }
+        let at = self.bump().1;
         let negative = self.eat('-');
         let span = self.span();
         match self.bump().0 {
-            Tok::Int(n) if n <= i32::MAX as i64 => {
+            Tok::Int(n) if n <= MAX_EXPONENT as i64 => {
                 let n = if negative { -(n as i32) } else { n as i32 };
                 if *self.peek() == Tok::Sym('^') {
                     return Err(ParseError::new(self.span(), "chained `^` is ambiguous").help("add parentheses"));
                 }
-                Ok(Expr::Pow(Box::new(base), n))
+                self.node(Expr::Pow(Box::new(base), n), &[h], at)
             }
+            Tok::Int(n) => Err(ParseError::new(
+                span,
+                format!("the exponent {n} is larger than {MAX_EXPONENT} (2^24), the largest both backends take"),
+            )
+            .help("a power that high is 0 or infinite at almost every point: use a smaller exponent")),
             _ => Err(ParseError::new(span, "the exponent of `^` must be an integer").help("write e.g. `A^2`")),
         }
     }
 
-    fn atom(&mut self) -> Result<Expr, ParseError> {
-        let (tok, span) = self.bump();
+    fn atom(&mut self) -> Result<Node, ParseError> {
+        let (tok, span) = self.current().clone();
         match tok {
-            Tok::Num(v) => Ok(Expr::Num(v)),
-            Tok::Int(v) => Ok(Expr::Num(v as f64)),
+            Tok::Num(v) => {
+                self.bump();
+                self.node(Expr::Num(v), &[], span)
+            }
+            Tok::Int(v) => {
+                self.bump();
+                self.node(Expr::Num(v as f64), &[], span)
+            }
             Tok::Sym('(') => {
+                self.bump();
                 let e = self.expr()?;
                 self.expect(')', "to close the parenthesis")?;
                 Ok(e)
             }
-            Tok::Name(name) if *self.peek() == Tok::Sym('(') => self.call(&name, span),
-            Tok::Name(name) => Ok(match name.as_str() {
-                "x" => Expr::Coord(0),
-                "y" => Expr::Coord(1),
-                "z" => Expr::Coord(2),
-                "pi" => Expr::Num(std::f64::consts::PI),
-                _ if RESERVED.contains(&name.as_str()) => {
-                    return Err(
-                        ParseError::new(span, format!("`{name}` is a function")).help(format!("call it: `{name}(…)`"))
-                    )
+            Tok::Name(name) => {
+                self.bump();
+                if *self.peek() == Tok::Sym('(') {
+                    return self.call(&name, span);
                 }
-                _ => match (self.resolve)(&name) {
-                    Ok(e) => e,
-                    Err(message) => {
-                        self.errors.push(ParseError::new(span, message));
-                        Expr::Num(0.0)
+                let e = match name.as_str() {
+                    "x" => Expr::Coord(0),
+                    "y" => Expr::Coord(1),
+                    "z" => Expr::Coord(2),
+                    "pi" => Expr::Num(std::f64::consts::PI),
+                    _ if RESERVED.contains(&name.as_str()) => {
+                        return Err(ParseError::new(span, format!("`{name}` is a function"))
+                            .help(format!("call it: `{name}(…)`")))
                     }
-                },
-            }),
-            _ => {
-                self.pos -= 1;
-                Err(self.unexpected(EXPECT_OPERAND))
+                    _ => match self.scope.resolve(&name, self.depth) {
+                        Ok(e) => e,
+                        Err((message, help)) => {
+                            let e = ParseError::new(span.clone(), message);
+                            self.errors.push(match help {
+                                Some(h) => e.help(h),
+                                None => e,
+                            });
+                            Expr::Num(0.0)
+                        }
+                    },
+                };
+                let (height, size) = (e.depth(), e.size());
+                self.built(size, height, span)?;
+                Ok((e, height))
             }
+            _ => Err(self.unexpected(EXPECT_OPERAND)),
         }
     }
 
@@ -337,22 +505,22 @@ impl Parser<'_, '_> {
     fn constant(&mut self, what: &str) -> Result<(f64, Range<usize>), ParseError> {
         let start = self.span().start;
         let negative = self.eat('-');
-        let (tok, span) = self.bump();
+        let (tok, span) = self.current().clone();
         let v = match tok {
             Tok::Num(v) => v,
             Tok::Int(v) => v as f64,
-            _ => {
-                self.pos -= 1;
-                return Err(self.unexpected(&format!("a number for {what}")));
-            }
+            _ => return Err(self.unexpected(&format!("a number for {what}"))),
         };
+        self.bump();
+        self.built(1, 0, span.clone())?;
         Ok((if negative { -v } else { v }, start..span.end))
     }
 
-    fn call(&mut self, name: &str, name_span: Range<usize>) -> Result<Expr, ParseError> {
+    fn call(&mut self, name: &str, name_span: Range<usize>) -> Result<Node, ParseError> {
         self.expect('(', "after the function name")?;
-        let open = name_span.start..self.toks[(self.pos - 1).min(self.toks.len() - 1)].1.end;
+        let open = name_span.start..self.prev.1.end;
         let mut args = Vec::new();
+        let mut heights = Vec::new();
         let mut levels: Option<Vec<f64>> = None;
         let mut number: Option<(f64, Range<usize>)> = None;
         if !self.eat(')') {
@@ -361,7 +529,7 @@ impl Parser<'_, '_> {
                     number = Some(self.constant("the modulation index m")?);
                 } else if name == "intersection"
                     && matches!(self.peek(), Tok::Name(n) if n == "levels")
-                    && self.toks.get(self.pos + 1).is_some_and(|t| t.0 == Tok::Sym('='))
+                    && *self.peek_second() == Tok::Sym('=')
                 {
                     self.bump();
                     self.bump();
@@ -378,7 +546,9 @@ impl Parser<'_, '_> {
                     }
                     levels = Some(ls);
                 } else {
-                    args.push(self.expr()?);
+                    let (e, h) = self.expr()?;
+                    args.push(e);
+                    heights.push(h);
                 }
                 if self.eat(')') {
                     break;
@@ -389,8 +559,8 @@ impl Parser<'_, '_> {
                 self.expect(',', "or `)` in the argument list")?;
             }
         }
-        let call_span = name_span.start..self.toks[(self.pos - 1).min(self.toks.len() - 1)].1.end;
-        let arity = |want: usize, usage: &str| -> Result<(), ParseError> {
+        let call_span = name_span.start..self.prev.1.end;
+        let arity = |want: usize, usage: &str, args: &[Expr]| -> Result<(), ParseError> {
             if args.len() == want {
                 Ok(())
             } else {
@@ -405,26 +575,44 @@ impl Parser<'_, '_> {
                 .help(format!("write `{usage}`")))
             }
         };
-        let mut args_iter = args.clone().into_iter();
-        let mut next = || Box::new(args_iter.next().unwrap_or(Expr::Num(0.0)));
-        let binary = |op: Binary, usage: &str, next: &mut dyn FnMut() -> Box<Expr>| -> Result<Expr, ParseError> {
-            arity(2, usage)?;
-            Ok(Expr::Binary(op, next(), next()))
+        let binary_op = match name {
+            "union_min" => Some(Binary::UnionMin),
+            "union_max" => Some(Binary::UnionMax),
+            "difference_min" => Some(Binary::DifferenceMin),
+            "difference_max" => Some(Binary::DifferenceMax),
+            "xor" => Some(Binary::Xor),
+            "sheet" => Some(Binary::Sheet),
+            _ => None,
         };
-        match name {
-            "union_min" => binary(Binary::UnionMin, "union_min(a, b)", &mut next),
-            "union_max" => binary(Binary::UnionMax, "union_max(a, b)", &mut next),
-            "difference_min" => binary(Binary::DifferenceMin, "difference_min(a, b)", &mut next),
-            "difference_max" => binary(Binary::DifferenceMax, "difference_max(a, b)", &mut next),
-            "xor" => binary(Binary::Xor, "xor(a, b)", &mut next),
-            "sheet" => binary(Binary::Sheet, "sheet(a, t)", &mut next),
+        let two = |args: Vec<Expr>| {
+            let mut it = args.into_iter();
+            let a = it.next().unwrap_or(Expr::Num(0.0));
+            let b = it.next().unwrap_or(Expr::Num(0.0));
+            (Box::new(a), Box::new(b))
+        };
+        let e = match name {
+            _ if binary_op.is_some() => {
+                let op = binary_op.unwrap_or(Binary::Add);
+                let usage = if op == Binary::Sheet {
+                    "sheet(a, t)".to_string()
+                } else {
+                    format!("{name}(a, b)")
+                };
+                arity(2, &usage, &args)?;
+                let (a, b) = two(args);
+                Expr::Binary(op, a, b)
+            }
             "conv" | "convolve" => {
-                arity(2, "conv(a, b)")?;
-                Ok(Expr::Conv(next(), next()))
+                arity(2, "conv(a, b)", &args)?;
+                let (a, b) = two(args);
+                if let Err((message, help)) = self.scope.check_conv(&a, &b) {
+                    self.errors.push(ParseError::new(call_span.clone(), message).help(help));
+                }
+                Expr::Conv(a, b)
             }
             "abs" => {
-                arity(1, "abs(a)")?;
-                Ok(Expr::Abs(next()))
+                arity(1, "abs(a)", &args)?;
+                Expr::Abs(two(args).0)
             }
             "min" | "max" => {
                 if args.len() < 2 {
@@ -434,7 +622,7 @@ impl Parser<'_, '_> {
                     );
                 }
                 let kind = if name == "min" { Extremum::Min } else { Extremum::Max };
-                Ok(Expr::Extremum(kind, args))
+                Expr::Extremum(kind, args)
             }
             "intersection" => {
                 if args.len() < 2 {
@@ -449,7 +637,7 @@ impl Parser<'_, '_> {
                     )
                     .help("give one level b_i per surface"));
                 }
-                Ok(Expr::Intersection(args, levels))
+                Expr::Intersection(args, levels)
             }
             "modulate" => {
                 let Some((m, m_span)) = number else {
@@ -466,13 +654,17 @@ impl Parser<'_, '_> {
                             .help("modulate(main, by, m) is main + by / m: use m = 1 for equal weight"),
                     );
                 }
-                Ok(Expr::Modulate(next(), next(), m))
+                let (a, b) = two(args);
+                Expr::Modulate(a, b, m)
             }
-            _ => Err(ParseError::new(open, format!("unknown function `{name}`")).help(
-                "the functions are union_min, union_max, difference_min, difference_max, xor, intersection, \
-                 modulate, conv, sheet, abs, min, max",
-            )),
-        }
+            _ => {
+                return Err(ParseError::new(open, format!("unknown function `{name}`")).help(
+                    "the functions are union_min, union_max, difference_min, difference_max, xor, intersection, \
+                     modulate, conv, sheet, abs, min, max",
+                ))
+            }
+        };
+        self.node(e, &heights, name_span)
     }
 }
 
@@ -552,5 +744,78 @@ mod tests {
         assert!(p("xor(A)").is_err());
         assert!(p("").is_err());
         assert!(p("A $").is_err());
+    }
+
+    /// Runs `f` on a thread with the stack of a rayon worker (2 MiB), so that a recursion that
+    /// input could deepen shows as an overflow here.
+    fn on_small_stack<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> T {
+        std::thread::Builder::new()
+            .stack_size(2 << 20)
+            .spawn(f)
+            .unwrap()
+            .join()
+            .unwrap()
+    }
+
+    fn limit_error(src: String) -> ParseError {
+        on_small_stack(move || {
+            let errors = p(&src).unwrap_err();
+            assert_eq!(errors.len(), 1, "{errors:?}");
+            errors.into_iter().next().unwrap()
+        })
+    }
+
+    #[test]
+    fn deep_and_long_expressions_stop_at_the_limits() {
+        let n = 100_000;
+        for src in [
+            format!("{}A{}", "(".repeat(n), ")".repeat(n)),
+            format!("{}A{}", "abs(".repeat(n), ")".repeat(n)),
+            format!("{}A", "-".repeat(n)),
+            vec!["A"; n].join(" + "),
+            vec!["A"; n].join(" * "),
+            format!("{}A{}", "union_min(B, ".repeat(n), ")".repeat(n)),
+        ] {
+            let e = limit_error(src.clone());
+            assert!(e.limit && e.message.contains("nests more than 256"), "{e:?}");
+            assert!(
+                e.span.end < src.len() / 10,
+                "the parse stops at the limit: {:?}",
+                e.span
+            );
+        }
+        let wide = format!("max({})", vec!["A"; n].join(", "));
+        let e = limit_error(wide);
+        assert!(e.limit && e.message.contains("65536 nodes"), "{e:?}");
+        // At the limits, everything works: the parser, the measures, the printer, the evaluator.
+        let deep = format!("{}A{}", "abs(".repeat(MAX_DEPTH - 1), ")".repeat(MAX_DEPTH - 1));
+        let sum = vec!["A"; MAX_DEPTH + 1].join(" + ");
+        for src in [deep, sum] {
+            on_small_stack(move || {
+                let e = p(&src).unwrap();
+                assert!(e.depth() >= MAX_DEPTH - 1, "{}", e.depth());
+                assert!(e.check_limits().is_ok());
+                assert_eq!(p(&e.to_source(&names())).unwrap(), e);
+                let s = vec![crate::model::PeriodicSurface::default()];
+                assert!(e.eval(&s, [0.1, 0.2, 0.3]).is_finite());
+                let _ = e.eval_grad(&s, [0.1, 0.2, 0.3]);
+                let _ = e.magnitude(&s, 1.0);
+            });
+        }
+        let e = p(&format!("{}A", "-".repeat(MAX_DEPTH + 1))).unwrap_err();
+        assert!(e[0].limit);
+        let e = p(&vec!["A"; MAX_DEPTH + 2].join(" + ")).unwrap_err();
+        assert!(e[0].limit);
+        let e = p(&format!("{}A{}", "abs(".repeat(MAX_DEPTH), ")".repeat(MAX_DEPTH))).unwrap_err();
+        assert!(e[0].limit);
+    }
+
+    #[test]
+    fn exponents_beyond_two_to_the_24_are_refused() {
+        assert!(p("A^16777216").is_ok());
+        let e = &p("A^16777217").unwrap_err()[0];
+        assert!(e.message.contains("larger than 16777216"), "{e:?}");
+        assert_eq!(e.span, 2..10);
+        assert!(p("A^-16777217").is_err());
     }
 }

@@ -1,0 +1,27 @@
+//! The limits of model files: what a model may hold, checked once, when the file is loaded.
+//!
+//! Every stage after loading (name resolution, lowering, both evaluators, the GPU code
+//! generator, the printer) walks the expression tree by recursion, one stack frame per level.
+//! The parser refuses any tree deeper than [`MAX_DEPTH`], so that recursion always fits a
+//! thread's stack, and any tree larger than [`MAX_NODES`], so that derived surfaces used many
+//! times cannot multiply into a tree that fills memory. Both are refused with the line, the
+//! column and a caret at the spot where the limit is crossed. No model of the paper comes near
+//! them: its deepest expression nests 4 levels and its largest holds 11 nodes.
+
+/// The most levels an expression may nest: parentheses, function calls, unary minus and the
+/// chain of derived surfaces it goes through count, and so does each operator of a chain such
+/// as `a + b + c` (one level per operator, since the tree of a sum is a chain). A sum of many
+/// surfaces is one periodic surface: list its terms in one `A`, `H`, `P`, `L` entry instead.
+pub const MAX_DEPTH: usize = 256;
+
+/// The most nodes (numbers, names, operations, levels) one expression may hold, counting
+/// each use of a derived surface as a copy of its tree.
+pub const MAX_NODES: usize = 1 << 16;
+
+/// The largest magnitude of an integer exponent `a^n`. The GPU stores exponents as f32, which
+/// holds integers exactly up to 2²⁴; both backends refuse the same exponents.
+pub const MAX_EXPONENT: u32 = 1 << 24;
+
+/// The largest model file read, in bytes (16 MiB). Larger inputs (or endless ones, such as
+/// `/dev/zero`) are refused before they are read whole.
+pub const MAX_FILE_BYTES: u64 = 16 << 20;
