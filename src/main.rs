@@ -21,9 +21,24 @@ fn main() -> ExitCode {
             // Model errors come formatted with their places; others get one line with causes.
             match e.downcast_ref::<cand_gpu::model::LoadError>() {
                 Some(cand_gpu::model::LoadError::Model(m)) => eprint!("{m}"),
-                _ => eprintln!("error: {e:#}"),
+                _ => eprintln!("error: {}", chain(&e)),
             }
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes on one line, each cause said once: library errors already quote
+/// their source in their own message (`cannot read …: No such file`), so a cause whose text
+/// is already there is not repeated.
+fn chain(e: &anyhow::Error) -> String {
+    let mut out = e.to_string();
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !out.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
 }

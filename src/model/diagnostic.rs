@@ -53,6 +53,32 @@ fn floor_char_boundary(text: &str, mut i: usize) -> usize {
     i
 }
 
+/// The most characters of a source line a diagnostic quotes; longer lines are cut to a
+/// window around the caret, marked `…` where cut.
+pub const WINDOW: usize = 100;
+
+/// The part of `line` to quote for a caret at character `col` (0-based) `width` characters
+/// wide: the text, the caret's column in it and its width, both cut to the window.
+fn window(line: &str, col: usize, width: usize) -> (String, usize, usize) {
+    let len = line.chars().count();
+    if len <= WINDOW {
+        return (line.to_string(), col, width);
+    }
+    let start = col.saturating_sub(WINDOW / 3).min(len.saturating_sub(WINDOW));
+    let end = (start + WINDOW).min(len);
+    let mut shown: String = line.chars().skip(start).take(end - start).collect();
+    let mut caret = col - start;
+    if start > 0 {
+        shown.insert(0, '…');
+        caret += 1;
+    }
+    if end < len {
+        shown.push('…');
+    }
+    let width = width.min((end - col.min(end)).max(1));
+    (shown, caret, width)
+}
+
 impl fmt::Display for ModelError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         for (n, d) in self.diagnostics.iter().enumerate() {
@@ -73,9 +99,10 @@ impl fmt::Display for ModelError {
                     .next()
                     .map_or(1, |s| s.chars().count().max(1))
             };
+            let (shown, caret, width) = window(source_line, col - 1, width);
             writeln!(f, "{:gutter$} |", "")?;
-            writeln!(f, "{line} | {source_line}")?;
-            write!(f, "{:gutter$} | {}{}", "", " ".repeat(col - 1), "^".repeat(width))?;
+            writeln!(f, "{line} | {shown}")?;
+            write!(f, "{:gutter$} | {}{}", "", " ".repeat(caret), "^".repeat(width))?;
             match &d.help {
                 Some(h) => writeln!(f, " {h}")?,
                 None => writeln!(f)?,
@@ -104,5 +131,24 @@ mod tests {
         let expected = "error: unknown surface `Q`\n  --> m.toml:2:21\n  |\n2 | phi = \"union_min(A, Q)\"\n  |                     ^ the surfaces are: A\n";
         assert_eq!(shown, expected);
         assert_eq!(line_col("ab\ncd", 4), (2, 2));
+    }
+
+    #[test]
+    fn long_lines_are_cut_to_a_window_around_the_caret() {
+        let text = format!("phi = \"{}Q{}\"\n", "A + ".repeat(10_000), " + A".repeat(10_000));
+        let at = text.find('Q').unwrap();
+        let e = ModelError {
+            origin: "m.toml".into(),
+            text: text.clone(),
+            diagnostics: vec![Diagnostic::new(at..at + 1, "unknown surface `Q`")],
+        };
+        let shown = e.to_string();
+        assert!(shown.len() < 4 * WINDOW, "{} bytes:\n{shown}", shown.len());
+        assert!(shown.contains(&format!("m.toml:1:{}", at + 1)), "{shown}");
+        let lines: Vec<&str> = shown.lines().collect();
+        let (quote, marks) = (lines[3], lines[4]);
+        let caret = marks.find('^').unwrap();
+        assert_eq!(quote.chars().nth(marks[..caret].chars().count()), Some('Q'), "{shown}");
+        assert!(quote.contains('…'));
     }
 }
