@@ -222,7 +222,10 @@ impl Model {
 pub enum LoadError {
     #[error("cannot read model file `{path}`: {source}")]
     Io { path: String, source: std::io::Error },
-    #[error("model file `{path}` is larger than {} MiB, the most cand-gpu reads", limit >> 20)]
+    #[error(
+        "model file `{path}` is larger than {} MiB, the most cand-gpu reads: model files are text of a few KiB; check that this is the model",
+        limit >> 20
+    )]
     TooLarge { path: String, limit: u64 },
     #[error("{0}")]
     Model(ModelError),
