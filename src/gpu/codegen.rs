@@ -44,13 +44,25 @@ const MAX_EXPONENT: i32 = 1 << 24;
 /// binding size every WebGPU adapter supports.
 pub const MAX_PARAMS: usize = 16 << 10;
 
+/// The most nodes of an expression that one kernel evaluates. The kernel is one `let` per
+/// node, and shader compilers take time superlinear in that: on lavapipe 750 nodes compile
+/// in about a second and 6,000 in half a minute, so larger models run on the CPU.
+pub const MAX_KERNEL_NODES: usize = 4096;
+
 /// Checks that `expr` can be sampled pointwise over `n_surfaces` surfaces.
 ///
 /// # Errors
-/// [`GpuError::Model`] naming what cannot be sampled: a tree beyond [`crate::model::limits`],
-/// a convolution, an exponent beyond ±2²⁴, a bad surface index.
+/// [`GpuError::Model`] naming what cannot be sampled: a tree beyond [`crate::model::limits`]
+/// or [`MAX_KERNEL_NODES`], a convolution, an exponent beyond ±2²⁴, a bad surface index.
 pub fn check(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
     expr.check_limits().map_err(GpuError::model)?;
+    let size = expr.size();
+    if size > MAX_KERNEL_NODES {
+        return Err(GpuError::model(format!(
+            "the expression has {size} nodes; a GPU kernel evaluates at most {MAX_KERNEL_NODES} (compiling more \
+             takes minutes): use the CPU backend (--backend cpu), or a smaller expression"
+        )));
+    }
     check_nodes(expr, n_surfaces)
 }
 

@@ -153,7 +153,7 @@ fn check_refuses_what_eval_refuses_with_a_place() {
         "{}",
         text(&o)
     );
-    assert!(text(&o).contains("at most 16384"), "{}", text(&o));
+    assert!(text(&o).contains("a GPU kernel evaluates at most 4096"), "{}", text(&o));
 }
 
 #[test]
