@@ -40,14 +40,30 @@ pub struct Program {
 /// The largest integer exponent: exponents are stored as f32, exact up to 2²⁴.
 const MAX_EXPONENT: i32 = 1 << 24;
 
-/// The most numbers one kernel reads: they fill one uniform buffer of f32, and 64 KiB is the
-/// binding size every WebGPU adapter supports.
-pub const MAX_PARAMS: usize = 16 << 10;
+/// The most numbers one kernel reads. They are loaded into registers once per lane, and
+/// shader compilers take time superlinear in their count: on lavapipe 200 numbers compile in
+/// a second and 1,300 in ten.
+pub const MAX_PARAMS: usize = 1024;
 
-/// The most nodes of an expression that one kernel evaluates. The kernel is one `let` per
-/// node, and shader compilers take time superlinear in that: on lavapipe 750 nodes compile
+/// The most operations one kernel evaluates ([`kernel_size`]). The kernel is one `let` per
+/// operation, and shader compilers take time superlinear in that: on lavapipe 750 compile
 /// in about a second and 6,000 in half a minute, so larger models run on the CPU.
 pub const MAX_KERNEL_NODES: usize = 4096;
+
+/// The operations of the kernel for `expr`: one per node, and a power `a^n` unrolled into
+/// up to two per bit of |n|.
+pub fn kernel_size(expr: &Expr) -> usize {
+    let mut count = 0;
+    let mut stack = vec![expr];
+    while let Some(e) = stack.pop() {
+        count += 1;
+        if let Expr::Pow(_, n) = e {
+            count += 2 * (32 - n.unsigned_abs().leading_zeros() as usize);
+        }
+        stack.extend(e.children());
+    }
+    count
+}
 
 /// Checks that `expr` can be sampled pointwise over `n_surfaces` surfaces.
 ///
@@ -56,11 +72,11 @@ pub const MAX_KERNEL_NODES: usize = 4096;
 /// or [`MAX_KERNEL_NODES`], a convolution, an exponent beyond ±2²⁴, a bad surface index.
 pub fn check(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
     expr.check_limits().map_err(GpuError::model)?;
-    let size = expr.size();
+    let size = kernel_size(expr);
     if size > MAX_KERNEL_NODES {
         return Err(GpuError::model(format!(
-            "the expression has {size} nodes; a GPU kernel evaluates at most {MAX_KERNEL_NODES} (compiling more \
-             takes minutes): use the CPU backend (--backend cpu), or a smaller expression"
+            "the expression needs a kernel of {size} operations; a GPU kernel evaluates at most {MAX_KERNEL_NODES} \
+             (compiling more takes minutes): use the CPU backend (--backend cpu), or a smaller expression"
         )));
     }
     check_nodes(expr, n_surfaces)
@@ -99,7 +115,7 @@ fn numbers(expr: &Expr) -> usize {
     let mut stack = vec![expr];
     while let Some(e) = stack.pop() {
         count += match e {
-            Expr::Num(_) | Expr::Pow(..) | Expr::Modulate(..) => 1,
+            Expr::Num(_) | Expr::Modulate(..) => 1,
             Expr::Intersection(_, bs) => bs.len(),
             _ => 0,
         };
@@ -111,8 +127,8 @@ fn numbers(expr: &Expr) -> usize {
 fn check_params(count: usize) -> Result<(), GpuError> {
     if count > MAX_PARAMS {
         return Err(GpuError::model(format!(
-            "the model gives the GPU kernel {count} numbers; it reads at most {MAX_PARAMS} (one 64 KiB uniform \
-             buffer): use the CPU backend (--backend cpu), or fewer constants and surfaces"
+            "the model gives the GPU kernel {count} numbers; it reads at most {MAX_PARAMS} (compiling more takes \
+             minutes): use the CPU backend (--backend cpu), or fewer constants and surfaces"
         )));
     }
     Ok(())
@@ -311,6 +327,34 @@ impl Gen<'_> {
         name
     }
 
+    /// x^n unrolled for this n: the products of `powi` in `wgsl/common.wgsl` (compiler-rt's
+    /// __powidf2, which f64::powi uses), in the same order, as straight-line code. A loop per
+    /// power made shader compilers slow: on lavapipe 40 powers took 30 s to compile.
+    fn powi(&mut self, x: String, n: i32) -> String {
+        let mut e = n.unsigned_abs();
+        let mut r: Option<String> = None;
+        let mut b = x;
+        while e != 0 {
+            if e & 1 != 0 {
+                // The loop starts from r = 1, and 1 · b is b exactly.
+                r = Some(match r {
+                    None => b.clone(),
+                    Some(r) => self.bind(format!("{r} * {b}")),
+                });
+            }
+            e >>= 1;
+            if e != 0 {
+                b = self.bind(format!("{b} * {b}"));
+            }
+        }
+        let r = r.unwrap_or_else(|| self.bind("vec4<f32>(1.0)".into()));
+        if n < 0 {
+            self.bind(format!("vec4<f32>(1.0) / {r}"))
+        } else {
+            r
+        }
+    }
+
     fn emit(&mut self, e: &Expr) -> String {
         match e {
             Expr::Num(c) => {
@@ -336,8 +380,7 @@ impl Gen<'_> {
             }
             Expr::Pow(a, n) => {
                 let a = self.emit(a);
-                let p = self.param(*n as f64);
-                self.bind(format!("powi({a}, i32({p}))"))
+                self.powi(a, *n)
             }
             Expr::Binary(op, a, b) => {
                 let (a, b) = (self.emit(a), self.emit(b));
@@ -472,6 +515,27 @@ mod tests {
                 generate(&e, &surfaces(), &cfg).unwrap_or_else(|err| panic!("{e:?}: {err}"));
             }
         }
+    }
+
+    #[test]
+    fn many_numbers_and_powers_generate_valid_wgsl() {
+        // Up to MAX_PARAMS numbers; powers are unrolled.
+        let terms: Vec<Expr> = (0..100)
+            .map(|n| {
+                Expr::binary(
+                    Binary::Add,
+                    Expr::Pow(Box::new(s(n % 4)), [0, 1, -3, 16_777_215][n % 4]),
+                    Expr::Num(n as f64),
+                )
+            })
+            .collect();
+        let e = Expr::Extremum(Extremum::Max, terms);
+        for cfg in cfgs() {
+            let prog = generate(&e, &surfaces(), &cfg).unwrap_or_else(|err| panic!("{err}"));
+            assert_eq!(prog.params.len(), 4 + 100);
+            assert!(!prog.phi.contains("powi("), "powers are unrolled");
+        }
+        assert!(kernel_size(&e) > e.size());
     }
 
     #[test]
