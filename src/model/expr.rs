@@ -165,22 +165,24 @@ impl Expr {
     }
 
     /// Whether the tree keeps the [`limits`](super::limits) that model files are held to:
-    /// [`MAX_DEPTH`](super::limits::MAX_DEPTH) and [`MAX_NODES`](super::limits::MAX_NODES).
-    /// The recursive walks of the engine (evaluators, code generation, printing) rely on them;
+    /// [`MAX_DEPTH`](super::limits::MAX_DEPTH) and [`MAX_NODES`](super::limits::MAX_NODES),
+    /// each plus [`ENGINE_MARGIN`](super::limits::ENGINE_MARGIN) for the nodes the engine adds
+    /// to a loaded tree (its level, as in [`Model::field`](super::Model::field)). The
+    /// recursive walks of the engine (evaluators, code generation, printing) rely on them;
     /// [`Model::from_toml`](super::Model::from_toml) enforces them with a place in the file,
     /// and the evaluators check them again for trees built in code.
     ///
     /// # Errors
     /// A message naming the limit crossed and the tree's depth or size.
     pub fn check_limits(&self) -> Result<(), String> {
-        use super::limits::{MAX_DEPTH, MAX_NODES};
+        use super::limits::{ENGINE_MARGIN, MAX_DEPTH, MAX_NODES};
         let (depth, size) = (self.depth(), self.size());
-        if depth > MAX_DEPTH {
+        if depth > MAX_DEPTH + ENGINE_MARGIN {
             return Err(format!(
                 "the expression nests {depth} levels deep; the limit is {MAX_DEPTH} (cand_gpu::model::limits::MAX_DEPTH)"
             ));
         }
-        if size > MAX_NODES {
+        if size > MAX_NODES + ENGINE_MARGIN {
             return Err(format!(
                 "the expression holds {size} nodes; the limit is {MAX_NODES} (cand_gpu::model::limits::MAX_NODES)"
             ));

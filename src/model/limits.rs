@@ -18,6 +18,10 @@ pub const MAX_DEPTH: usize = 256;
 /// each use of a derived surface as a copy of its tree.
 pub const MAX_NODES: usize = 1 << 16;
 
+/// The levels and nodes the engine may add to a loaded tree (the model's level, an operation
+/// of its own around the field): [`crate::model::Expr::check_limits`] allows them on top.
+pub const ENGINE_MARGIN: usize = 16;
+
 /// The largest magnitude of an integer exponent `a^n`. The GPU stores exponents as f32, which
 /// holds integers exactly up to 2²⁴; both backends refuse the same exponents.
 pub const MAX_EXPONENT: u32 = 1 << 24;

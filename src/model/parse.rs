@@ -795,6 +795,10 @@ mod tests {
                 let e = p(&src).unwrap();
                 assert!(e.depth() >= MAX_DEPTH - 1, "{}", e.depth());
                 assert!(e.check_limits().is_ok());
+                // The engine subtracts the model's level: still within the limits.
+                assert!(Expr::binary(Binary::Sub, e.clone(), Expr::Num(0.3))
+                    .check_limits()
+                    .is_ok());
                 assert_eq!(p(&e.to_source(&names())).unwrap(), e);
                 let s = vec![crate::model::PeriodicSurface::default()];
                 assert!(e.eval(&s, [0.1, 0.2, 0.3]).is_finite());
