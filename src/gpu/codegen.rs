@@ -50,6 +50,10 @@ pub const MAX_PARAMS: usize = 1024;
 /// in about a second and 6,000 in half a minute, so larger models run on the CPU.
 pub const MAX_KERNEL_NODES: usize = 4096;
 
+/// The most distinct surfaces one kernel samples: the kernel unrolls each over its vec4
+/// blocks and |kz| groups, and on lavapipe 20 surfaces compile in 3 s, 40 in 9.
+pub const MAX_KERNEL_SURFACES: usize = 32;
+
 /// The operations of the kernel for `expr`: one per node, and a power `a^n` unrolled into
 /// up to two per bit of |n|.
 pub fn kernel_size(expr: &Expr) -> usize {
@@ -92,6 +96,7 @@ pub fn check(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
 pub fn check_portable(expr: &Expr, surfaces: &[PeriodicSurface]) -> Result<(), GpuError> {
     check(expr, surfaces.len())?;
     let slots = slots(expr);
+    check_slots(slots.len())?;
     check_params(slots.len() + numbers(expr))?;
     // The window every adapter offers (64 KiB), at the coarsest offset alignment WebGPU allows.
     let worst = KernelConfig {
@@ -122,6 +127,16 @@ fn numbers(expr: &Expr) -> usize {
         stack.extend(e.children());
     }
     count
+}
+
+fn check_slots(count: usize) -> Result<(), GpuError> {
+    if count > MAX_KERNEL_SURFACES {
+        return Err(GpuError::model(format!(
+            "the model samples {count} distinct surfaces (convolutions count as surfaces); a GPU kernel samples at \
+             most {MAX_KERNEL_SURFACES} (compiling more takes minutes): use the CPU backend (--backend cpu)"
+        )));
+    }
+    Ok(())
 }
 
 fn check_params(count: usize) -> Result<(), GpuError> {
@@ -181,6 +196,7 @@ pub fn slots(expr: &Expr) -> Vec<usize> {
 pub fn generate(expr: &Expr, surfaces: &[PeriodicSurface], cfg: &KernelConfig) -> Result<Program, GpuError> {
     check(expr, surfaces.len())?;
     let slots = slots(expr);
+    check_slots(slots.len())?;
     let model = ModelPlan::new(&slots, surfaces);
     let mut g = Gen {
         body: String::new(),
