@@ -8,6 +8,7 @@ mod common;
 mod degenerate;
 mod depth;
 mod outputs;
+mod props;
 mod resources;
 
 use std::path::{Path, PathBuf};
@@ -25,7 +26,11 @@ pub fn cand_in(dir: &Path, args: &[&str]) -> Output {
 
 /// Standard output and standard error together.
 pub fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 /// Asserts that `o` is a clean refusal: exit code 1 (not a signal, not a panic's 101), and a
