@@ -222,6 +222,7 @@ impl Model {
 pub enum LoadError {
     #[error("cannot read model file `{path}`: {source}")]
     Io { path: String, source: std::io::Error },
+    /// The file is larger than [`MAX_FILE_BYTES`] (or endless): refused before it is read whole.
     #[error(
         "model file `{path}` is larger than {} MiB, the most cand-gpu reads: model files are text of a few KiB; check that this is the model",
         limit >> 20
