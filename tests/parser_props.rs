@@ -40,8 +40,14 @@ proptest! {
     fn printed_expressions_parse_back(e in expr_strategy()) {
         let names: Vec<String> = ["A", "B", "C"].map(String::from).to_vec();
         let src = e.to_source(&names);
-        let m = Model::from_toml(&format!("{HEADER}phi = \"{src}\"\n"), "rt.toml")
-            .map_err(|err| TestCaseError::fail(format!("{src}\n{err}")))?;
+        let loaded = Model::from_toml(&format!("{HEADER}phi = \"{src}\"\n"), "rt.toml");
+        // conv integrates over one cell: an operand with coordinates is refused at its place.
+        if e.any(&|n| matches!(n, Expr::Conv(a, b) if a.uses_coords() || b.uses_coords())) {
+            let err = loaded.err().map(|err| err.to_string()).unwrap_or_default();
+            prop_assert!(err.contains("of conv(…) uses the coordinates"), "{}\n{}", src, err);
+            return Ok(());
+        }
+        let m = loaded.map_err(|err| TestCaseError::fail(format!("{src}\n{err}")))?;
         prop_assert_eq!(m.phi, e, "{}", src);
     }
 }
