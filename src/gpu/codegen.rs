@@ -40,8 +40,116 @@ pub struct Program {
 /// The largest integer exponent: exponents are stored as f32, exact up to 2²⁴.
 const MAX_EXPONENT: i32 = 1 << 24;
 
+/// The most numbers one kernel reads. They are loaded into registers once per lane, and
+/// shader compilers take time superlinear in their count: on lavapipe 200 numbers compile in
+/// a second and 1,300 in ten.
+pub const MAX_PARAMS: usize = 1024;
+
+/// The most operations one kernel evaluates ([`kernel_size`]). The kernel is one `let` per
+/// operation, and shader compilers take time superlinear in that: on lavapipe 750 compile
+/// in about a second and 6,000 in half a minute, so larger models run on the CPU.
+pub const MAX_KERNEL_NODES: usize = 4096;
+
+/// The most distinct surfaces one kernel samples: the kernel unrolls each over its vec4
+/// blocks and |kz| groups, and on lavapipe 20 surfaces compile in 3 s, 40 in 9.
+pub const MAX_KERNEL_SURFACES: usize = 32;
+
+/// The operations of the kernel for `expr`: one per node, and a power `a^n` unrolled into
+/// up to two per bit of |n|.
+pub fn kernel_size(expr: &Expr) -> usize {
+    let mut count = 0;
+    let mut stack = vec![expr];
+    while let Some(e) = stack.pop() {
+        count += 1;
+        if let Expr::Pow(_, n) = e {
+            count += 2 * (32 - n.unsigned_abs().leading_zeros() as usize);
+        }
+        stack.extend(e.children());
+    }
+    count
+}
+
 /// Checks that `expr` can be sampled pointwise over `n_surfaces` surfaces.
+///
+/// # Errors
+/// [`GpuError::Model`] naming what cannot be sampled: a tree beyond [`crate::model::limits`]
+/// or [`MAX_KERNEL_NODES`], a convolution, an exponent beyond ±2²⁴, a bad surface index.
 pub fn check(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
+    expr.check_limits().map_err(GpuError::model)?;
+    let size = kernel_size(expr);
+    if size > MAX_KERNEL_NODES {
+        return Err(GpuError::model(format!(
+            "the expression needs a kernel of {size} operations; a GPU kernel evaluates at most {MAX_KERNEL_NODES} \
+             (compiling more takes minutes): use the CPU backend (--backend cpu), or a smaller expression"
+        )));
+    }
+    check_nodes(expr, n_surfaces)
+}
+
+/// Checks that every GPU adapter can sample `expr` over `surfaces`: [`check`], and the limits
+/// that hold on any device ([`MAX_PARAMS`] numbers; the distinct z frequencies that fit one
+/// 64 KiB uniform window per row). Needs no device, so `check` can say before a run whether
+/// the GPU will refuse what the CPU samples.
+///
+/// # Errors
+/// [`GpuError::Model`] naming the limit crossed.
+pub fn check_portable(expr: &Expr, surfaces: &[PeriodicSurface]) -> Result<(), GpuError> {
+    check(expr, surfaces.len())?;
+    let slots = slots(expr);
+    check_slots(slots.len())?;
+    check_params(slots.len() + numbers(expr))?;
+    // The window every adapter offers (64 KiB), at the coarsest offset alignment WebGPU allows.
+    let worst = KernelConfig {
+        workgroup: 64,
+        blocks: 1,
+        window_vec4: 4096,
+        uniform_align: 256,
+        storage_align: 256,
+        max_binding: 128 << 20,
+        max_buffer: 256 << 20,
+        max_groups_per_dim: 65535,
+        cpu_threads: 0,
+    };
+    super::plan::rows_per_window(&worst, ModelPlan::new(&slots, surfaces).coef_vec4_per_row())?;
+    Ok(())
+}
+
+/// The numbers the expression itself gives the kernel (the surfaces' levels come on top).
+fn numbers(expr: &Expr) -> usize {
+    let mut count = 0;
+    let mut stack = vec![expr];
+    while let Some(e) = stack.pop() {
+        count += match e {
+            Expr::Num(_) | Expr::Modulate(..) => 1,
+            Expr::Intersection(_, bs) => bs.len(),
+            _ => 0,
+        };
+        stack.extend(e.children());
+    }
+    count
+}
+
+fn check_slots(count: usize) -> Result<(), GpuError> {
+    if count > MAX_KERNEL_SURFACES {
+        return Err(GpuError::model(format!(
+            "the model samples {count} distinct surfaces (convolutions count as surfaces); a GPU kernel samples at \
+             most {MAX_KERNEL_SURFACES} (compiling more takes minutes): use the CPU backend (--backend cpu)"
+        )));
+    }
+    Ok(())
+}
+
+fn check_params(count: usize) -> Result<(), GpuError> {
+    if count > MAX_PARAMS {
+        return Err(GpuError::model(format!(
+            "the model gives the GPU kernel {count} numbers; it reads at most {MAX_PARAMS} (compiling more takes \
+             minutes): use the CPU backend (--backend cpu), or fewer constants and surfaces"
+        )));
+    }
+    Ok(())
+}
+
+fn check_nodes(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
     match expr {
         Expr::Conv(..) => Err(GpuError::model(
             "conv(…) needs FFT convolution, which the GPU engine does not evaluate; remove conv from the expression",
@@ -61,7 +169,7 @@ pub fn check(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
             xs.len(),
             bs.len()
         ))),
-        _ => expr.children().into_iter().try_for_each(|c| check(c, n_surfaces)),
+        _ => expr.children().into_iter().try_for_each(|c| check_nodes(c, n_surfaces)),
     }
 }
 
@@ -88,6 +196,7 @@ pub fn slots(expr: &Expr) -> Vec<usize> {
 pub fn generate(expr: &Expr, surfaces: &[PeriodicSurface], cfg: &KernelConfig) -> Result<Program, GpuError> {
     check(expr, surfaces.len())?;
     let slots = slots(expr);
+    check_slots(slots.len())?;
     let model = ModelPlan::new(&slots, surfaces);
     let mut g = Gen {
         body: String::new(),
@@ -100,6 +209,7 @@ pub fn generate(expr: &Expr, surfaces: &[PeriodicSurface], cfg: &KernelConfig) -
     }
     let result = g.emit(expr);
     let params = g.params;
+    check_params(params.len())?;
     let nslot = slots.len().max(1);
     let nparam = params.len().max(1);
     let mut phi = String::new();
@@ -233,6 +343,34 @@ impl Gen<'_> {
         name
     }
 
+    /// x^n unrolled for this n: the products of `powi` in `wgsl/common.wgsl` (compiler-rt's
+    /// __powidf2, which f64::powi uses), in the same order, as straight-line code. A loop per
+    /// power made shader compilers slow: on lavapipe 40 powers took 30 s to compile.
+    fn powi(&mut self, x: String, n: i32) -> String {
+        let mut e = n.unsigned_abs();
+        let mut r: Option<String> = None;
+        let mut b = x;
+        while e != 0 {
+            if e & 1 != 0 {
+                // The loop starts from r = 1, and 1 · b is b exactly.
+                r = Some(match r {
+                    None => b.clone(),
+                    Some(r) => self.bind(format!("{r} * {b}")),
+                });
+            }
+            e >>= 1;
+            if e != 0 {
+                b = self.bind(format!("{b} * {b}"));
+            }
+        }
+        let r = r.unwrap_or_else(|| self.bind("vec4<f32>(1.0)".into()));
+        if n < 0 {
+            self.bind(format!("vec4<f32>(1.0) / {r}"))
+        } else {
+            r
+        }
+    }
+
     fn emit(&mut self, e: &Expr) -> String {
         match e {
             Expr::Num(c) => {
@@ -258,8 +396,7 @@ impl Gen<'_> {
             }
             Expr::Pow(a, n) => {
                 let a = self.emit(a);
-                let p = self.param(*n as f64);
-                self.bind(format!("powi({a}, i32({p}))"))
+                self.powi(a, *n)
             }
             Expr::Binary(op, a, b) => {
                 let (a, b) = (self.emit(a), self.emit(b));
@@ -396,6 +533,27 @@ mod tests {
                 generate(&e, &surfaces(), &cfg).unwrap_or_else(|err| panic!("{e:?}: {err}"));
             }
         }
+    }
+
+    #[test]
+    fn many_numbers_and_powers_generate_valid_wgsl() {
+        // Up to MAX_PARAMS numbers; powers are unrolled.
+        let terms: Vec<Expr> = (0..100)
+            .map(|n| {
+                Expr::binary(
+                    Binary::Add,
+                    Expr::Pow(Box::new(s(n % 4)), [0, 1, -3, 16_777_215][n % 4]),
+                    Expr::Num(n as f64),
+                )
+            })
+            .collect();
+        let e = Expr::Extremum(Extremum::Max, terms);
+        for cfg in cfgs() {
+            let prog = generate(&e, &surfaces(), &cfg).unwrap_or_else(|err| panic!("{err}"));
+            assert_eq!(prog.params.len(), 4 + 100);
+            assert!(!prog.phi.contains("powi("), "powers are unrolled");
+        }
+        assert!(kernel_size(&e) > e.size());
     }
 
     #[test]

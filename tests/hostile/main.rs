@@ -8,6 +8,7 @@ mod common;
 mod degenerate;
 mod depth;
 mod outputs;
+mod props;
 mod resources;
 
 use std::path::{Path, PathBuf};
