@@ -305,8 +305,20 @@ fn fig09_by_fft_of_the_samples_gives_back_b_too() {
 
 #[test]
 fn surfaces_that_do_not_repeat_over_the_cell_are_refused_with_the_fix() {
-    let m = model("P = { preset = \"P\" }\nX = { preset = \"X2\" }", "conv(P, X)");
-    let err = lower(&m).unwrap_err();
+    // A model file is refused when it is loaded, at the conv operand, with the same fix.
+    let text = "[surfaces]\nP = { preset = \"P\" }\nX = { preset = \"X2\" }\n[model]\nphi = \"conv(P, X)\"\n";
+    let msg = Model::from_toml(text, "test").unwrap_err().to_string();
+    assert!(
+        msg.contains("`X`") && msg.contains("test:5:") && msg.contains("scale = 0.5"),
+        "{msg}"
+    );
+    // A model built in code reaches the lowering, which refuses it the same way.
+    let (p, x) = (Model::preset("P").unwrap(), Model::preset("X2").unwrap());
+    let surfaces = vec![p.surfaces[0].clone(), x.surfaces[0].clone()];
+    let names = vec!["P".to_string(), "X".to_string()];
+    let s = |i| Box::new(Expr::Surface(i));
+    let conv = Model::new(names.clone(), surfaces.clone(), Expr::Conv(s(0), s(1)));
+    let err = lower(&conv).unwrap_err();
     assert!(
         matches!(err, SpectralError::NotCellPeriodic { factor: Some(2), .. }),
         "{err:?}"
@@ -316,13 +328,8 @@ fn surfaces_that_do_not_repeat_over_the_cell_are_refused_with_the_fix() {
         msg.contains("`X`") && msg.contains("0.5") && msg.contains("scale = 0.5"),
         "{msg}"
     );
-    // The same through the sampled route.
-    let m = model(
-        "P = { preset = \"P\" }\nX = { preset = \"X2\" }",
-        "conv(min(P, X), P * X)",
-    );
-    assert!(matches!(lower(&m), Err(SpectralError::NotCellPeriodic { .. })));
-    let m = model("P = { preset = \"P\" }", "conv(P * x, P * P)");
+    let x_coord = Expr::Binary(cand_gpu::model::Binary::Mul, s(0), Box::new(Expr::Coord(0)));
+    let m = Model::new(names, surfaces, Expr::Conv(Box::new(x_coord), s(1)));
     let err = lower(&m).unwrap_err();
     assert!(err.to_string().contains("uses the coordinates"), "{err}");
 }

@@ -52,8 +52,10 @@ pub struct Report {
     /// For loci by modulation: the curves where the main surface meets the modulating one,
     /// over one period, in cell units.
     pub curves: Vec<Polyline>,
-    /// The functions' common period, in cells of the model, over which the sites were
-    /// searched: the cell before [`reduce`] cut it to the period of the sites.
+    /// The functions' common period in whole cells of the model (the least whole number of
+    /// cells along each axis over which every function repeats; a function may also repeat
+    /// over a fraction of a cell), over which the sites were searched: the cell before
+    /// [`reduce`] cut it to the period of the sites.
     pub period: [u32; 3],
     /// How the searched period was cut down to the period of the sites.
     pub reduction: Reduction,
@@ -69,14 +71,15 @@ impl Report {
         let searched = [0, 1, 2].map(|a| len[a] * self.reduction.divisions[a] as f64);
         let mut line = if self.reduction.is_identity() {
             format!(
-                "cell: {cell} Å, the period of the sites and of the functions ({}×{}×{} model cells)",
+                "cell: {cell} Å, the period of the sites and the functions' common period in whole model cells \
+                 ({}×{}×{})",
                 p[0], p[1], p[2]
             )
         } else {
             let d = self.reduction.divisions;
             format!(
-                "cell: {cell} Å, the period of the sites; the functions' common period is {}×{}×{} model cells \
-                 ({} Å), which holds {}×{}×{} of these cells",
+                "cell: {cell} Å, the period of the sites; the functions' common period in whole model cells is \
+                 {}×{}×{} ({} Å), which holds {}×{}×{} of these cells",
                 p[0],
                 p[1],
                 p[2],

@@ -343,9 +343,11 @@ impl Gen<'_> {
         name
     }
 
-    /// x^n unrolled for this n: the products of `powi` in `wgsl/common.wgsl` (compiler-rt's
-    /// __powidf2, which f64::powi uses), in the same order, as straight-line code. A loop per
-    /// power made shader compilers slow: on lavapipe 40 powers took 30 s to compile.
+    /// x^n unrolled for this n: binary powering, the products of compiler-rt's __powidf2
+    /// (which f64::powi uses on the CPU) in the same order, as straight-line code, so both
+    /// backends round the same sequence of products. A loop per power made shader compilers
+    /// slow: on lavapipe 40 powers took 30 s to compile. A negative power divides by
+    /// `div_ieee`, so x⁻ⁿ at x = 0 is ∞ on the device as on the CPU.
     fn powi(&mut self, x: String, n: i32) -> String {
         let mut e = n.unsigned_abs();
         let mut r: Option<String> = None;
@@ -365,7 +367,7 @@ impl Gen<'_> {
         }
         let r = r.unwrap_or_else(|| self.bind("vec4<f32>(1.0)".into()));
         if n < 0 {
-            self.bind(format!("vec4<f32>(1.0) / {r}"))
+            self.bind(format!("div_ieee(vec4<f32>(1.0), {r})"))
         } else {
             r
         }
@@ -552,6 +554,9 @@ mod tests {
             let prog = generate(&e, &surfaces(), &cfg).unwrap_or_else(|err| panic!("{err}"));
             assert_eq!(prog.params.len(), 4 + 100);
             assert!(!prog.phi.contains("powi("), "powers are unrolled");
+            // Every division, negative powers included, goes through div_ieee.
+            assert!(!prog.phi.contains(" / "), "a raw division in\n{}", prog.phi);
+            assert!(prog.phi.contains("div_ieee(vec4<f32>(1.0), "));
         }
         assert!(kernel_size(&e) > e.size());
     }

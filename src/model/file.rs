@@ -907,13 +907,10 @@ fn conv_operand_problem(e: &Expr, surfaces: &[PeriodicSurface], names: &[String]
             None => text,
         }
     };
+    let with_fix = |s: &PeriodicSurface| format!("{help}; {}", PeriodicSurface::repeat_fix(s.periodic_factor()));
     if let Some(sum) = e.as_cosine_sum(surfaces) {
-        return (!sum.is_cell_periodic()).then(|| {
-            (
-                format!("the operand `{shown}` of conv(…) does not repeat over one cell"),
-                help.to_string(),
-            )
-        });
+        return (!sum.is_cell_periodic())
+            .then(|| (format!("the operand `{shown}` of conv(…) does not repeat over one cell"), with_fix(&sum)));
     }
     let mut stack = vec![e];
     while let Some(x) = stack.pop() {
@@ -931,7 +928,7 @@ fn conv_operand_problem(e: &Expr, surfaces: &[PeriodicSurface], names: &[String]
                 let name = names.get(*i).map_or("?", String::as_str);
                 return Some((
                     format!("the operand `{shown}` of conv(…) uses `{name}`, which does not repeat over one cell"),
-                    help.to_string(),
+                    with_fix(&surfaces[*i]),
                 ));
             }
             _ => stack.extend(x.children()),

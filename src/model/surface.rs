@@ -151,10 +151,35 @@ impl PeriodicSurface {
 
     /// True when every term repeats over one cell: each h_k / λ_k is an integer vector.
     pub fn is_cell_periodic(&self) -> bool {
-        self.terms.iter().all(|t| {
-            t.h.iter().all(|h| {
-                let f = h / t.lambda;
-                (f - f.round()).abs() < 1e-9
+        self.periodic_factor_within(1) == Some(1)
+    }
+
+    /// The least n ≤ 64 for which every n·h_k/λ_k is whole: the surface repeats over n cells
+    /// along every axis (X2 gives 2). `None` when no such n exists.
+    pub fn periodic_factor(&self) -> Option<u32> {
+        self.periodic_factor_within(64)
+    }
+
+    /// What makes a surface with this [`periodic_factor`](Self::periodic_factor) repeat over one
+    /// cell, in words for a message.
+    pub fn repeat_fix(factor: Option<u32>) -> String {
+        match factor {
+            Some(n) => format!(
+                "the same geometry on a cell {n} times larger does repeat: give every surface `scale = {}` \
+                 (shifts divided by {n}) and multiply the model's `cell` by {n}",
+                1.0 / n as f64
+            ),
+            None => "make every h/λ a whole number (λ a divisor of h along each axis)".into(),
+        }
+    }
+
+    fn periodic_factor_within(&self, most: u32) -> Option<u32> {
+        (1..=most).find(|&n| {
+            self.terms.iter().all(|t| {
+                t.h.iter().all(|h| {
+                    let f = n as f64 * h / t.lambda;
+                    (f - f.round()).abs() < 1e-9 * n as f64
+                })
             })
         })
     }

@@ -204,7 +204,7 @@ impl Lowering<'_> {
                 operand: self.source(e),
                 term,
                 ratio,
-                factor: periodic_factor(&sum),
+                factor: sum.periodic_factor(),
             })
     }
 
@@ -298,7 +298,7 @@ impl Lowering<'_> {
                     operand: self.names[i].clone(),
                     term,
                     ratio,
-                    factor: periodic_factor(s),
+                    factor: s.periodic_factor(),
                 })?;
                 let g = sp.max_frequency();
                 for a in 0..3 {
@@ -370,18 +370,6 @@ fn surfaces_of(e: &Expr) -> Vec<usize> {
     out
 }
 
-/// The least n ≤ 64 for which n·h/λ is whole for every term, if any.
-fn periodic_factor(s: &PeriodicSurface) -> Option<u32> {
-    (1..=64u32).find(|&n| {
-        s.terms.iter().all(|t| {
-            t.h.iter().all(|h| {
-                let f = n as f64 * h / t.lambda;
-                (f - f.round()).abs() < super::PERIODIC_TOLERANCE * n as f64
-            })
-        })
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -430,8 +418,8 @@ mod tests {
     #[test]
     fn periodic_factors() {
         let x2 = crate::Model::preset("X2").unwrap();
-        assert_eq!(periodic_factor(&x2.surfaces[0]), Some(2));
+        assert_eq!(x2.surfaces[0].periodic_factor(), Some(2));
         let odd = PeriodicSurface::new(vec![crate::Term::new(1.0, [0.1234567, 0.0, 0.0], 0.0, 1.0)]);
-        assert_eq!(periodic_factor(&odd), None);
+        assert_eq!(odd.periodic_factor(), None);
     }
 }

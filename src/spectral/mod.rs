@@ -103,12 +103,5 @@ pub enum SpectralError {
 }
 
 fn periodic_fix(factor: Option<u32>) -> String {
-    match factor {
-        Some(n) => format!(
-            "; the same geometry on a cell {n} times larger does repeat: give every surface `scale = {}` \
-             (shifts divided by {n}) and multiply the model's `cell` by {n}",
-            1.0 / n as f64
-        ),
-        None => "; make every h/λ a whole number (λ a divisor of h along each axis)".into(),
-    }
+    format!("; {}", crate::model::PeriodicSurface::repeat_fix(factor))
 }

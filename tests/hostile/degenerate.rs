@@ -225,7 +225,7 @@ fn the_sodalite_cell_holds_the_twelve_t_sites_of_im3m() {
             t.contains("cell: 8.8700 × 8.8700 × 8.8700 Å, the period of the sites"),
             "{b}: {t}"
         );
-        assert!(t.contains("common period is 2×2×2 model cells"), "{b}: {t}");
+        assert!(t.contains("common period in whole model cells is 2×2×2"), "{b}: {t}");
         assert!(t.contains("a primitive cell holds 6 sites"), "{b}: {t}");
         let xyz = std::fs::read_to_string(dir.path().join("s.xyz")).unwrap();
         let mut lines = xyz.lines();
