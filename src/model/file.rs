@@ -909,8 +909,12 @@ fn conv_operand_problem(e: &Expr, surfaces: &[PeriodicSurface], names: &[String]
     };
     let with_fix = |s: &PeriodicSurface| format!("{help}; {}", PeriodicSurface::repeat_fix(s.periodic_factor()));
     if let Some(sum) = e.as_cosine_sum(surfaces) {
-        return (!sum.is_cell_periodic())
-            .then(|| (format!("the operand `{shown}` of conv(…) does not repeat over one cell"), with_fix(&sum)));
+        return (!sum.is_cell_periodic()).then(|| {
+            (
+                format!("the operand `{shown}` of conv(…) does not repeat over one cell"),
+                with_fix(&sum),
+            )
+        });
     }
     let mut stack = vec![e];
     while let Some(x) = stack.pop() {
