@@ -329,7 +329,7 @@ fn surfaces_that_do_not_repeat_over_the_cell_are_refused_with_the_fix() {
         "{msg}"
     );
     let x_coord = Expr::Binary(cand_gpu::model::Binary::Mul, s(0), Box::new(Expr::Coord(0)));
-    let m = Model::new(names, surfaces, Expr::Conv(Box::new(x_coord), s(1)));
+    let m = Model::new(names, surfaces, Expr::Conv(Box::new(x_coord), s(0)));
     let err = lower(&m).unwrap_err();
     assert!(err.to_string().contains("uses the coordinates"), "{err}");
 }

@@ -142,8 +142,9 @@ fn interrupted_writes_remove_their_temp_files_and_exit_128_plus_the_signal() {
 
 #[test]
 fn a_field_file_is_never_sized_ahead_of_its_data() {
-    // 6400³ samples are 1 TB: the temporary file grows with what is written, or the run is
-    // refused up front; either way nothing stays.
+    // 6400³ samples are 1 TB: the temporary file grows with what is written. The disk limit
+    // is lifted so that the run starts here, where it would be refused up front; the test
+    // stops it once its temporary file appears, and nothing stays.
     let dir = tempfile::tempdir().unwrap();
     write(dir.path(), "m.toml", GYROID);
     let full = 6400u64.pow(3) * 4;
@@ -159,6 +160,8 @@ fn a_field_file_is_never_sized_ahead_of_its_data() {
                 "64",
                 "--backend",
                 "cpu",
+                "--max-disk",
+                "2000T",
                 "-o",
                 output,
             ],

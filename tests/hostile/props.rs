@@ -208,8 +208,16 @@ fn check_model(text: &str) -> Result<(), TestCaseError> {
             if check.code == 1 {
                 prop_assert_eq!(r.code, 1, "check refused, {} ran:\n{}\n{}", what, check.text, model);
             }
+            // `check` reads the model, not its samples: after it passes, only samples that are
+            // not finite (a pole on the grid) may stop a CPU `eval`.
             if command == "eval" && backend == "cpu" && check.code == 0 {
-                prop_assert_eq!(r.code, 0, "check passed, {} refused:\n{}\n{}", what, r.text, model);
+                prop_assert!(
+                    r.code == 0 || r.text.contains("samples are not finite numbers"),
+                    "check passed, {} refused:\n{}\n{}",
+                    what,
+                    r.text,
+                    model
+                );
             }
             if command == "eval" && backend == "gpu" && r.code == 0 {
                 // The GPU must really run: the report names the adapter, not the CPU.
