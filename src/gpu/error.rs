@@ -66,6 +66,10 @@ pub enum GpuError {
         kind: &'static str,
     },
 
+    /// A mesh refused by its exact size (a memory limit), or host memory for it not had.
+    #[error(transparent)]
+    Mesh(#[from] crate::mesh::MeshError),
+
     /// The device ran out of memory.
     #[error(
         "the GPU ran out of memory during {what} ({bytes} bytes requested); \

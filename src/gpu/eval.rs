@@ -613,7 +613,7 @@ impl GpuField {
                     message: format!("mapped memory is not f32-aligned: {e}"),
                 })?;
                 scatter(src, self.row_pitch() as usize, &piece, &full, &mut out);
-                Ok(())
+                Ok::<(), GpuError>(())
             })??;
             x += nx;
         }

@@ -23,9 +23,19 @@ use super::kernels;
 use super::readback::read_mapped;
 use super::scan::Scanner;
 use super::GpuEvaluator;
+use crate::budget::BudgetError;
+use crate::mesh::mc::MeshCount;
 use crate::mesh::mc::{corner_normal, edge_normal, Gradient, Params, TileMesh};
 use crate::mesh::tables::{CAP_COUNT, CAP_TRIS, EDGE_LOW, FACE_CORNERS, MAX_CAP_TRIS, MAX_TRIS, TRI_COUNT, TRI_EDGES};
-use crate::mesh::{Key, Side};
+use crate::mesh::{Key, MeshError, Side};
+
+/// Reserves room for exactly `n` more items in `v`: a failure is an error, never an abort.
+fn reserve<T>(v: &mut Vec<T>, n: usize, what: &'static str) -> Result<(), MeshError> {
+    v.try_reserve_exact(n).map_err(|_| MeshError::Allocation {
+        what,
+        bytes: (n as u64).saturating_mul(std::mem::size_of::<T>() as u64),
+    })
+}
 
 const SOURCE: &str = include_str!("../../wgsl/mc.wgsl");
 
@@ -219,15 +229,36 @@ impl GpuMarcher {
         gradient: Option<&dyn Gradient>,
         out: &mut TileMesh,
     ) -> Result<(), GpuError> {
-        if self.extract_once(field, x0, planes, p, gradient, out, None)? {
+        self.extract_checked(field, x0, planes, p, gradient, out, &mut |_| Ok(()))
+    }
+
+    /// [`extract`](Self::extract), with `check` told the exact [`MeshCount`] from the totals
+    /// read back after the scan, before the output buffers (device and host) are allocated; a
+    /// slab meshed in halves is told each half's count in turn. An error from `check` ends the
+    /// extraction with nothing allocated for the mesh.
+    ///
+    /// # Errors
+    /// As [`extract`](Self::extract), and [`GpuError::Mesh`] with the error of `check`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn extract_checked(
+        &self,
+        field: SlabField,
+        x0: u64,
+        planes: usize,
+        p: &Params,
+        gradient: Option<&dyn Gradient>,
+        out: &mut TileMesh,
+        check: &mut dyn FnMut(MeshCount) -> Result<(), BudgetError>,
+    ) -> Result<(), GpuError> {
+        if self.extract_once(field, x0, planes, p, gradient, out, None, Some(&mut *check))? {
             return Ok(());
         }
         // The mesh of the slab is too big for one binding: mesh its halves, which share the
         // middle plane, and join them as the CPU would have made them in one.
         let (h, first, second) = self.halves(field, planes, p)?;
-        self.extract(first, x0, h + 1, p, gradient, out)?;
+        self.extract_checked(first, x0, h + 1, p, gradient, out, check)?;
         let mut rest = TileMesh::default();
-        self.extract(second, x0 + h as u64, planes - h, p, gradient, &mut rest)?;
+        self.extract_checked(second, x0 + h as u64, planes - h, p, gradient, &mut rest, check)?;
         let offset = (out.positions.len() - rest.shared) as u32;
         out.positions.extend_from_slice(&rest.positions[rest.shared..]);
         if gradient.is_some() {
@@ -252,7 +283,7 @@ impl GpuMarcher {
     pub fn volume(&self, field: SlabField, x0: u64, planes: usize, p: &Params) -> Result<f64, GpuError> {
         let mut v = 0.0;
         let mut unused = TileMesh::default();
-        if self.extract_once(field, x0, planes, p, None, &mut unused, Some(&mut v))? {
+        if self.extract_once(field, x0, planes, p, None, &mut unused, Some(&mut v), None)? {
             return Ok(v);
         }
         let (h, first, second) = self.halves(field, planes, p)?;
@@ -284,7 +315,8 @@ impl GpuMarcher {
     }
 
     /// [`extract`](Self::extract) in one go; `false` when the slab's mesh does not fit one
-    /// binding.
+    /// binding (then `check` is not called).
+    #[allow(clippy::too_many_arguments)]
     fn extract_once(
         &self,
         field: SlabField,
@@ -294,6 +326,7 @@ impl GpuMarcher {
         gradient: Option<&dyn Gradient>,
         out: &mut TileMesh,
         volume: Option<&mut f64>,
+        check: Option<&mut dyn FnMut(MeshCount) -> Result<(), BudgetError>>,
     ) -> Result<bool, GpuError> {
         let inner: &Inner = &self.engine.inner;
         let device = &inner.device;
@@ -497,6 +530,13 @@ impl GpuMarcher {
         if vert_bytes.max(tri_bytes) > cfg.max_binding || staged > cfg.max_buffer {
             return Ok(false);
         }
+        if let Some(check) = check {
+            check(MeshCount {
+                vertices: nv,
+                triangles: nt,
+            })
+            .map_err(MeshError::from)?;
+        }
         let (gv, gt) = (launch(planes as u64 * ny1)?, launch(cube_rows)?);
         let (staging, submission) = inner.scoped(&what, staged * 2, || {
             let vertices = b.vertices.get(device, "cand-gpu mesh vertices", storage, vert_bytes);
@@ -541,16 +581,25 @@ impl GpuMarcher {
             })?;
             return Ok(true);
         }
+        // Host memory for the mesh, reserved before it is read back: a failure is an error.
         let mut owners = Vec::new();
+        let (nv_, nt_) = (nv as usize, nt as usize);
+        reserve(&mut owners, nv_, "the vertex owners of a mesh")?;
+        out.positions.clear();
+        reserve(&mut out.positions, nv_, "the vertices of a mesh")?;
+        out.triangles.clear();
+        reserve(&mut out.triangles, nt_, "the triangles of a mesh")?;
+        out.keys.clear();
+        reserve(&mut out.keys, if p.keys { nv_ } else { 0 }, "the vertex keys of a mesh")?;
+        out.normals.clear();
+        let normals = if gradient.is_some() { nv_ } else { 0 };
+        reserve(&mut out.normals, normals, "the vertex normals of a mesh")?;
         read_mapped(inner, &staging, staged.max(16), submission, &what, |bytes| {
             let verts: &[[u32; 4]] = bytemuck::cast_slice(&bytes[..vert_bytes as usize]);
-            out.positions.clear();
             out.positions
                 .par_extend(verts.par_iter().map(|v| [v[0], v[1], v[2]].map(f32::from_bits)));
-            owners.clear();
             owners.par_extend(verts.par_iter().map(|v| v[3]));
             let tris: &[[u32; 4]] = bytemuck::cast_slice(&bytes[o_tri as usize..(o_tri + tri_bytes) as usize]);
-            out.triangles.clear();
             out.triangles.par_extend(tris.par_iter().map(|t| [t[0], t[1], t[2]]));
         })?;
         drop(b);
@@ -562,14 +611,12 @@ impl GpuMarcher {
             let idx = [x0 + q / (ny1 * nz1), q / nz1 % ny1, q % nz1];
             (idx, ((o >> 1) & 3) as usize, o & 1 == 1)
         };
-        out.keys.clear();
         if p.keys {
             out.keys.par_extend(owners.par_iter().map(|&o| {
                 let (idx, slot, _) = owner(o);
                 Key::new(idx, slot as u64, shape).0
             }));
         }
-        out.normals.clear();
         if let Some(g) = gradient {
             out.normals
                 .par_extend(owners.par_iter().zip(&out.positions).map(|(&o, pos)| {

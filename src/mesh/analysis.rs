@@ -20,7 +20,7 @@
 //! The samples are taken once; [`Sampled::measure`] and [`level_for_fraction`] re-mesh them at
 //! other levels without sampling again.
 
-use super::mc::{self, Scratch, Slab, TileMesh};
+use super::mc::{self, MeshCount, Scratch, Slab, TileMesh};
 use super::{signed_volume, triangle_area, Key, MeshError, MeshKind, MeshOptions, Mesher, Side};
 use crate::gpu::{GpuMarcher, SlabField};
 use crate::grid::Domain;
@@ -73,11 +73,15 @@ pub struct Topology {
     pub closed: bool,
 }
 
+/// A check of a mesh's exact size before it is allocated (see [`Sampled::with_check`]).
+pub type CountCheck = Box<dyn Fn(MeshCount) -> Result<(), crate::budget::BudgetError> + Send + Sync>;
+
 /// A model sampled once over a domain, to be measured at any level.
 pub struct Sampled {
     mesher: Mesher,
     values: Vec<f32>,
     periodic: bool,
+    check: Option<CountCheck>,
 }
 
 impl Sampled {
@@ -103,7 +107,16 @@ impl Sampled {
             mesher,
             values,
             periodic: super::sample::is_periodic(model),
+            check: None,
         })
+    }
+
+    /// Checks the exact size of every mesh made on the host ([`measure`](Self::measure),
+    /// [`fraction_below`](Self::fraction_below)) before it is allocated: `check` is told the
+    /// counts of the classify pass, and an error from it is returned instead of the mesh.
+    pub fn with_check(mut self, check: CountCheck) -> Self {
+        self.check = Some(check);
+        self
     }
 
     fn extract(&self, level: f64, keys: bool, out: &mut TileMesh) -> Result<(), Error> {
@@ -118,7 +131,8 @@ impl Sampled {
             x0: 0,
             planes: self.mesher.domain().shape()[0] as usize + 1,
         };
-        mc::extract(&slab, &params, None, &mut Scratch::default(), out)?;
+        let mut check = |m: MeshCount| self.check.as_ref().map_or(Ok(()), |c| c(m));
+        mc::extract_checked(&slab, &params, None, &mut Scratch::default(), out, &mut check)?;
         Ok(())
     }
 

@@ -43,6 +43,7 @@
 
 use super::tables::{corner_offset, square_case, CAP_COUNT, CAP_TRIS, CORNER, EDGE_LOW, TRI_COUNT, TRI_EDGES};
 use super::{Key, MeshError, Side};
+use crate::budget::BudgetError;
 use rayon::prelude::*;
 
 /// Mask bit: the edge from the point along x crosses the level.
@@ -130,10 +131,55 @@ struct PlaneCount {
     tris: u32,
 }
 
+/// What a mesh holds: its vertices and triangles, counted from the case table before any of
+/// them is made (see [`count`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MeshCount {
+    /// Vertices (edge crossings and cap corners).
+    pub vertices: u64,
+    /// Triangles (walls and caps).
+    pub triangles: u64,
+}
+
+impl MeshCount {
+    /// Both counts summed, saturating.
+    pub fn plus(self, other: MeshCount) -> MeshCount {
+        MeshCount {
+            vertices: self.vertices.saturating_add(other.vertices),
+            triangles: self.triangles.saturating_add(other.triangles),
+        }
+    }
+
+    /// The larger of each count.
+    pub fn max(self, other: MeshCount) -> MeshCount {
+        MeshCount {
+            vertices: self.vertices.max(other.vertices),
+            triangles: self.triangles.max(other.triangles),
+        }
+    }
+}
+
+/// The exact size of the mesh [`extract`] makes of `slab`, from the classify pass alone: no
+/// vertex or triangle is made. `scratch` is filled as [`extract`] fills it.
+pub fn count(slab: &Slab, p: &Params, scratch: &mut Scratch) -> Result<MeshCount, MeshError> {
+    let counts = classify(slab, p, scratch)?;
+    Ok(total(&counts))
+}
+
+fn total(counts: &[PlaneCount]) -> MeshCount {
+    counts.iter().fold(MeshCount::default(), |m, c| {
+        m.plus(MeshCount {
+            vertices: c.in_plane as u64 + c.x_edges as u64,
+            triangles: c.tris as u64,
+        })
+    })
+}
+
 /// Meshes `slab` into `out` (replacing its contents).
 ///
 /// # Errors
-/// [`MeshError::TooManyVertices`] when one slab has more than 2³² − 1 vertices.
+/// [`MeshError::TooManyVertices`] when one slab has more than 2³² − 1 vertices,
+/// [`MeshError::Allocation`] when memory for the mesh cannot be had.
 pub fn extract(
     slab: &Slab,
     p: &Params,
@@ -141,41 +187,28 @@ pub fn extract(
     scratch: &mut Scratch,
     out: &mut TileMesh,
 ) -> Result<(), MeshError> {
+    extract_checked(slab, p, gradient, scratch, out, &mut |_| Ok(()))
+}
+
+/// [`extract`], with `check` told the slab's exact [`MeshCount`] after the classify pass and
+/// before any vertex or triangle is allocated: an error from it ends the extraction with
+/// nothing allocated for the mesh (the way a memory limit refuses a mesh that does not fit).
+///
+/// # Errors
+/// As [`extract`], and [`MeshError::Budget`] from `check`.
+pub fn extract_checked(
+    slab: &Slab,
+    p: &Params,
+    gradient: Option<&dyn Gradient>,
+    scratch: &mut Scratch,
+    out: &mut TileMesh,
+    check: &mut dyn FnMut(MeshCount) -> Result<(), BudgetError>,
+) -> Result<(), MeshError> {
     let (ny, nz) = ((p.shape[1] + 1) as usize, (p.shape[2] + 1) as usize);
     let plane = ny * nz;
     let planes = slab.planes;
-    assert_eq!(slab.values.len(), planes * plane, "a slab holds whole planes");
     out.non_finite = slab.values.iter().filter(|v| !v.is_finite()).count() as u64;
-    let Scratch {
-        inside,
-        mask,
-        case,
-        ix,
-        iyz,
-    } = scratch;
-    let n = planes * plane;
-    inside.resize(n, 0);
-    mask.resize(n, 0);
-    case.resize(planes * (ny - 1) * (nz - 1), 0);
-    ix.resize(n, 0);
-    iyz.resize(n, 0);
-
-    // Inside as one sign test: −v ≤ −level for the upper side; NaN compares false.
-    let sign = if p.side == Side::Below { 1.0f32 } else { -1.0 };
-    let lv = sign * p.level as f32;
-    slab.values
-        .par_chunks(plane)
-        .zip(inside.par_chunks_mut(plane))
-        .for_each(|(v, b)| b.iter_mut().zip(v).for_each(|(b, &v)| *b = (sign * v <= lv) as u8));
-
-    // 1. classify
-    let inside: &[u8] = inside;
-    let counts: Vec<PlaneCount> = mask
-        .par_chunks_mut(plane)
-        .zip(case.par_chunks_mut((ny - 1) * (nz - 1)))
-        .enumerate()
-        .map(|(i, (m, c))| classify_plane(inside, i, planes, slab.x0 + i as u64, ny, nz, p, m, c))
-        .collect();
+    let counts = classify(slab, p, scratch)?;
 
     // 2. scan
     let mut vbase = Vec::with_capacity(planes + 1);
@@ -194,12 +227,25 @@ pub fn extract(
             limit: u32::MAX as u64,
         });
     }
+    check(MeshCount {
+        vertices: v,
+        triangles: t,
+    })?;
     out.shared = if slab.x0 == 0 { 0 } else { counts[0].in_plane as usize };
-    out.positions.resize(v as usize, [0.0; 3]);
-    out.normals
-        .resize(if gradient.is_some() { v as usize } else { 0 }, [0.0; 3]);
-    out.keys.resize(if p.keys { v as usize } else { 0 }, 0);
-    out.triangles.resize(t as usize, [0; 3]);
+    grow(&mut out.positions, v as usize, [0.0; 3], "the vertices of a mesh")?;
+    let normals = if gradient.is_some() { v as usize } else { 0 };
+    grow(&mut out.normals, normals, [0.0; 3], "the vertex normals of a mesh")?;
+    let keys = if p.keys { v as usize } else { 0 };
+    grow(&mut out.keys, keys, 0, "the vertex keys of a mesh")?;
+    grow(&mut out.triangles, t as usize, [0; 3], "the triangles of a mesh")?;
+    let Scratch {
+        inside,
+        mask,
+        case,
+        ix,
+        iyz,
+    } = scratch;
+    let inside: &[u8] = inside;
 
     // 3. emit vertices
     let lens: Vec<usize> = counts.iter().map(|c| (c.in_plane + c.x_edges) as usize).collect();
@@ -258,6 +304,59 @@ pub fn extract(
         }
     });
     Ok(())
+}
+
+/// Resizes `v` to `n` items, reserving exactly what it lacks first: a failure is an error,
+/// never an abort.
+fn grow<T: Clone>(v: &mut Vec<T>, n: usize, fill: T, what: &'static str) -> Result<(), MeshError> {
+    if n > v.capacity() {
+        v.try_reserve_exact(n - v.len()).map_err(|_| MeshError::Allocation {
+            what,
+            bytes: (n as u64).saturating_mul(std::mem::size_of::<T>() as u64),
+        })?;
+    }
+    v.resize(n, fill);
+    Ok(())
+}
+
+/// Passes 1 (inside bits) and 2 (classify) over a slab: the scratch's inside bits, masks and
+/// cases, and the counts of each plane.
+fn classify(slab: &Slab, p: &Params, scratch: &mut Scratch) -> Result<Vec<PlaneCount>, MeshError> {
+    let (ny, nz) = ((p.shape[1] + 1) as usize, (p.shape[2] + 1) as usize);
+    let plane = ny * nz;
+    let planes = slab.planes;
+    assert_eq!(slab.values.len(), planes * plane, "a slab holds whole planes");
+    let Scratch {
+        inside,
+        mask,
+        case,
+        ix,
+        iyz,
+    } = scratch;
+    let n = planes * plane;
+    let what = "the working memory of a mesh slab";
+    grow(inside, n, 0, what)?;
+    grow(mask, n, 0, what)?;
+    grow(case, planes * (ny - 1) * (nz - 1), 0, what)?;
+    grow(ix, n, 0, what)?;
+    grow(iyz, n, 0, what)?;
+
+    // Inside as one sign test: −v ≤ −level for the upper side; NaN compares false.
+    let sign = if p.side == Side::Below { 1.0f32 } else { -1.0 };
+    let lv = sign * p.level as f32;
+    slab.values
+        .par_chunks(plane)
+        .zip(inside.par_chunks_mut(plane))
+        .for_each(|(v, b)| b.iter_mut().zip(v).for_each(|(b, &v)| *b = (sign * v <= lv) as u8));
+
+    // 1. classify
+    let inside: &[u8] = inside;
+    Ok(mask
+        .par_chunks_mut(plane)
+        .zip(case.par_chunks_mut((ny - 1) * (nz - 1)))
+        .enumerate()
+        .map(|(i, (m, c))| classify_plane(inside, i, planes, slab.x0 + i as u64, ny, nz, p, m, c))
+        .collect())
 }
 
 /// Cuts `v` into consecutive pieces of the given lengths.
@@ -666,5 +765,120 @@ mod tests {
             assert_eq!(keys, whole.keys);
             assert_eq!(a.triangles.len() + b.triangles.len(), whole.triangles.len());
         }
+    }
+    /// A deterministic generator (SplitMix64): an integer below `n`.
+    fn below(seed: &mut u64, n: u64) -> u64 {
+        *seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = *seed;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        (z ^ (z >> 31)) % n
+    }
+
+    /// The counts of the classify pass are the mesh the mesher makes, on random models of every
+    /// kind, over one slab and over many: what the memory checks are told is exact.
+    #[test]
+    fn counts_are_the_meshers_on_random_models() {
+        use crate::mesh::{MeshCounts, MeshKind, MeshOptions, Mesher};
+        use std::sync::{Arc, Mutex};
+        let mut seed = 11u64;
+        for case in 0..32 {
+            let terms = 1 + below(&mut seed, 4);
+            let mut a = Vec::new();
+            let mut h = Vec::new();
+            for _ in 0..terms {
+                a.push(format!("{}", below(&mut seed, 9) as f64 / 4.0 - 1.0));
+                let c = [0, 1, 2].map(|_| below(&mut seed, 7) as i64 - 3);
+                h.push(format!("[{}, {}, {}]", c[0], c[1], c[2]));
+            }
+            let text = format!(
+                "[surfaces]\nS = {{ A = [{}], H = [{}] }}\n[model]\nphi = \"S\"\n",
+                a.join(", "),
+                h.join(", ")
+            );
+            let model = crate::Model::from_toml(&text, "random").unwrap();
+            let kind = match case % 4 {
+                0 => MeshKind::Surface,
+                1 => MeshKind::Solid(Side::Below),
+                2 => MeshKind::Solid(Side::Above),
+                _ => MeshKind::Sheet(0.05 + below(&mut seed, 10) as f64 / 50.0),
+            };
+            let res = [0, 1, 2].map(|_| 3 + below(&mut seed, 12) as u32);
+            let cells = [0, 1, 2].map(|_| 1 + below(&mut seed, 2) as u32);
+            let domain = crate::Domain::new(cells, res).unwrap();
+            let mut options = MeshOptions::new(kind);
+            options.level = below(&mut seed, 5) as f64 / 10.0 - 0.2;
+            options.normals = false;
+            // A few planes a slab, so most models are meshed in several.
+            let plane = (domain.shape()[1] + 1) * (domain.shape()[2] + 1);
+            options.tile_samples = plane * (2 + below(&mut seed, 4));
+            let seen: Arc<Mutex<Vec<MeshCounts>>> = Arc::default();
+            let log = seen.clone();
+            let mesher = Mesher::new(&model, domain, options)
+                .unwrap()
+                .with_check(Box::new(move |c| {
+                    log.lock().unwrap().push(*c);
+                    Ok(())
+                }));
+            let mesh = mesher.mesh().unwrap();
+            let (v, t) = (mesh.positions.len() as u64, mesh.triangles.len() as u64);
+            // One slab over the whole domain: exactly the mesh, vertices and triangles.
+            let planes = domain.shape()[0] as usize + 1;
+            let values = mesher.sample(0, planes).unwrap();
+            let slab = Slab {
+                values: &values,
+                x0: 0,
+                planes,
+            };
+            let whole = count(&slab, &mesher.params(), &mut Scratch::default()).unwrap();
+            assert_eq!(
+                whole,
+                MeshCount {
+                    vertices: v,
+                    triangles: t
+                },
+                "{text} {kind:?} {domain}"
+            );
+            // Slab by slab: the triangles add up, the vertices with the planes they share.
+            let seen = seen.lock().unwrap();
+            let last = *seen.last().unwrap();
+            assert_eq!(last.total.triangles, t, "{text} {kind:?} {domain}");
+            assert!(last.total.vertices >= v);
+            assert_eq!(seen.iter().map(|c| c.slab.triangles).sum::<u64>(), t);
+            assert!(seen.iter().all(|c| c.largest.triangles >= c.slab.triangles));
+        }
+    }
+
+    /// A check that refuses stops the extraction before the mesh is allocated.
+    #[test]
+    fn a_refusing_check_allocates_nothing() {
+        let mut v = [3.0f32; 8];
+        v[0] = -1.0;
+        let p = params([1; 3], true);
+        let mut out = TileMesh::default();
+        let refuse = crate::budget::Budget::new("`test`", "lower --res").memory("triangles", 1, 1 << 40);
+        let limits = crate::budget::Limits::new(Some(1 << 20), None, &[]);
+        let mut told = None;
+        let e = extract_checked(
+            &Slab {
+                values: &v,
+                x0: 0,
+                planes: 2,
+            },
+            &p,
+            None,
+            &mut Scratch::default(),
+            &mut out,
+            &mut |m| {
+                told = Some(m);
+                refuse.check(&limits)
+            },
+        )
+        .unwrap_err();
+        assert!(matches!(e, MeshError::Budget(_)), "{e}");
+        let m = told.unwrap();
+        assert_eq!(m.triangles, 1 + 3, "one wall triangle and the caps of three faces");
+        assert_eq!(m.vertices, 3 + 1, "three edge crossings and one cap corner");
+        assert!(out.positions.capacity() == 0 && out.triangles.capacity() == 0);
     }
 }

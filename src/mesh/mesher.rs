@@ -1,6 +1,6 @@
 //! Meshing a model slab by slab into a [`MeshSink`]: sample, extract, hand over, repeat.
 
-use super::mc::{self, Gradient, Scratch, Slab, TileMesh};
+use super::mc::{self, Gradient, MeshCount, Scratch, Slab, TileMesh};
 use super::sample::{check_source, is_periodic, Normals, Planes, SheetSource};
 use super::{Mesh, MeshError, MeshInfo, MeshKind, MeshOptions, MeshSink, MeshTile, Side};
 use crate::cpu::Evaluator;
@@ -13,6 +13,23 @@ use std::sync::mpsc;
 
 pub use crate::budget::MESH_BYTES_PER_SAMPLE;
 
+/// What a mesher's check ([`Mesher::with_check`]) is told before the mesh of a slab is
+/// allocated: exact counts from the case table, for this slab and for the run so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MeshCounts {
+    /// The slab about to be made (on the GPU, the parts of it counted so far).
+    pub slab: MeshCount,
+    /// The largest slab of the run, this one included: the slab buffers passed between the
+    /// mesher and the writer keep the capacity of the largest they held.
+    pub largest: MeshCount,
+    /// Every slab so far, this one included (vertices shared by two slabs counted twice): what
+    /// a sink that keeps the whole mesh holds.
+    pub total: MeshCount,
+}
+
+/// A check of a mesh's exact size against a limit (see [`Mesher::with_check`]).
+pub type MeshCheck = Box<dyn Fn(&MeshCounts) -> Result<(), crate::budget::BudgetError> + Send + Sync>;
+
 /// A model's mesh over a domain, ready to be streamed into sinks.
 pub struct Mesher {
     domain: Domain,
@@ -23,6 +40,7 @@ pub struct Mesher {
     normals: Normals,
     model: Model,
     gpu: Option<Gpu>,
+    check: Option<MeshCheck>,
 }
 
 /// Marching cubes on the device, and the field's evaluator there (none for a sheet, whose
@@ -74,6 +92,7 @@ impl Mesher {
             normals,
             model: model.clone(),
             gpu: None,
+            check: None,
         })
     }
 
@@ -95,6 +114,14 @@ impl Mesher {
         };
         self.gpu = Some(Gpu { marcher, evaluator });
         Ok(self)
+    }
+
+    /// Checks every slab's exact mesh size before it is allocated: after the slab is sampled and
+    /// classified, `check` is told the [`MeshCounts`]; an error from it ends the run (the sink
+    /// is not finished, so a file sink leaves nothing behind).
+    pub fn with_check(mut self, check: MeshCheck) -> Self {
+        self.check = Some(check);
+        self
     }
 
     /// The adapter marching cubes runs on, when [`on_gpu`](Self::on_gpu) was asked for.
@@ -240,11 +267,25 @@ impl Mesher {
             let mut tmp = Vec::new();
             let mut scratch = Scratch::default();
             let mut first = 0u64;
+            let (mut largest, mut total) = (MeshCount::default(), MeshCount::default());
             let source = self.planes();
             for x0 in (0..shape[0]).step_by(step as usize) {
                 let x1 = (x0 + step).min(shape[0]);
                 let planes = (x1 - x0 + 1) as usize;
                 let mut tm = spare.try_recv().unwrap_or_default();
+                let mut counted = MeshCount::default();
+                let mut check = |part: MeshCount| match &self.check {
+                    None => Ok(()),
+                    Some(check) => {
+                        // The GPU may count a slab in parts: they add up to the slab.
+                        counted = counted.plus(part);
+                        check(&MeshCounts {
+                            slab: counted,
+                            largest: largest.max(counted),
+                            total: total.plus(counted),
+                        })
+                    }
+                };
                 let meshed = match &self.gpu {
                     Some(Gpu {
                         marcher,
@@ -255,7 +296,7 @@ impl Mesher {
                             wrap: self.wrap,
                         };
                         marcher
-                            .extract(field, x0, planes, &params, gradient, &mut tm)
+                            .extract_checked(field, x0, planes, &params, gradient, &mut tm, &mut check)
                             .map_err(Error::from)
                     }
                     gpu => {
@@ -276,7 +317,15 @@ impl Mesher {
                             .and_then(|()| match gpu {
                                 Some(g) => g
                                     .marcher
-                                    .extract(SlabField::Host(&values), x0, planes, &params, gradient, &mut tm)
+                                    .extract_checked(
+                                        SlabField::Host(&values),
+                                        x0,
+                                        planes,
+                                        &params,
+                                        gradient,
+                                        &mut tm,
+                                        &mut check,
+                                    )
                                     .map_err(Error::from),
                                 None => {
                                     let slab = Slab {
@@ -284,7 +333,8 @@ impl Mesher {
                                         x0,
                                         planes,
                                     };
-                                    mc::extract(&slab, &params, gradient, &mut scratch, &mut tm).map_err(Error::from)
+                                    mc::extract_checked(&slab, &params, gradient, &mut scratch, &mut tm, &mut check)
+                                        .map_err(Error::from)
                                 }
                             })
                     }
@@ -293,6 +343,12 @@ impl Mesher {
                     result = Err(e);
                     break;
                 }
+                let made = MeshCount {
+                    vertices: tm.positions.len() as u64,
+                    triangles: tm.triangles.len() as u64,
+                };
+                largest = largest.max(made);
+                total = total.plus(made);
                 // Both backends count the slab's non-finite samples; a pole is no surface.
                 if tm.non_finite > 0 {
                     result = Err(Error::NonFinite {

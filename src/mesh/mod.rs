@@ -36,8 +36,9 @@ mod sample;
 pub mod tables;
 pub mod write;
 
-pub use analysis::{analyze, level_for_fraction, Analysis, Sampled, Topology};
-pub use mesher::{Mesher, MESH_BYTES_PER_SAMPLE};
+pub use analysis::{analyze, level_for_fraction, Analysis, CountCheck, Sampled, Topology};
+pub use mc::MeshCount;
+pub use mesher::{MeshCheck, MeshCounts, Mesher, MESH_BYTES_PER_SAMPLE};
 pub use sample::{field_range, RANGE_SAMPLES};
 pub use write::{create_sink, MeshBytes, MeshFile, MeshFormat, MeshMeta, Unit};
 
@@ -139,6 +140,21 @@ pub enum MeshError {
         format: &'static str,
         count: u64,
         limit: u64,
+    },
+    /// A mesh over the memory limit, refused when its exact size was counted (after sampling,
+    /// before any vertex or triangle was allocated).
+    #[error(transparent)]
+    Budget(#[from] crate::budget::BudgetError),
+    /// Memory for a mesh could not be had although the plan allowed it (other programs hold it).
+    #[error(
+        "could not allocate {} for {what}: less memory is free than the limit allows; lower --res or --cells, \
+         or lower --max-memory to what is free", crate::budget::human(*.bytes)
+    )]
+    Allocation {
+        /// What the memory was for.
+        what: &'static str,
+        /// Bytes asked for.
+        bytes: u64,
     },
     /// The field source does not cover the samples the mesh needs.
     #[error("the field source samples {got:?} but a mesh of this non-periodic field needs {want:?} (one extra sample per axis): build the source over Mesher::source_domain()")]
@@ -273,6 +289,29 @@ impl MeshSink for Mesh {
             .into());
         }
         let new = tile.new_vertices();
+        // Reserved before they are copied, so that a failure is an error, never an abort.
+        let room = |bytes: usize, what| MeshError::Allocation {
+            what,
+            bytes: bytes as u64,
+        };
+        let n = new.len();
+        self.positions
+            .try_reserve(n)
+            .map_err(|_| room(n * 12, "the vertices of a mesh"))?;
+        if !tile.normals.is_empty() {
+            self.normals
+                .try_reserve(n)
+                .map_err(|_| room(n * 12, "the vertex normals of a mesh"))?;
+        }
+        if !tile.keys.is_empty() {
+            self.keys
+                .try_reserve(n)
+                .map_err(|_| room(n * 8, "the vertex keys of a mesh"))?;
+        }
+        let t = tile.triangles.len();
+        self.triangles
+            .try_reserve(t)
+            .map_err(|_| room(t * 12, "the triangles of a mesh"))?;
         self.positions.extend_from_slice(&tile.positions[new.clone()]);
         if !tile.normals.is_empty() {
             self.normals.extend_from_slice(&tile.normals[new.clone()]);
