@@ -9,10 +9,18 @@
 //!
 //! What the estimates count:
 //! - samples: exact, from the [`Domain`] (lattice points where a mesh needs them);
-//! - triangles and vertices: bounded from the grid, at most [`MAX_TRIS_PER_CUBE`] per cube
-//!   plus cap triangles on the domain's faces, and three vertices per lattice point; a smooth
-//!   surface has far fewer, so the bound can refuse a job whose real mesh would fit (the
-//!   message says so, and `--max-memory` lets it run);
+//! - triangles and vertices, in two steps. Up front they are *estimated* ([`mesh_estimate`]):
+//!   a smooth surface makes about as many triangles as the squares of its cells' faces
+//!   ([`ESTIMATED_TRIS_PER_SQUARE`], [`ESTIMATED_VERTICES_PER_SQUARE`]), never more than the
+//!   grid allows ([`mesh_bound`]: [`MAX_TRIS_PER_CUBE`] per cube, three vertices per lattice
+//!   point), and caps at the grid's bound. That estimate is not a bound: a surface folded
+//!   finer than its cells can have more. So once the samples exist, and before any vertex or
+//!   triangle is allocated, marching cubes counts the mesh exactly from its case table
+//!   ([`crate::mesh::MeshCount`]: per slab for `mesh`, for the whole grid in `analyze`, for
+//!   the surface in `render`, on the CPU and on the GPU alike) and the plan is checked again
+//!   with those counts ([`mesh_counted`], [`analyze_counted`], [`render_counted`]), refusing
+//!   in the same words. Mesh vectors are then reserved at their exact size with
+//!   `try_reserve`, so even memory taken by other programs gives an error, not an abort;
 //! - atoms: exact, sites × cells; output bytes per atom are a lower estimate per format;
 //! - bonds: from the cutoff and the density of sites ([`estimate_bonds`]);
 //! - images: exact, width × height pixels.
@@ -467,6 +475,44 @@ pub fn mesh_bound(domain: &Domain, caps: bool) -> MeshBound {
     MeshBound { vertices, triangles }
 }
 
+/// Triangles per square of a cell's faces that the up-front plans expect of a surface: for a
+/// domain of cells of `r₁ × r₂ × r₃` samples, this many times `r₁r₂ + r₂r₃ + r₃r₁` per cell.
+/// Measured at `--res` 32 to 128 on the CPU: P 2.5, G 3.2, D 4.0, the P surface modulated by
+/// G 2.5, the graded gyroid sheet 6.4 (two walls). Not a bound: what exceeds it is caught by
+/// the exact count after sampling.
+pub const ESTIMATED_TRIS_PER_SQUARE: u64 = 8;
+
+/// Vertices per square of a cell's faces that the up-front plans expect (about half the
+/// triangles of a closed surface; measured 1.3 to 3.3).
+pub const ESTIMATED_VERTICES_PER_SQUARE: u64 = 4;
+
+/// The up-front estimate of a mesh of `domain` (`caps` for solids and sheets): the walls at
+/// [`ESTIMATED_TRIS_PER_SQUARE`] and [`ESTIMATED_VERTICES_PER_SQUARE`] per square of the
+/// cells' faces, at most the grid's bound ([`mesh_bound`]); the caps at the grid's bound (they
+/// grow with the domain's faces only). The mesh itself is counted exactly before it is made.
+pub fn mesh_estimate(domain: &Domain, caps: bool) -> MeshBound {
+    let [x, y, z] = domain.res.map(u64::from);
+    let cells = product(domain.cells.map(u64::from));
+    let squares = cells.saturating_mul(
+        x.saturating_mul(y)
+            .saturating_add(y.saturating_mul(z))
+            .saturating_add(z.saturating_mul(x)),
+    );
+    let walls = mesh_bound(domain, false);
+    let all = mesh_bound(domain, caps);
+    let (cap_vertices, cap_triangles) = (all.vertices - walls.vertices, all.triangles - walls.triangles);
+    MeshBound {
+        vertices: walls
+            .vertices
+            .min(squares.saturating_mul(ESTIMATED_VERTICES_PER_SQUARE))
+            .saturating_add(cap_vertices),
+        triangles: walls
+            .triangles
+            .min(squares.saturating_mul(ESTIMATED_TRIS_PER_SQUARE))
+            .saturating_add(cap_triangles),
+    }
+}
+
 /// About how many bonds per cell `cutoff` Å gives among `sites` sites in a cell of `volume`
 /// Å³: half the sites in a ball of that radius, per site, at the mean density. `render
 /// --bonds` refuses by the same estimate ([`crate::render::bonds::estimate_bonds`]). Saturates
@@ -566,52 +612,117 @@ pub fn eval(domain: &Domain, tile_samples: u64, format: crate::field::FieldForma
         .disk("header (at most)", 1, HEADER_BYTES)
 }
 
-/// `mesh`: slabs of about `tile_samples` lattice points, each meshed while the last is written;
-/// the mesh of a slab is bounded from its cubes (see [`mesh_bound`]). The output's size is not
-/// planned: it depends on the surface, and the grid's bound is far above a smooth surface's
-/// mesh; a full disk fails the write and removes the temporary file.
-pub fn mesh(domain: &Domain, tile_samples: u64, caps: bool) -> Budget {
+/// Bytes per lattice point of marching cubes' working memory (the scratch of
+/// [`crate::mesh::mc`]): the inside bit, the mask, the case and two u32 vertex indices.
+pub const MC_SCRATCH_BYTES_PER_SAMPLE: u64 = 1 + 1 + 1 + 4 + 4;
+
+/// The lattice points of one slab of `mesh` (at least two planes, whatever the budget), and the
+/// domain of its cubes.
+fn mesh_slab(domain: &Domain, tile_samples: u64) -> (u64, Domain) {
     let [x, y, z] = domain.shape();
     let plane = y.saturating_add(1).saturating_mul(z.saturating_add(1));
-    // A slab holds at least two planes of lattice points, whatever the budget.
     let planes = (tile_samples / plane.max(1)).clamp(2, x.saturating_add(1));
     let slab = Domain {
         cells: [1, domain.cells[1], domain.cells[2]],
         res: [(planes - 1).min(u32::MAX as u64) as u32, domain.res[1], domain.res[2]],
     };
-    let bound = mesh_bound(&slab, caps);
-    Budget::new("`mesh`", "lower --res or --tile-mib")
+    (planes.saturating_mul(plane), slab)
+}
+
+/// How to make a mesh job smaller.
+const MESH_SMALLER: &str = "lower --res or --tile-mib";
+
+/// `mesh`, up front: slabs of about `tile_samples` lattice points, each meshed while the last
+/// is written, so three slab meshes are held at once (made, queued, written); each slab's mesh
+/// estimated ([`mesh_estimate`]) and checked exactly later ([`mesh_counted`]). The output's
+/// size is not planned: it depends on the surface; a full disk fails the write and removes the
+/// temporary file.
+pub fn mesh(domain: &Domain, tile_samples: u64, caps: bool) -> Budget {
+    let (points, slab) = mesh_slab(domain, tile_samples);
+    let m = mesh_estimate(&slab, caps);
+    Budget::new("`mesh`", MESH_SMALLER)
+        .memory("lattice points per slab", points, MESH_BYTES_PER_SAMPLE)
         .memory(
-            "lattice points per slab",
-            planes.saturating_mul(plane),
-            MESH_BYTES_PER_SAMPLE,
-        )
-        .memory(
-            "vertices of 3 slab meshes (at most)",
-            bound.vertices.saturating_mul(3),
+            "vertices of 3 slab meshes (estimated; counted exactly after sampling)",
+            m.vertices.saturating_mul(3),
             VERTEX_BYTES,
         )
         .memory(
-            "triangles of 3 slab meshes (at most)",
-            bound.triangles.saturating_mul(3),
+            "triangles of 3 slab meshes (estimated; counted exactly after sampling)",
+            m.triangles.saturating_mul(3),
             TRIANGLE_BYTES,
         )
 }
 
-/// `analyze`: every lattice point of `domain` sampled at once, the capped solid's mesh in
-/// memory with owner keys, and the welded copy the topology is counted on (vertex map, edge
-/// map, union-find), all bounded from the grid.
+/// `mesh`, once a slab is sampled and counted: [`mesh`] with the slab meshes at three times
+/// the largest slab's exact counts (the buffers passed between mesher and writer keep the
+/// capacity of the largest slab they held).
+pub fn mesh_counted(domain: &Domain, tile_samples: u64, counts: &crate::mesh::MeshCounts) -> Budget {
+    let (points, _) = mesh_slab(domain, tile_samples);
+    let m = counts.largest;
+    Budget::new("`mesh`", MESH_SMALLER)
+        .memory("lattice points per slab", points, MESH_BYTES_PER_SAMPLE)
+        .memory(
+            "vertices of 3 slab meshes (counted after sampling, largest slab)",
+            m.vertices.saturating_mul(3),
+            VERTEX_BYTES,
+        )
+        .memory(
+            "triangles of 3 slab meshes (counted after sampling, largest slab)",
+            m.triangles.saturating_mul(3),
+            TRIANGLE_BYTES,
+        )
+}
+
+/// Bytes per vertex `analyze` holds: position and key, and in the welded copy a map entry and
+/// a union-find parent.
+pub const ANALYZE_VERTEX_BYTES: u64 = 12 + 8 + 24 + 4;
+
+/// Bytes per triangle `analyze` holds: the mesh's, the walls' and the welded triangles, and 1.5
+/// edges each in the edge map.
+pub const ANALYZE_TRIANGLE_BYTES: u64 = 3 * TRIANGLE_BYTES + 30;
+
+/// How to make an analysis smaller.
+const ANALYZE_SMALLER: &str = "lower --cells or --res";
+
+/// `analyze`, up front: every lattice point of `domain` sampled at once with marching cubes'
+/// scratch, and the capped solid's mesh in memory with owner keys and the welded copy the
+/// topology is counted on, estimated ([`mesh_estimate`]) and checked exactly after sampling
+/// ([`analyze_counted`]).
 pub fn analyze(domain: &Domain) -> Budget {
-    let bound = mesh_bound(domain, true);
-    Budget::new(
-        "`analyze`",
-        "lower --cells or --res (the mesh is bounded from the grid: at most 5 triangles a cube)",
-    )
-    .memory("lattice points", lattice_points(domain), 4)
-    // Position, key; in the welded copy a map entry and a union-find parent.
-    .memory("vertices (at most)", bound.vertices, 12 + 8 + 24 + 4)
-    // The mesh's, the walls' and the welded triangles; 1.5 edges each in the edge map.
-    .memory("triangles (at most)", bound.triangles, 3 * TRIANGLE_BYTES + 30)
+    let m = mesh_estimate(domain, true);
+    Budget::new("`analyze`", ANALYZE_SMALLER)
+        .memory(
+            "lattice points (samples and scratch)",
+            lattice_points(domain),
+            4 + MC_SCRATCH_BYTES_PER_SAMPLE,
+        )
+        .memory(
+            "vertices (estimated; counted exactly after sampling)",
+            m.vertices,
+            ANALYZE_VERTEX_BYTES,
+        )
+        .memory(
+            "triangles (estimated; counted exactly after sampling)",
+            m.triangles,
+            ANALYZE_TRIANGLE_BYTES,
+        )
+}
+
+/// `analyze`, once the samples exist: [`analyze`] with the mesh's exact counts.
+pub fn analyze_counted(domain: &Domain, mesh: crate::mesh::MeshCount) -> Budget {
+    Budget::new("`analyze`", ANALYZE_SMALLER)
+        .memory(
+            "lattice points (samples and scratch)",
+            lattice_points(domain),
+            4 + MC_SCRATCH_BYTES_PER_SAMPLE,
+        )
+        .memory("vertices (counted after sampling)", mesh.vertices, ANALYZE_VERTEX_BYTES)
+        .memory(
+            "triangles (counted after sampling)",
+            mesh.triangles,
+            ANALYZE_TRIANGLE_BYTES,
+        )
 }
 
 /// Bytes per sample of a foci search: the field and its Laplacian in f64, and the flags of the
@@ -734,26 +845,61 @@ pub const RENDER_BYTES_PER_EDGE_CELL: u64 = 5 << 20;
 /// Host memory of the render device, its pipelines and fixed buffers, measured with lavapipe.
 pub const RENDER_DEVICE_BYTES: u64 = 128 << 20;
 
-/// `render`: the device, the image, the surface's mesh (bounded from the grid, held twice while
-/// it is turned into the renderer's mesh), the surface copies and the lattice's culling passes.
+/// How to make a render smaller.
+const RENDER_SMALLER: &str = "lower --size, --res, --cells or --surface-cells";
+
+/// Bytes per vertex of a render's surface mesh: position and normal.
+pub const RENDER_VERTEX_BYTES: u64 = 24;
+
+/// `render`, up front: the device, the image, the surface's mesh (estimated, see
+/// [`render_surface`]), the surface copies and the lattice's culling passes. The surface is
+/// checked again with its exact counts after sampling ([`render_counted`]).
 pub fn render(job: &RenderJob) -> Budget {
+    let m = job.surface.map(|d| {
+        let e = mesh_estimate(&d, false);
+        let e = crate::mesh::MeshCount {
+            vertices: e.vertices,
+            triangles: e.triangles,
+        };
+        (e, "estimated; counted exactly after sampling")
+    });
+    render_with(job, m)
+}
+
+/// `render`, once the surface is sampled and counted: [`render`] with the surface's exact
+/// counts (the whole mesh so far; its slabs are no larger).
+pub fn render_counted(job: &RenderJob, counts: &crate::mesh::MeshCounts) -> Budget {
+    render_with(job, Some((counts.total, "counted after sampling")))
+}
+
+/// The surface's vertices and triangles as a render holds them at the peak, for `mesh` of
+/// them: the mesh grows slab by slab (up to twice its size in capacity) while up to three slab
+/// meshes are in flight, and its triangles are copied once more into the renderer's indices.
+pub fn render_surface(mesh: crate::mesh::MeshCount) -> crate::mesh::MeshCount {
+    crate::mesh::MeshCount {
+        vertices: mesh.vertices.saturating_mul(5),
+        triangles: mesh.triangles.saturating_mul(6),
+    }
+}
+
+fn render_with(job: &RenderJob, surface: Option<(crate::mesh::MeshCount, &str)>) -> Budget {
     let pixels = job.size.0 as u64 * job.size.1 as u64;
-    let mut b = Budget::new("`render`", "lower --size, --res, --cells or --surface-cells")
+    let mut b = Budget::new("`render`", RENDER_SMALLER)
         .memory("device (pipelines, fixed buffers)", 1, RENDER_DEVICE_BYTES)
         .memory("pixels", pixels, PIXEL_BYTES)
         .disk("pixels (PNG, at most)", pixels, 4)
         .disk("header (at most)", 1, HEADER_BYTES);
-    if let Some(d) = &job.surface {
-        let m = mesh_bound(d, false);
+    if let Some((m, how)) = surface {
+        let held = render_surface(m);
         b = b
             .memory(
-                "surface vertices (at most, held twice)",
-                m.vertices.saturating_mul(2),
-                24,
+                format!("surface vertices ({how}; ×5 held)"),
+                held.vertices,
+                RENDER_VERTEX_BYTES,
             )
             .memory(
-                "surface triangles (at most, held twice)",
-                m.triangles.saturating_mul(2),
+                format!("surface triangles ({how}; ×6 held)"),
+                held.triangles,
                 TRIANGLE_BYTES,
             )
             .memory(
@@ -885,6 +1031,90 @@ mod tests {
         assert_eq!(crate::mesh::tables::MAX_TRIS as u64, MAX_TRIS_PER_CUBE);
         assert_eq!(crate::mesh::tables::MAX_CAP_TRIS as u64, MAX_CAP_TRIS_PER_SQUARE);
         assert_eq!(lattice_points(&d), 5 * 6 * 7);
+    }
+
+    #[test]
+    fn mesh_estimates_follow_the_cells_faces_below_the_grid_bound() {
+        let d = Domain::new([2, 1, 1], [64, 64, 32]).unwrap();
+        let e = mesh_estimate(&d, false);
+        let squares = 2 * (64 * 64 + 64 * 32 + 32 * 64);
+        assert_eq!(e.triangles, ESTIMATED_TRIS_PER_SQUARE * squares);
+        assert_eq!(e.vertices, ESTIMATED_VERTICES_PER_SQUARE * squares);
+        // Caps are planned at the grid's bound.
+        let (c, walls, all) = (mesh_estimate(&d, true), mesh_bound(&d, false), mesh_bound(&d, true));
+        assert_eq!(c.triangles - e.triangles, all.triangles - walls.triangles);
+        assert_eq!(c.vertices - e.vertices, all.vertices - walls.vertices);
+        // A coarse grid is planned at most at its bound.
+        let coarse = Domain::cube(2, 4).unwrap();
+        let (e, b) = (mesh_estimate(&coarse, true), mesh_bound(&coarse, true));
+        assert_eq!(e.triangles, b.triangles);
+        assert!(e.vertices <= b.vertices);
+        let huge = Domain {
+            cells: [u32::MAX; 3],
+            res: [u32::MAX; 3],
+        };
+        assert_eq!(mesh_estimate(&huge, true).triangles, u64::MAX);
+    }
+
+    #[test]
+    fn the_estimate_holds_the_presets_meshes() {
+        use crate::mesh::{MeshKind, MeshOptions, Mesher, Side};
+        for name in ["P", "G", "D"] {
+            let model = crate::Model::preset(name).unwrap();
+            for res in [16, 32, 48] {
+                let d = Domain::cube(1, res).unwrap();
+                for (kind, caps) in [(MeshKind::Surface, false), (MeshKind::Solid(Side::Below), true)] {
+                    let m = Mesher::new(&model, d, MeshOptions::new(kind)).unwrap().mesh().unwrap();
+                    let e = mesh_estimate(&d, caps);
+                    assert!(m.triangles.len() as u64 <= e.triangles, "{name} {res} {kind:?}");
+                    assert!(m.positions.len() as u64 <= e.vertices, "{name} {res} {kind:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn counted_plans_use_the_counts() {
+        let d = Domain::cube(1, 192).unwrap();
+        let m = crate::mesh::MeshCount {
+            vertices: 1000,
+            triangles: 2000,
+        };
+        let b = analyze_counted(&d, m);
+        assert_eq!(
+            b.memory_bytes(),
+            193u64.pow(3) * 15 + 1000 * ANALYZE_VERTEX_BYTES + 2000 * ANALYZE_TRIANGLE_BYTES
+        );
+        // The plan up front is far below the grid's bound of old (3.4 GB at --res 192).
+        assert!(
+            analyze(&d).memory_bytes() < 400 << 20,
+            "{}",
+            human(analyze(&d).memory_bytes())
+        );
+        let counts = crate::mesh::MeshCounts {
+            slab: m,
+            largest: m,
+            total: m,
+        };
+        let slab = mesh(&d, 1 << 20, false).memory[0].clone();
+        let c = mesh_counted(&d, 1 << 20, &counts);
+        assert_eq!(c.memory[0], slab, "the samples are planned as before");
+        assert_eq!(
+            c.memory_bytes(),
+            slab.bytes() + 3 * 1000 * VERTEX_BYTES + 3 * 2000 * TRIANGLE_BYTES
+        );
+        let job = RenderJob {
+            size: (10, 10),
+            surface: Some(d),
+            surface_repeats: [1; 3],
+            lattice: None,
+        };
+        let r = render_counted(&job, &counts);
+        let base = render(&RenderJob { surface: None, ..job }).memory_bytes();
+        assert_eq!(
+            r.memory_bytes(),
+            base + 5 * 1000 * 24 + 6 * 2000 * 12 + RENDER_CELL_BYTES
+        );
     }
 
     #[test]

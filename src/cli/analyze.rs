@@ -36,9 +36,13 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let domain = Domain::new(args.cells, args.res)?;
-    cand_gpu::budget::analyze(&domain).check(&args.common.limits(&[]))?;
+    let limits = args.common.limits(&[]);
+    cand_gpu::budget::analyze(&domain).check(&limits)?;
     let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
-    let sampled = Sampled::new(&model, domain)?;
+    // The mesh was estimated; it is counted exactly before it is made.
+    let sampled = Sampled::new(&model, domain)?.with_check(Box::new(move |m| {
+        cand_gpu::budget::analyze_counted(&domain, m).check(&limits)
+    }));
     let mut out = std::io::stdout().lock();
     let level = match args.volume_fraction {
         Some(f) => {

@@ -138,7 +138,7 @@ fn in_process(
     stages.push(("device (adapter, device)", t.elapsed()));
     let t = Instant::now();
     let model = Model::from_toml(DEFAULT_MODEL, "the default scene")?;
-    let mesh = Some(super::render::surface(&model, [1; 3], args.res)?);
+    let mesh = Some(super::render::surface(&model, [1; 3], args.res, None)?);
     stages.push(("P surface mesh", t.elapsed()));
     let timings = bench_default(&engine, args.size.0, args.size.1, args.cells, mesh, out)?;
     stages.extend(timings.stages.iter().copied());

@@ -100,7 +100,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let domain = Domain::new(args.cells, args.res)?;
     let tile_samples = budget::samples_in_mib(args.tile_mib, MESH_BYTES_PER_SAMPLE);
     let caps = args.solid || args.sheet.is_some();
-    budget::mesh(&domain, tile_samples, caps).check(&args.common.limits(&[&args.output]))?;
+    let limits = args.common.limits(&[&args.output]);
+    budget::mesh(&domain, tile_samples, caps).check(&limits)?;
     let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     let kind = match (args.solid, args.sheet) {
         (_, Some(t)) => MeshKind::Sheet(t),
@@ -113,7 +114,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut options = MeshOptions::new(kind);
     options.level = args.level;
     options.tile_samples = tile_samples;
-    let mut mesher = Mesher::new(&model, domain, options)?;
+    // Each slab's mesh was estimated; it is counted exactly before it is made.
+    let mut mesher = Mesher::new(&model, domain, options)?.with_check(Box::new(move |counts| {
+        budget::mesh_counted(&domain, tile_samples, counts).check(&limits)
+    }));
     if let Some(engine) = backend::compute_engine(&args.common)? {
         mesher = mesher.on_gpu(&engine)?;
     }

@@ -88,18 +88,27 @@ fn background(s: &str) -> Result<Background, String> {
     }
 }
 
-/// One cell (or `cells`) of the model's surface as a render mesh, in Å.
+/// The plan a render's surface is checked against once it is counted: the job and its limits.
+pub(super) type Checked = Option<(budget::RenderJob, budget::Limits)>;
+
+/// One cell (or `cells`) of the model's surface as a render mesh, in Å; with `checked`, the
+/// mesh's exact size is checked against the render's plan before it is made.
 ///
 /// # Errors
 /// When the field does not cross its level over `cells` ([`cand_gpu::mesh::MeshError::NoCrossing`],
-/// with the field's range), and meshing errors.
-pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Result<SurfaceMesh> {
-    let m = Mesher::new(
+/// with the field's range), the plan's refusal, and meshing errors.
+pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32, checked: Checked) -> anyhow::Result<SurfaceMesh> {
+    let mut mesher = Mesher::new(
         model,
         Domain::new(cells, [res; 3])?,
         MeshOptions::new(MeshKind::Surface),
-    )?
-    .mesh()?;
+    )?;
+    if let Some((job, limits)) = checked {
+        mesher = mesher.with_check(Box::new(move |counts| {
+            budget::render_counted(&job, counts).check(&limits)
+        }));
+    }
+    let m = mesher.mesh()?;
     if m.triangles.is_empty() {
         // The field does not cross its level here: say so, with its range, rather than draw nothing.
         let (lowest, highest) = cand_gpu::mesh::field_range(model, Domain::new(cells, [res; 3])?)?;
@@ -110,16 +119,25 @@ pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Resul
         }
         .into());
     }
+    // The indices at their exact size: a failure is an error, never an abort.
+    let mut indices = Vec::new();
+    indices
+        .try_reserve_exact(m.triangles.len() * 3)
+        .map_err(|_| cand_gpu::mesh::MeshError::Allocation {
+            what: "the indices of the surface mesh",
+            bytes: m.triangles.len() as u64 * 12,
+        })?;
+    indices.extend(m.triangles.into_iter().flatten());
     Ok(SurfaceMesh {
         positions: m.positions,
         normals: m.normals,
-        indices: m.triangles.into_iter().flatten().collect(),
+        indices,
     })
 }
 
 /// The scene `args` describe: the default scene, a model's lattice (with one or
 /// `--surface-cells` cells of its surface) or a model's surface alone.
-fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
+fn scene(args: &Args, view: &View, bond_limit: u64, checked: Checked) -> anyhow::Result<Scene> {
     let mut scene = match &args.file {
         None => {
             anyhow::ensure!(
@@ -131,7 +149,7 @@ fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
             let mesh = if args.no_surface {
                 None
             } else {
-                Some(surface(&model, [1; 3], args.res)?)
+                Some(surface(&model, [1; 3], args.res, checked)?)
             };
             default_scene(args.cells.map_or(DEFAULT_CELLS, |c| c[0]), mesh, view)?
         }
@@ -143,7 +161,7 @@ fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
                     let reps = args.cells.unwrap_or([3; 3]);
                     let meshes = match args.no_surface {
                         true => Vec::new(),
-                        false => surface(&model, [1; 3], args.res)
+                        false => surface(&model, [1; 3], args.res, checked)
                             .map(|m| vec![surface_item(m, &model, args.surface_cells.unwrap_or([1; 3]))])
                             .map_err(|e| anyhow::anyhow!("{e}; to draw the atoms alone, add --no-surface"))?,
                     };
@@ -165,7 +183,7 @@ fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
                         "--bonds needs atoms, and `{}` has no [atoms] section: add one, or leave --bonds out",
                         path.display()
                     );
-                    let mesh = surface(&model, args.cells.unwrap_or([1; 3]), args.res)?;
+                    let mesh = surface(&model, args.cells.unwrap_or([1; 3]), args.res, checked)?;
                     Scene {
                         meshes: vec![MeshItem::new(mesh)],
                         ..Scene::default()
@@ -198,8 +216,9 @@ fn surface_item(mesh: SurfaceMesh, model: &Model, cells: [u32; 3]) -> MeshItem {
     }
 }
 
-/// The resource plan of the scene `args` describe (see [`scene`]), before anything is built.
-fn plan(args: &Args) -> anyhow::Result<budget::Budget> {
+/// What the scene `args` describe draws (see [`scene`]), for its resource plan
+/// ([`budget::render`]), known before anything is built.
+fn plan(args: &Args) -> anyhow::Result<budget::RenderJob> {
     let has_atoms = match &args.file {
         None => true,
         Some(path) => Model::load(path)?.atoms.is_some(),
@@ -221,7 +240,7 @@ fn plan(args: &Args) -> anyhow::Result<budget::Budget> {
             Some(_) => None,
         },
     };
-    Ok(budget::render(&job))
+    Ok(job)
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -235,13 +254,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--bonds takes a positive cutoff in Å, not {cutoff}; give e.g. --bonds 3.0"
         );
     }
-    plan(&args)?.check(&args.common.limits(&[&args.output]))?;
+    let job = plan(&args)?;
+    let limits = args.common.limits(&[&args.output]);
+    budget::render(&job).check(&limits)?;
     let engine = super::backend::engine(&args.common)?;
     let bond_limit = engine.as_ref().map_or(MAX_BONDS_CPU, |e| {
         max_bonds_per_cell(e.limits().max_storage_buffer_binding_size as u64)
     });
     let stage = Stage::start(&args.common, "building the scene (atoms, surface mesh, bonds)");
-    let scene = scene(&args, &view, bond_limit);
+    // The surface was estimated; it is counted exactly before it is made.
+    let scene = scene(&args, &view, bond_limit, Some((job, limits)));
     stage.done();
     let scene = scene?;
     let scene_time = start.elapsed();

@@ -1,9 +1,12 @@
-//! Jobs too big for the machine: refused up front, with the estimate and the flag.
+//! Jobs too big for the machine: refused up front, with the estimate and the flag, or, for a
+//! mesh whose exact size is known only once the samples exist, refused after sampling with its
+//! exact count, before the mesh is allocated.
 //!
 //! Every refusal exits 1 and names the estimate ("needs about …"), the limit ("over the limit
 //! of …") and the flag that changes it, and leaves the output directory empty. Each test also
 //! shows the flag working both ways: a small job the default limits accept is refused under a
-//! tiny `--max-memory`.
+//! tiny `--max-memory`. A smooth surface's mesh is planned near its size, not at the grid's
+//! worst case, so a job that fits is not refused.
 
 use super::{assert_refused, cand_in, listing, text, write};
 use std::path::{Path, PathBuf};
@@ -69,7 +72,7 @@ fn analyze_of_a_huge_grid_is_refused_before_it_samples() {
         &[
             "`analyze` needs about",
             "262,266,899,201 lattice points",
-            "triangles (at most)",
+            "triangles (estimated; counted exactly after sampling)",
         ],
     );
     small_job_follows_the_flag(dir.path(), &out, &["analyze", "model.toml", "--res", "16"]);
@@ -194,7 +197,7 @@ fn render_of_a_huge_surface_mesh_is_refused() {
         &out,
         &["render", "model.toml", "--cells", "1000", "-o", "out/r.png"],
         "--max-memory",
-        &["surface triangles (at most"],
+        &["surface triangles (estimated"],
     );
 }
 
@@ -331,5 +334,136 @@ fn atoms_by_modulation_plan_their_costlier_search() {
         ],
         "--max-memory",
         &["134,217,728 search samples × 1280 B", "lower --res"],
+    );
+}
+
+/// Planes across x: cos(2π·12x) has 24 level planes per cell, three times the triangles of the
+/// estimate that plans smooth surfaces (8 per square of a cell's faces).
+const PLANES: &str = "[surfaces]\nS = { A = [1], H = [[12, 0, 0]] }\n[model]\nphi = \"S\"\n";
+
+/// What the grid's worst case (5 triangles a cube, 3 vertices a lattice point) planned for an
+/// `analyze` of `res`³ samples, as the plans did before meshes were counted.
+fn worst_case_analysis(res: u32) -> u64 {
+    use cand_gpu::budget::{lattice_points, mesh_bound, ANALYZE_TRIANGLE_BYTES, ANALYZE_VERTEX_BYTES};
+    let d = cand_gpu::Domain::cube(1, res).unwrap();
+    let m = mesh_bound(&d, true);
+    lattice_points(&d) * 4 + m.vertices * ANALYZE_VERTEX_BYTES + m.triangles * ANALYZE_TRIANGLE_BYTES
+}
+
+#[test]
+fn smooth_surfaces_run_where_the_grids_worst_case_refused() {
+    let (dir, out) = setup(GYROID);
+    // About 130 MiB at the worst case; the gyroid's real mesh takes a tenth of that.
+    assert!(worst_case_analysis(64) > 64 << 20);
+    let o = cand_in(
+        dir.path(),
+        &[
+            "analyze",
+            "model.toml",
+            "--res",
+            "64",
+            "--max-memory",
+            "64M",
+            "--backend",
+            "cpu",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(text(&o).contains("1 component, genus 5"), "{}", text(&o));
+    // A slab mesh the same way: 3 × 5 triangles a cube of a 96³ slab was 190 MiB.
+    let o = cand_in(
+        dir.path(),
+        &[
+            "mesh",
+            "model.toml",
+            "--res",
+            "96",
+            "-o",
+            "out/m.stl",
+            "--max-memory",
+            "64M",
+            "--backend",
+            "cpu",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert_eq!(listing(&out), ["m.stl"]);
+}
+
+#[test]
+fn a_mesh_over_the_limit_is_refused_after_sampling_with_its_exact_count() {
+    let (dir, out) = setup(PLANES);
+    // Planned up front at about 18 MiB, counted after sampling at 22.8 MiB.
+    let o = cand_in(
+        dir.path(),
+        &[
+            "analyze",
+            "model.toml",
+            "--res",
+            "64",
+            "--max-memory",
+            "20M",
+            "--backend",
+            "cpu",
+        ],
+    );
+    assert_refused(
+        &o,
+        &[
+            "`analyze` needs about 22.8 MiB of memory, over the limit of 20.0 MiB (set by --max-memory)",
+            "219,648 triangles (counted after sampling) × 66 B",
+            "lower --cells or --res, or set the limit with --max-memory SIZE (e.g. --max-memory 23M)",
+        ],
+    );
+    // The same surface as a file, slab by slab: the first slab's exact mesh is over the limit,
+    // and the temporary file is gone.
+    let mesh = [
+        "mesh",
+        "model.toml",
+        "--res",
+        "64",
+        "-o",
+        "out/m.stl",
+        "--max-memory",
+        "16M",
+    ];
+    refused(
+        dir.path(),
+        &out,
+        &mesh,
+        "--max-memory",
+        &[
+            "`mesh` needs about 21.0 MiB",
+            "589,824 triangles of 3 slab meshes (counted after sampling, largest slab) × 12 B",
+        ],
+    );
+    // Given the room it asks for, it runs.
+    let o = cand_in(
+        dir.path(),
+        &[&mesh[..6], &["--max-memory", "22M", "--backend", "cpu"]].concat(),
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    std::fs::remove_file(out.join("m.stl")).unwrap();
+    // A render's surface the same way.
+    refused(
+        dir.path(),
+        &out,
+        &[
+            "render",
+            "model.toml",
+            "--res",
+            "64",
+            "--size",
+            "32x24",
+            "-o",
+            "out/r.png",
+            "--max-memory",
+            "141M",
+        ],
+        "--max-memory",
+        &[
+            "`render` needs about",
+            "surface triangles (counted after sampling; ×6 held)",
+        ],
     );
 }
