@@ -303,3 +303,75 @@ fn the_cli_meshes_on_the_gpu() {
     let (gpu, cpu) = (counts[0] as f64, counts[1] as f64);
     assert!((gpu - cpu).abs() <= 0.01 * cpu, "GPU {gpu} triangles, CPU {cpu}");
 }
+
+/// Meshes `model` with a check that records what it is told, and returns the mesh and the last
+/// counts seen.
+fn counted(mesher: Mesher) -> (Mesh, cand_gpu::mesh::MeshCounts) {
+    use std::sync::{Arc, Mutex};
+    let seen = Arc::new(Mutex::new(cand_gpu::mesh::MeshCounts::default()));
+    let log = seen.clone();
+    let mesh = mesher
+        .with_check(Box::new(move |c| {
+            *log.lock().unwrap() = *c;
+            Ok(())
+        }))
+        .mesh()
+        .expect("a mesh");
+    let last = *seen.lock().unwrap();
+    (mesh, last)
+}
+
+#[test]
+fn gpu_checks_are_told_the_cpus_exact_counts() {
+    let Some(engine) = engine() else { return };
+    let seed = seed();
+    let mut rng = Rng(seed);
+    // Small bindings: slabs meshed in halves are counted part by part.
+    let mut cfg = engine.kernel_config().clone();
+    cfg.max_binding = cfg.max_binding.min(1 << 15);
+    let thin = engine.with_kernel_config(cfg);
+    for case in 0..8 {
+        let model = random_model(&mut rng);
+        let res = [6 + rng.below(10), 6 + rng.below(10), 6 + rng.below(10)].map(|r| r as u32);
+        let domain = Domain::new([1, 1, 1 + rng.below(2) as u32], res).expect("a domain");
+        let kind = match rng.below(3) {
+            0 => MeshKind::Surface,
+            1 => MeshKind::Solid(Side::Below),
+            _ => MeshKind::Sheet(rng.range(0.05, 0.3)),
+        };
+        let o = options(kind, rng.range(-0.3, 0.3), 1 << 20);
+        let what = format!("seed {seed} case {case}: {domain}, {kind:?}");
+        let (cpu, c) = counted(Mesher::new(&model, domain, o).expect("a mesher"));
+        let e = if case % 2 == 0 { engine } else { &thin };
+        let (gpu, g) = counted(
+            Mesher::new(&model, domain, o)
+                .expect("a mesher")
+                .on_gpu(e)
+                .expect("on the GPU"),
+        );
+        assert_eq!(gpu.triangles.len(), cpu.triangles.len(), "{what}");
+        assert_eq!(g.total.triangles, cpu.triangles.len() as u64, "{what}: GPU count");
+        assert_eq!(c.total.triangles, cpu.triangles.len() as u64, "{what}: CPU count");
+        assert!(g.total.vertices >= gpu.positions.len() as u64, "{what}");
+    }
+    // A check that refuses ends the GPU run with its error, before the mesh is made.
+    let model = Model::preset("G").expect("G");
+    let refusal = cand_gpu::budget::Budget::new("`test`", "lower --res").memory("triangles", 1, 1 << 40);
+    let limits = cand_gpu::budget::Limits::new(Some(1 << 20), None, &[]);
+    let e = Mesher::new(
+        &model,
+        Domain::cube(1, 16).unwrap(),
+        MeshOptions::new(MeshKind::Surface),
+    )
+    .expect("a mesher")
+    .on_gpu(engine)
+    .expect("on the GPU")
+    .with_check(Box::new(move |_| refusal.check(&limits)))
+    .mesh()
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("`test` needs about 1.0 TiB") && e.contains("--max-memory"),
+        "{e}"
+    );
+}
