@@ -161,6 +161,9 @@ impl MeshCount {
 
 /// The exact size of the mesh [`extract`] makes of `slab`, from the classify pass alone: no
 /// vertex or triangle is made. `scratch` is filled as [`extract`] fills it.
+///
+/// # Errors
+/// [`MeshError::Allocation`] when the scratch cannot be had.
 pub fn count(slab: &Slab, p: &Params, scratch: &mut Scratch) -> Result<MeshCount, MeshError> {
     let counts = classify(slab, p, scratch)?;
     Ok(total(&counts))

@@ -290,28 +290,30 @@ impl MeshSink for Mesh {
         }
         let new = tile.new_vertices();
         // Reserved before they are copied, so that a failure is an error, never an abort.
-        let room = |bytes: usize, what| MeshError::Allocation {
-            what,
-            bytes: bytes as u64,
-        };
+        fn room<T>(n: usize, what: &'static str) -> MeshError {
+            MeshError::Allocation {
+                what,
+                bytes: (n as u64).saturating_mul(std::mem::size_of::<T>() as u64),
+            }
+        }
         let n = new.len();
         self.positions
             .try_reserve(n)
-            .map_err(|_| room(n * 12, "the vertices of a mesh"))?;
+            .map_err(|_| room::<[f32; 3]>(n, "the vertices of a mesh"))?;
         if !tile.normals.is_empty() {
             self.normals
                 .try_reserve(n)
-                .map_err(|_| room(n * 12, "the vertex normals of a mesh"))?;
+                .map_err(|_| room::<[f32; 3]>(n, "the vertex normals of a mesh"))?;
         }
         if !tile.keys.is_empty() {
             self.keys
                 .try_reserve(n)
-                .map_err(|_| room(n * 8, "the vertex keys of a mesh"))?;
+                .map_err(|_| room::<u64>(n, "the vertex keys of a mesh"))?;
         }
         let t = tile.triangles.len();
         self.triangles
             .try_reserve(t)
-            .map_err(|_| room(t * 12, "the triangles of a mesh"))?;
+            .map_err(|_| room::<[u32; 3]>(t, "the triangles of a mesh"))?;
         self.positions.extend_from_slice(&tile.positions[new.clone()]);
         if !tile.normals.is_empty() {
             self.normals.extend_from_slice(&tile.normals[new.clone()]);
