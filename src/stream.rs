@@ -54,19 +54,23 @@ pub fn stream(
     let (to_writer, from_eval) = mpsc::sync_channel::<(Tile, Vec<f32>)>(1);
     let (to_eval, spare) = mpsc::channel::<Vec<f32>>();
     std::thread::scope(|scope| {
-        let writer = scope.spawn(move || -> Result<Box<dyn FieldSink>, Error> {
+        let writer = scope.spawn(move || -> Result<(Box<dyn FieldSink>, u64), Error> {
+            // Non-finite samples are counted on the host, where both backends' samples arrive,
+            // here beside the write so that the count overlaps the next tile's evaluation;
+            // after the first, tiles are still counted but no longer written.
+            let mut non_finite = 0u64;
             for (tile, values) in from_eval {
-                sink.write_tile(&tile, &values)?;
+                non_finite += count_non_finite(&values);
+                if non_finite == 0 {
+                    sink.write_tile(&tile, &values)?;
+                }
                 // The evaluator may be gone after an error; a lost buffer is fine then.
                 let _ = to_eval.send(values);
             }
-            Ok(sink)
+            Ok((sink, non_finite))
         });
         let mut done = 0;
         let mut eval_result = Ok(());
-        // Non-finite samples are counted on the host, where both backends' samples arrive;
-        // after the first, tiles are still sampled (to count them all) but no longer written.
-        let mut non_finite = 0u64;
         for tile in &plan.tiles {
             let mut buf = spare.try_recv().unwrap_or_default();
             buf.resize(tile.len() as usize, 0.0);
@@ -74,15 +78,14 @@ pub fn stream(
                 eval_result = Err(e);
                 break;
             }
-            non_finite += count_non_finite(&buf);
-            if non_finite == 0 && to_writer.send((*tile, buf)).is_err() {
+            if to_writer.send((*tile, buf)).is_err() {
                 break; // the writer failed; its error is reported below
             }
             done += tile.len();
             progress(done.min(total), total);
         }
         drop(to_writer);
-        let sink = writer
+        let (sink, non_finite) = writer
             .join()
             .map_err(|_| Error::Internal("the writer thread panicked".into()))??;
         eval_result?;
@@ -100,5 +103,47 @@ pub fn stream(
 
 /// The samples of `values` that are ±∞ or NaN.
 pub fn count_non_finite(values: &[f32]) -> u64 {
-    values.iter().filter(|v| !v.is_finite()).count() as u64
+    // All exponent bits set: ±∞ or NaN. A bit test summed in u32 over chunks vectorises; a
+    // filtered count of `is_finite` runs a sample at a time.
+    const EXPONENT: u32 = 0x7f80_0000;
+    values
+        .chunks(1 << 20)
+        .map(|c| {
+            c.iter()
+                .map(|v| u32::from(v.to_bits() & EXPONENT == EXPONENT))
+                .sum::<u32>() as u64
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::count_non_finite;
+
+    #[test]
+    fn non_finite_samples_are_counted_by_their_bits() {
+        // Every class of f32 (zeros, subnormals, normals, ±∞, quiet and signalling NaNs)
+        // from pseudo-random bit patterns, across chunk boundaries.
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut values: Vec<f32> = (0..(1 << 20) + 4099)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                f32::from_bits(x as u32)
+            })
+            .collect();
+        values.extend([
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            -0.0,
+            f32::MIN_POSITIVE / 2.0,
+            f32::MAX,
+        ]);
+        let expected = values.iter().filter(|v| !v.is_finite()).count() as u64;
+        assert!(expected > 3, "the patterns hold non-finite values");
+        assert_eq!(count_non_finite(&values), expected);
+        assert_eq!(count_non_finite(&[]), 0);
+    }
 }
