@@ -15,3 +15,16 @@ fn div_ieee(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
     let special = select(inf, nan, a_zero_or_nan);
     return select(a / b, special, b == vec4<f32>(0.0));
 }
+
+// min and max that return NaN where either argument is NaN, as the CPU path does
+// (model::expr::min_nan): WGSL's min and max are undefined there, and WGSL may assume
+// comparisons see no NaN, so the test is on the bits.
+fn is_nan4(a: vec4<f32>) -> vec4<bool> {
+    return (bitcast<vec4<u32>>(a) & vec4<u32>(0x7fffffffu)) > vec4<u32>(0x7f800000u);
+}
+fn min_nan(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
+    return select(select(min(a, b), b, is_nan4(b)), a, is_nan4(a));
+}
+fn max_nan(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
+    return select(select(max(a, b), b, is_nan4(b)), a, is_nan4(a));
+}

@@ -299,7 +299,11 @@ impl Evaluator {
             Expr::Extremum(kind, xs) => {
                 for x in &xs[1..] {
                     let rhs = self.row(x, ctx, rows);
-                    let f = if *kind == Extremum::Min { f64::min } else { f64::max };
+                    let f = if *kind == Extremum::Min {
+                        crate::model::expr::min_nan
+                    } else {
+                        crate::model::expr::max_nan
+                    };
                     out.iter_mut().zip(&rhs).for_each(|(v, &w)| *v = f(*v, w));
                     rows.give(rhs);
                 }

@@ -409,15 +409,17 @@ impl Gen<'_> {
                     // WGSL promises nothing for x / 0 (some devices give 0): IEEE values
                     // there, as on the CPU (wgsl/common.wgsl).
                     Binary::Div => format!("div_ieee({a}, {b})"),
-                    Binary::UnionMin => format!("min({a}, {b})"),
-                    Binary::UnionMax => format!("max({a}, {b})"),
-                    Binary::DifferenceMin => format!("max({a}, -{b})"),
-                    Binary::DifferenceMax => format!("min({a}, -{b})"),
+                    // WGSL's min and max are undefined for NaN: both backends propagate
+                    // it (wgsl/common.wgsl, model::expr::min_nan).
+                    Binary::UnionMin => format!("min_nan({a}, {b})"),
+                    Binary::UnionMax => format!("max_nan({a}, {b})"),
+                    Binary::DifferenceMin => format!("max_nan({a}, -{b})"),
+                    Binary::DifferenceMax => format!("min_nan({a}, -{b})"),
                     Binary::Sheet => format!("abs({a}) - {b}"),
                 })
             }
             Expr::Extremum(kind, xs) => {
-                let f = if *kind == Extremum::Min { "min" } else { "max" };
+                let f = if *kind == Extremum::Min { "min_nan" } else { "max_nan" };
                 let mut acc = self.emit(&xs[0]);
                 for x in &xs[1..] {
                     let v = self.emit(x);

@@ -23,8 +23,30 @@ pub enum Binary {
     Sheet,
 }
 
+/// The smaller of `a` and `b`, NaN when either is NaN: the one rule for min on both backends
+/// (`f64::min` drops a NaN; WGSL's `min` is undefined for one, so `wgsl/common.wgsl`'s
+/// `min_nan` tests bits), so a NaN reaches the non-finite count instead of vanishing.
+#[inline]
+pub fn min_nan(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.min(b)
+    }
+}
+
+/// The larger of `a` and `b`, NaN when either is NaN (see [`min_nan`]).
+#[inline]
+pub fn max_nan(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
+}
+
 impl Binary {
-    /// The operation on two numbers.
+    /// The operation on two numbers (min and max propagate NaN: [`min_nan`]).
     #[inline]
     pub fn apply(self, a: f64, b: f64) -> f64 {
         match self {
@@ -32,10 +54,10 @@ impl Binary {
             Binary::Sub => a - b,
             Binary::Mul | Binary::Xor => a * b,
             Binary::Div => a / b,
-            Binary::UnionMin => a.min(b),
-            Binary::UnionMax => a.max(b),
-            Binary::DifferenceMin => a.max(-b),
-            Binary::DifferenceMax => a.min(-b),
+            Binary::UnionMin => min_nan(a, b),
+            Binary::UnionMax => max_nan(a, b),
+            Binary::DifferenceMin => max_nan(a, -b),
+            Binary::DifferenceMax => min_nan(a, -b),
             Binary::Sheet => a.abs() - b,
         }
     }
@@ -204,8 +226,8 @@ impl Expr {
             Expr::Abs(a) => ev(a).abs(),
             Expr::Pow(a, n) => ev(a).powi(*n),
             Expr::Binary(op, a, b) => op.apply(ev(a), ev(b)),
-            Expr::Extremum(Extremum::Min, xs) => xs.iter().map(ev).fold(f64::INFINITY, f64::min),
-            Expr::Extremum(Extremum::Max, xs) => xs.iter().map(ev).fold(f64::NEG_INFINITY, f64::max),
+            Expr::Extremum(Extremum::Min, xs) => xs.iter().map(ev).fold(f64::INFINITY, min_nan),
+            Expr::Extremum(Extremum::Max, xs) => xs.iter().map(ev).fold(f64::NEG_INFINITY, max_nan),
             Expr::Intersection(xs, bs) => xs.iter().zip(bs).map(|(x, b)| (ev(x) - b).powi(2)).sum(),
             Expr::Modulate(a, b, m) => ev(a) + ev(b) / m,
             Expr::Conv(..) => f64::NAN,

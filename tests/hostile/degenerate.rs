@@ -281,6 +281,23 @@ fn non_finite_samples_are_refused_alike_on_both_backends() {
             &["of 4913 samples are not finite numbers", "change `phi`"],
         );
     }
+    // min, max and the union and difference operations built on them propagate NaN on both
+    // backends, so the count sees it (f64::min would drop it; WGSL's min is undefined there).
+    for phi in [
+        "min((A - A) / (A - A), A)",
+        "max(A, (A - A) / (A - A))",
+        "union_min(A, (A - A) / (A - A))",
+        "union_max((A - A) / (A - A), A)",
+        "difference_min(A, (A - A) / (A - A))",
+        "difference_max((A - A) / (A - A), A)",
+    ] {
+        let dir = setup(&format!("{P}[model]\nphi = \"{phi}\"\n"));
+        refused_on_every_backend(
+            dir.path(),
+            &["eval", "m.toml", "--res", "16", "-o", "out/f.npy"],
+            &["4096 of 4096 samples are not finite numbers", "change `phi`"],
+        );
+    }
     // min(∞, A) is A on both backends, as IEEE 754 says: a right answer, written.
     let dir = setup(&format!("{P}[model]\nphi = \"min(1 / (A - A), A)\"\n"));
     for b in backends() {
