@@ -289,12 +289,20 @@ fn bisect(
         }
         .into());
     };
-    // The fraction grows with the level; 60 halvings reach f64 resolution of any range.
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if mid <= lo || mid >= hi {
-            break;
+    // The fraction grows with the level. Halving the f64s between the ends (their
+    // total-order bits), not the interval, reaches adjacent f64s in at most 64 steps over any
+    // range, [1/9, 1e30] included.
+    let key = |x: f64| {
+        let b = x.to_bits();
+        if b >> 63 == 1 {
+            !b
+        } else {
+            b | 1 << 63
         }
+    };
+    let value = |k: u64| f64::from_bits(if k >> 63 == 1 { k & !(1 << 63) } else { !k });
+    while key(hi) > key(lo) + 1 {
+        let mid = value(key(lo) + (key(hi) - key(lo)) / 2);
         if below(mid)? < fraction {
             lo = mid;
         } else {
@@ -378,4 +386,20 @@ pub fn analyze(model: &Model, domain: Domain, level: f64) -> Result<Analysis, Er
 /// As [`Sampled::level_for_fraction`].
 pub fn level_for_fraction(model: &Model, domain: Domain, fraction: f64) -> Result<f64, Error> {
     Sampled::new(model, domain)?.level_for_fraction(fraction)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bisection_converges_over_a_range_of_many_orders_of_magnitude() {
+        // A fraction that grows with log10 of the level over [1/9, 1e30]: halving the
+        // interval 60 times leaves a bracket 1e12 wide, far from the level 1000.
+        let below = |l: f64| Ok(((l.log10() + 1.0) / 31.0).clamp(0.0, 1.0));
+        let level = bisect(&[(1.0 / 9.0, 1e30)], 4.0 / 31.0, below).unwrap();
+        assert!((level - 1000.0).abs() < 1e-9, "{level}");
+        let level = bisect(&[(-1e30, 1e30)], 0.5, |l: f64| Ok(if l < 0.0 { 0.25 } else { 0.75 }));
+        assert!(level.is_err(), "a jump is a gap: {level:?}");
+    }
 }
