@@ -183,7 +183,7 @@ fn extrema_kernel_equals_the_cpu_rule_on_the_same_grid() {
             let res = rng.int(5, 40) as u32;
             let search = foci::search(&model, &field, res).unwrap();
             let grid = g.foci.sample(&search, res).unwrap();
-            let gpu = g.foci.candidates(&grid).unwrap();
+            let gpu = g.foci.candidates(&grid).unwrap().0;
             let cpu = cpu_candidates_of(&grid);
             assert!(!cpu.is_empty(), "case {case}: a periodic field has extrema");
             assert_eq!(gpu, cpu, "case {case}: {:?} at {res}", model.phi);
@@ -212,7 +212,7 @@ fn extrema_kernel_keeps_ties_plateaus_and_overflowing_counts() {
             g.engine
                 .queue()
                 .write_buffer(field.buffer(), 0, bytemuck::cast_slice(&host));
-            let gpu = g.foci.candidates(&field).unwrap();
+            let gpu = g.foci.candidates(&field).unwrap().0;
             let cpu = cpu_candidates_of(&field);
             assert_eq!(gpu, cpu, "case {case}: {n}³ samples, {levels} levels");
             if n >= 16 {
@@ -279,7 +279,7 @@ fn gpu_candidates_match_the_cpu_search_up_to_near_ties() {
                 model.phi
             );
             let cpu = foci::candidates(&cpu_grid, n);
-            let gpu = g.foci.candidates(&gpu_field).unwrap();
+            let gpu = g.foci.candidates(&gpu_field).unwrap().0;
             assert!(!cpu.is_empty() && !gpu.is_empty(), "case {case}");
             let key = |c: &Candidate| (c.index, c.kind);
             let cpu_keys: Vec<_> = cpu.iter().map(key).collect();
@@ -363,7 +363,7 @@ fn a_gpu_shaped_engine_with_staging_readbacks_agrees_too() {
             let search = foci::search(&model, &FociField::Laplacian, res).unwrap();
             let grid = other.foci.sample(&search, res).unwrap();
             assert_eq!(
-                other.foci.candidates(&grid).unwrap(),
+                other.foci.candidates(&grid).unwrap().0,
                 cpu_candidates_of(&grid),
                 "case {case}"
             );

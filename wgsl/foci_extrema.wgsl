@@ -1,6 +1,8 @@
 // wgsl/foci_extrema.wgsl: the seeds of foci (§5). A sample that is >= (<=) all 26 periodic
 // neighbours and > (<) at least one is a maximum (minimum), the rule of
-// atoms::foci::candidates; a sample that is not finite is always one. Candidates are compacted with an atomic counter; the counter keeps
+// atoms::foci::candidates. A sample that is not finite is never one: it is counted apart, so
+// the host refuses the grid (atoms::foci::finite) without extracting candidates. Candidates
+// are compacted with an atomic counter; the counter keeps
 // counting past the buffer's capacity, so the host sees an overflow and searches again with a
 // bigger buffer instead of losing candidates.
 //
@@ -26,6 +28,8 @@ struct Candidate {
 
 struct Found {
     count: atomic<u32>,
+    // Samples that are ±∞ or NaN.
+    non_finite: atomic<u32>,
     items: array<Candidate>,
 }
 
@@ -48,6 +52,12 @@ fn extrema(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let j = id / n % n;
     let k = id % n;
     let c = at(i, j, k);
+    // A non-finite sample (±∞ or NaN, by its bits: WGSL may assume finite floats) is counted
+    // apart, as the mc kernel counts them, so the host can refuse the grid.
+    if ((bitcast<u32>(c) & 0x7fffffffu) >= 0x7f800000u) {
+        atomicAdd(&found.non_finite, 1u);
+        return;
+    }
     var ge = true;
     var le = true;
     var gt = false;
@@ -70,9 +80,7 @@ fn extrema(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
         }
     }
     var kind = 2u;
-    // A non-finite sample (±∞ or NaN, by its bits: WGSL may assume finite floats) is always
-    // reported, as a maximum, so the host can count and refuse it.
-    if ((bitcast<u32>(c) & 0x7fffffffu) >= 0x7f800000u || (ge && gt)) {
+    if (ge && gt) {
         kind = 0u;
     } else if (le && lt) {
         kind = 1u;

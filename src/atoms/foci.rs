@@ -8,7 +8,7 @@
 
 use crate::cpu::Evaluator;
 use crate::grid::Domain;
-use crate::model::{Expr, FociField, Model, PeriodicSurface};
+use crate::model::{Binary, Expr, FociField, Model, PeriodicSurface};
 
 /// Whether a focus is a maximum or a minimum.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -51,19 +51,60 @@ pub enum FociError {
         /// Samples searched.
         total: u64,
     },
+    /// Non-finite samples on the second, coarser grid that checks the foci's convergence
+    /// ([`convergence_res`]), where the requested grid had none.
+    #[error(
+        "{count} of {total} samples of the searched field are not finite numbers on the {res}³ grid that checks \
+         the foci's convergence (the --res grid had none): the field has a pole (a division by zero or a \
+         negative power of zero) or overflows f32 there, so its extrema mean nothing; change `phi` (for \
+         example keep a denominator away from zero: `1 / (A^2 + 0.01)`)"
+    )]
+    NonFiniteCoarse {
+        /// Samples that are ±∞ or NaN.
+        count: u64,
+        /// Samples on the convergence grid.
+        total: u64,
+        /// The convergence grid's samples per edge.
+        res: u32,
+    },
     /// The searched field does not vary: every sample is an extremum.
     #[error(
-        "{field} is constant over the cell (it varies by at most {range:.3e}, against a magnitude bound of \
-         {bound:.3e}), so it has no isolated extrema to put sites on: check `phi` for terms that cancel \
-         (such as `A - A`), or search the foci of another field"
+        "{field} is constant over the cell (it varies by at most {range:.3e}, against {bound:.3e}, a bound on \
+         what the non-constant terms of `phi` can make it vary by), so it has no isolated extrema to put \
+         sites on: check `phi` for terms that cancel (such as `A - A`), or search the foci of another field"
     )]
     Constant {
         /// Which field: ρ = ∇²φ or φ.
         field: &'static str,
         /// An upper bound on max − min of the field (0 for an exactly constant grid).
         range: f64,
-        /// The magnitude bound the range is measured against.
+        /// The bound on the field's variation the range is measured against: constant
+        /// offsets in `phi` do not count (they vary nothing).
         bound: f64,
+    },
+    /// The searched field varies, but by no more than rounding φ's samples to f32 (the
+    /// device's precision; both backends apply the rule) can make it vary: a large constant
+    /// offset in `phi` leaves too few significant digits for its variation.
+    #[error(
+        "{field} varies by {range:.3e} over the cell at --res {res}, no more than rounding the samples of \
+         φ (magnitude bound {magnitude:.3e}) to f32 can make it vary ({noise:.3e}): a large constant in `phi` \
+         leaves too few digits for the rest; subtract the constant from `phi` (a constant moves no focus)\
+         {}",
+        if *laplacian { ", or lower --res (the rounding of ρ = ∇²φ grows with res²)" } else { "" }
+    )]
+    Precision {
+        /// Which field: ρ = ∇²φ or φ.
+        field: &'static str,
+        /// Whether the field is the finite-difference Laplacian of the samples.
+        laplacian: bool,
+        /// Samples per cell edge.
+        res: usize,
+        /// max − min of the searched field's extrema.
+        range: f64,
+        /// How much f32 rounding of φ can make the searched field vary.
+        noise: f64,
+        /// φ's magnitude bound, constants included.
+        magnitude: f64,
     },
     /// A sampled field's foci depend on the grid.
     #[error(
@@ -119,6 +160,58 @@ impl FociError {
 /// f32 roundings, so the CPU (f64) and the device (f32) decide alike.
 pub const CONSTANT_TOLERANCE: f64 = 1e-6;
 
+/// One f32 rounding step relative to a value (2⁻²³): a sampled field varying by no more than
+/// this times its magnitude bound (times 12 n² for a finite-difference ρ) is refused as
+/// [`FociError::Precision`] on both backends.
+pub const F32_ROUNDING: f64 = 1.0 / (1u64 << 23) as f64;
+
+/// A bound on how much `e` can vary over space: [`Expr::magnitude`] with the constants of
+/// top-level sums and differences (a surface's constant term included) left out, since an
+/// offset moves no extremum and changes no Laplacian.
+fn variation_bound(e: &Expr, surfaces: &[PeriodicSurface]) -> f64 {
+    match e {
+        Expr::Num(_) => 0.0,
+        Expr::Neg(a) => variation_bound(a, surfaces),
+        Expr::Binary(Binary::Add | Binary::Sub, a, b) => variation_bound(a, surfaces) + variation_bound(b, surfaces),
+        Expr::Surface(i) => varying_amplitude(&surfaces[*i]).1,
+        _ => e.magnitude(surfaces, 1.0),
+    }
+}
+
+/// `e` without the constants of its top-level sums and differences: the same Laplacian, and
+/// no offset for f32 samples to lose the field's variation in (`A*A + 80000`). `None` when
+/// nothing is left.
+fn without_offset(e: &Expr) -> Option<Expr> {
+    let boxed = |x: Expr| Box::new(x);
+    match e {
+        Expr::Num(_) => None,
+        Expr::Neg(a) => without_offset(a).map(|x| Expr::Neg(boxed(x))),
+        Expr::Binary(op @ (Binary::Add | Binary::Sub), a, b) => match (without_offset(a), without_offset(b)) {
+            (None, None) => None,
+            (Some(x), None) => Some(x),
+            (None, Some(y)) if *op == Binary::Sub => Some(Expr::Neg(boxed(y))),
+            (None, Some(y)) => Some(y),
+            (Some(x), Some(y)) => Some(Expr::Binary(*op, boxed(x), boxed(y))),
+        },
+        _ => Some(e.clone()),
+    }
+}
+
+/// Refuses a grid of `n`³ samples of which `count` are ±∞ or NaN: both backends count them
+/// while sampling, before any candidate is extracted.
+///
+/// # Errors
+/// [`FociError::NonFinite`] when `count` is not 0.
+pub fn finite(count: u64, n: usize) -> Result<(), FociError> {
+    if count > 0 {
+        return Err(FociError::NonFinite {
+            count,
+            total: (n as u64).pow(3),
+        });
+    }
+    Ok(())
+}
+
 /// The name of the searched field, for messages.
 fn field_name(laplacian: bool) -> &'static str {
     if laplacian {
@@ -165,7 +258,8 @@ pub enum Search {
     /// Any other field: φ sampled, then (for ρ) its periodic finite-difference Laplacian;
     /// refined by a parabola through each seed's neighbours.
     Sampled {
-        /// The model's field.
+        /// The model's field; for ρ, without the constants of its top-level sums, which
+        /// change no Laplacian but would leave f32 samples fewer digits for the rest.
         expr: Expr,
         /// The surfaces it refers to.
         surfaces: Vec<PeriodicSurface>,
@@ -214,7 +308,10 @@ pub fn search(model: &Model, field: &FociField, res: u32) -> Result<Search, Foci
         (Some(sum), FociField::Laplacian) => analytic(laplacian_surface(&sum))?,
         (Some(sum), FociField::Phi) => analytic(sum)?,
         (None, f) => Search::Sampled {
-            expr,
+            expr: match f {
+                FociField::Laplacian => without_offset(&expr).unwrap_or(Expr::Num(0.0)),
+                FociField::Phi => expr,
+            },
             surfaces: model.surfaces.clone(),
             laplacian: *f == FociField::Laplacian,
         },
@@ -229,13 +326,29 @@ pub fn search(model: &Model, field: &FociField, res: u32) -> Result<Search, Foci
 pub fn foci(model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, FociError> {
     let search = search(model, field, res)?;
     let grid = sample(&search, res)?;
+    finite(grid.iter().filter(|v| !v.is_finite()).count() as u64, res as usize)?;
     let found = refine(&search, &candidates(&grid, res as usize), res as usize).map_err(|e| e.for_field(field))?;
     if let Some(coarse) = convergence_res(&search, res) {
         let grid = sample(&search, coarse)?;
+        finite(grid.iter().filter(|v| !v.is_finite()).count() as u64, coarse as usize)
+            .map_err(|e| coarse_grid(e, coarse))?;
         let other = refine(&search, &candidates(&grid, coarse as usize), coarse as usize)?;
         converged(&search, (res, found.len()), (coarse, other.len()))?;
     }
     Ok(found)
+}
+
+/// A non-finite refusal from the convergence grid of `coarse` samples per edge, which the
+/// user did not ask for: the message names it.
+pub fn coarse_grid(e: FociError, coarse: u32) -> FociError {
+    match e {
+        FociError::NonFinite { count, total } => FociError::NonFiniteCoarse {
+            count,
+            total,
+            res: coarse,
+        },
+        e => e,
+    }
 }
 
 /// The second grid on which a sampled field's foci are counted (see [`converged`]): half
@@ -294,23 +407,18 @@ pub fn sample(search: &Search, res: u32) -> Result<Vec<f64>, FociError> {
 /// parabola by `search`, then merged modulo the cell and classed. The result does not depend
 /// on the candidates' order.
 ///
-/// Both backends end here, so they refuse alike. A sampled grid's range is read off the
+/// Both backends end here, so they refuse alike; both have refused non-finite grids
+/// ([`finite`]) before. A sampled grid's range is read off the
 /// candidates: the largest sample of a non-constant periodic grid is always a maximum
 /// candidate (on a plateau, the plateau's rim is), the smallest a minimum one.
 ///
 /// # Errors
-/// [`FociError::NonFinite`] when a sample is ±∞ or NaN (every such sample is a candidate);
 /// [`FociError::Constant`] when the samples vary by no more than [`CONSTANT_TOLERANCE`] of
-/// the field's magnitude bound; [`FociError::NotIsolated`] when a cosine sum's extremum lies
-/// on a curve or surface of extrema (see [`super::isolation`]).
+/// what the field's non-constant terms can make it vary by; [`FociError::Precision`] when
+/// they vary by no more than f32 rounding of φ's magnitude can ([`F32_ROUNDING`]);
+/// [`FociError::NotIsolated`] when a cosine sum's extremum lies on a curve or surface of
+/// extrema (see [`super::isolation`]).
 pub fn refine(search: &Search, candidates: &[Candidate], n: usize) -> Result<Vec<Focus>, FociError> {
-    let count = candidates.iter().filter(|c| !c.stencil[0].is_finite()).count() as u64;
-    if count > 0 {
-        return Err(FociError::NonFinite {
-            count,
-            total: (n as u64).pow(3),
-        });
-    }
     if let Search::Sampled {
         expr,
         surfaces,
@@ -323,21 +431,34 @@ pub fn refine(search: &Search, candidates: &[Candidate], n: usize) -> Result<Vec
             (Some(t), Some(b)) => t - b,
             _ => 0.0,
         };
-        // A finite-difference Laplacian is bounded by 12 n² times φ's bound.
-        let phi_bound = expr.magnitude(surfaces, 1.0);
-        let mut bound = if *laplacian {
-            12.0 * (n * n) as f64 * phi_bound
-        } else {
-            phi_bound
-        };
+        // A finite-difference Laplacian is bounded by 12 n² times φ's bound; a constant
+        // offset in φ changes neither it nor φ's extrema, so it does not count.
+        let scale = if *laplacian { 12.0 * (n * n) as f64 } else { 1.0 };
+        let mut bound = scale * variation_bound(expr, surfaces);
         if !bound.is_finite() {
             bound = top.chain(bottom).map(f64::abs).fold(0.0, f64::max);
         }
-        if range.is_nan() || range <= CONSTANT_TOLERANCE * bound {
+        // What rounding φ's samples to f32 can do: the offset counts here. Where it can do
+        // more than the constant tolerance allows, a constant offset dominates `phi`, and a
+        // range within it says so (the device's f32 may have rounded the variation away).
+        let magnitude = expr.magnitude(surfaces, 1.0);
+        let noise = scale * F32_ROUNDING * magnitude;
+        let offset_dominates = magnitude.is_finite() && noise > CONSTANT_TOLERANCE * bound;
+        if !offset_dominates && (range.is_nan() || range <= CONSTANT_TOLERANCE * bound) {
             return Err(FociError::Constant {
                 field: field_name(*laplacian),
                 range,
                 bound,
+            });
+        }
+        if offset_dominates && (range.is_nan() || range <= noise) {
+            return Err(FociError::Precision {
+                field: field_name(*laplacian),
+                laplacian: *laplacian,
+                res: n,
+                range,
+                noise,
+                magnitude,
             });
         }
     }
@@ -427,8 +548,8 @@ pub fn periodic_laplacian(g: &[f64], n: usize) -> Vec<f64> {
 /// The samples of a periodic grid (C order, `n` per edge) that are ≥ (≤) all 26 periodic
 /// neighbours and > (<) at least one, in index order: maxima (minima). A sample that is both
 /// (impossible unless all neighbours are equal, which the strict part excludes) counts as a
-/// maximum. A sample that is not finite is always a candidate (a maximum), so that
-/// [`refine`] counts and refuses it. `wgsl/foci_extrema.wgsl` applies the same rule.
+/// maximum. A sample that is not finite is never a candidate: [`finite`] refuses such a grid
+/// first. `wgsl/foci_extrema.wgsl` applies the same rule.
 pub fn candidates(g: &[f64], n: usize) -> Vec<Candidate> {
     let at = |i: usize, j: usize, k: usize| g[(i % n * n + j % n) * n + k % n];
     let mut out = Vec::new();
@@ -451,7 +572,9 @@ pub fn candidates(g: &[f64], n: usize) -> Vec<Candidate> {
                         }
                     }
                 }
-                let kind = if !c.is_finite() || (ge && gt) {
+                let kind = if !c.is_finite() {
+                    continue;
+                } else if ge && gt {
                     Kind::Max
                 } else if le && lt {
                     Kind::Min

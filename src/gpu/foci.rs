@@ -54,8 +54,8 @@ pub struct RawCandidate {
     pub stencil: [f32; 7],
 }
 
-/// Bytes of the counter in front of the candidates.
-const COUNT_BYTES: u64 = 4;
+/// Bytes of the counters in front of the candidates: candidates, then non-finite samples.
+const COUNT_BYTES: u64 = 8;
 
 /// Why a device search failed: the model cannot be searched, or the device failed.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -109,11 +109,14 @@ impl GpuFoci {
     pub fn foci(&self, model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, GpuFociError> {
         let search = foci::search(model, field, res)?;
         let grid = self.sample(&search, res)?;
-        let found = self.candidates(&grid)?;
+        let (found, non_finite) = self.candidates(&grid)?;
+        foci::finite(non_finite, res as usize)?;
         let fine = foci::refine(&search, &found, res as usize).map_err(|e| e.for_field(field))?;
         if let Some(coarse) = foci::convergence_res(&search, res) {
             let grid = self.sample(&search, coarse)?;
-            let other = foci::refine(&search, &self.candidates(&grid)?, coarse as usize)?;
+            let (other, non_finite) = self.candidates(&grid)?;
+            foci::finite(non_finite, coarse as usize).map_err(|e| foci::coarse_grid(e, coarse))?;
+            let other = foci::refine(&search, &other, coarse as usize)?;
             foci::converged(&search, (res, fine.len()), (coarse, other.len()))?;
         }
         Ok(fine)
@@ -199,32 +202,41 @@ impl GpuFoci {
         inner.wait(&what, Some(submission))
     }
 
-    /// The candidates of a cubic device grid (one periodic cell), in index order: the same
-    /// rule, wrap and stencils as [`crate::atoms::foci::candidates`]. The buffer starts at a
-    /// size that holds the usual handful; when more are found the search runs again with room
-    /// for exactly that many, so none is ever dropped.
+    /// The candidates of a cubic device grid (one periodic cell), in index order, and how many
+    /// of its samples are ±∞ or NaN: the same rule, wrap and stencils as
+    /// [`crate::atoms::foci::candidates`]. The buffer starts at a size that holds the usual
+    /// handful; when more are found the search runs again with room for exactly that many,
+    /// so none is ever dropped. A grid with non-finite samples is not searched again: its
+    /// candidates are incomplete, and [`crate::atoms::foci::finite`] refuses it.
     ///
     /// # Errors
     /// [`GpuError::Model`] for a grid that is not a cube, [`GpuError::TooLarge`] when the
     /// grid or the candidates exceed one binding, device errors as values.
-    pub fn candidates(&self, grid: &GpuField) -> Result<Vec<Candidate>, GpuError> {
+    pub fn candidates(&self, grid: &GpuField) -> Result<(Vec<Candidate>, u64), GpuError> {
         let n = self.cube(grid)?;
         let cells = (n as u64).pow(3);
         let mut capacity = (cells / 64).clamp(256, 1 << 16);
         loop {
             match self.try_candidates(grid, n, capacity)? {
-                Ok(mut found) => {
+                (_, non_finite) if non_finite > 0 => return Ok((Vec::new(), non_finite)),
+                (Ok(mut found), _) => {
                     found.sort_by_key(|c| c.index);
-                    return Ok(found);
+                    return Ok((found, 0));
                 }
                 // The counter says how many there are: room for all of them next time.
-                Err(count) => capacity = count,
+                (Err(count), _) => capacity = count,
             }
         }
     }
 
-    /// One search with room for `capacity` candidates: them, or how many there were.
-    fn try_candidates(&self, grid: &GpuField, n: u32, capacity: u64) -> Result<Result<Vec<Candidate>, u64>, GpuError> {
+    /// One search with room for `capacity` candidates: them, or how many there were; and the
+    /// count of non-finite samples.
+    fn try_candidates(
+        &self,
+        grid: &GpuField,
+        n: u32,
+        capacity: u64,
+    ) -> Result<(Result<Vec<Candidate>, u64>, u64), GpuError> {
         let inner = &self.engine.inner;
         let record = std::mem::size_of::<RawCandidate>() as u64;
         let bytes = COUNT_BYTES + capacity * record;
@@ -280,11 +292,12 @@ impl GpuFoci {
         })?;
         read_mapped(inner, &found, bytes, submission, &what, |b| {
             let count = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64;
+            let non_finite = u32::from_le_bytes([b[4], b[5], b[6], b[7]]) as u64;
             if count > capacity {
-                return Err(count);
+                return (Err(count), non_finite);
             }
             let records = &b[COUNT_BYTES as usize..][..(count * record) as usize];
-            Ok(records
+            let found = records
                 .chunks_exact(record as usize)
                 .map(|r| {
                     let c: RawCandidate = bytemuck::pod_read_unaligned(r);
@@ -294,7 +307,8 @@ impl GpuFoci {
                         stencil: c.stencil.map(f64::from),
                     }
                 })
-                .collect())
+                .collect();
+            (Ok(found), non_finite)
         })
     }
 
@@ -369,6 +383,7 @@ mod tests {
             ]
         );
         let (_, found) = members(&kernels::source(EXTREMA, 8), "Found");
-        assert_eq!(found[1].1 as u64, COUNT_BYTES, "candidates follow the counter");
+        assert_eq!(found[1].1, 4, "the non-finite count follows the candidates' count");
+        assert_eq!(found[2].1 as u64, COUNT_BYTES, "candidates follow the counters");
     }
 }

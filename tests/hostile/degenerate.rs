@@ -308,3 +308,51 @@ fn non_finite_samples_are_refused_alike_on_both_backends() {
         assert!(o.status.success(), "{b}: {}", text(&o));
     }
 }
+
+#[test]
+fn a_field_non_finite_everywhere_is_refused_before_its_candidates_are_extracted() {
+    // Every sample NaN: counted apart while sampling, not extracted as 200³ candidates (which
+    // the device could not hold in one binding).
+    let dir = setup(&foci_model("(A - A) / (A - A)"));
+    refused_on_every_backend(
+        dir.path(),
+        &["atoms", "m.toml", "--res", "200", "-o", "out/a.xyz"],
+        &[
+            "8000000 of 8000000 samples of the searched field are not finite numbers",
+            "change `phi`",
+        ],
+    );
+}
+
+#[test]
+fn a_constant_offset_does_not_make_a_field_constant() {
+    // ρ = ∇²φ of A·A varies by about 940 whatever constant is added to φ; the offset moves
+    // no focus, so the sites are those of A·A.
+    let sites = |phi: &str, b: &str| {
+        let dir = setup(&foci_model(phi));
+        let o = cand_in(dir.path(), &["atoms", "m.toml", "-o", "out/a.xyz", "--backend", b]);
+        assert!(o.status.success(), "{phi} on {b}: {}", text(&o));
+        std::fs::read_to_string(dir.path().join("out/a.xyz"))
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap()
+            .to_string()
+    };
+    for b in backends() {
+        assert_eq!(sites("A*A + 80000", b), sites("A*A", b), "{b}");
+    }
+    // An offset the search cannot take off (a surface's level) that leaves f32 too few
+    // digits for ρ says so, on both backends.
+    let model = foci_model("B + A*A").replace("[model]", "B = { preset = \"P\", level = 1e9 }\n[model]");
+    let dir = setup(&model);
+    refused_on_every_backend(
+        dir.path(),
+        &["atoms", "m.toml", "-o", "out/a.xyz"],
+        &[
+            "no more than rounding the samples of φ",
+            "subtract the constant from `phi`",
+            "lower --res",
+        ],
+    );
+}
