@@ -38,6 +38,26 @@ pub enum Error {
         /// Samples taken.
         total: u64,
     },
+    /// Non-finite samples in one slab of a mesh that is made slab by slab: the mesh stops at
+    /// the first slab with any, so the rest of the grid is not counted.
+    #[error(
+        "{count} of the {total} samples in x planes {first}..={last} (of 0..={planes}), the first slab of the \
+         mesh with any, are not finite numbers (the mesh stops there; the rest of the grid is not counted): \
+         the field has a pole (a division by zero or a negative power of zero) or overflows f32 on the grid; \
+         change `phi` (for example keep a denominator away from zero: `1 / (A^2 + 0.01)`) or the grid"
+    )]
+    NonFiniteSlab {
+        /// Samples in the slab that are ±∞ or NaN.
+        count: u64,
+        /// Samples in the slab.
+        total: u64,
+        /// The slab's first x plane.
+        first: u64,
+        /// The slab's last x plane.
+        last: u64,
+        /// The grid's last x plane.
+        planes: u64,
+    },
     /// A bug in cand-gpu itself.
     #[error("internal error: {0} (please report it)")]
     Internal(String),

@@ -295,9 +295,17 @@ impl Mesher {
                 }
                 // Both backends count the slab's non-finite samples; a pole is no surface.
                 if tm.non_finite > 0 {
-                    result = Err(Error::NonFinite {
-                        count: tm.non_finite,
-                        total: planes as u64 * plane as u64,
+                    let (count, total) = (tm.non_finite, planes as u64 * plane as u64);
+                    result = Err(if x0 == 0 && x1 == shape[0] {
+                        Error::NonFinite { count, total }
+                    } else {
+                        Error::NonFiniteSlab {
+                            count,
+                            total,
+                            first: x0,
+                            last: x1,
+                            planes: shape[0],
+                        }
                     });
                     break;
                 }

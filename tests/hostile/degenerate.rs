@@ -356,3 +356,23 @@ fn a_constant_offset_does_not_make_a_field_constant() {
         ],
     );
 }
+
+#[test]
+fn a_mesh_made_in_slabs_says_its_non_finite_count_is_one_slab_s() {
+    // 1 / A at res 64 in 1 MiB tiles: the mesh stops at the first slab with a pole, and the
+    // count it gives is that slab's, said so, not the grid's (a device that meshes the grid
+    // in one slab gives the grid's).
+    let dir = setup(&format!("{P}[model]\nphi = \"1 / A\"\n"));
+    let args = ["mesh", "m.toml", "--res", "64", "--tile-mib", "1", "-o", "out/m.stl"];
+    refused_on_every_backend(dir.path(), &args, &["are not finite numbers", "change `phi`"]);
+    for b in backends() {
+        let mut all = args.to_vec();
+        all.extend(["--backend", b]);
+        let e = text(&cand_in(dir.path(), &all));
+        let slab = e.contains("samples in x planes 0..=") && e.contains("the first slab of the mesh with any");
+        assert!(slab || e.contains("of 274625 samples are"), "{b}: {e}");
+        if b == "cpu" {
+            assert!(slab, "{e}");
+        }
+    }
+}
