@@ -1,7 +1,7 @@
 //! From a model's `[atoms]` section to a [`Crystal`]: foci (§5) or loci by intersection (§4.1)
 //! searched in one period, then placed in the physical cell.
 
-use super::cell::{reduce, Reduction};
+use super::cell::{reduce, site_tolerance, Reduction};
 use super::crystal::Crystal;
 use super::curves::{curves, cuts, Polyline};
 use super::foci::{foci, FociError, Focus, Kind};
@@ -119,22 +119,20 @@ pub type FociSearch<'a> = dyn Fn(&Model, &FociField, u32) -> Result<Vec<Focus>, 
 /// As [`crystal`], and the search's own errors.
 pub fn crystal_with(model: &Model, res: u32, search: &FociSearch) -> Result<(Crystal, Report), BuildError> {
     let (searched, mut report) = unreduced(model, res, search)?;
-    report.period = [0, 1, 2].map(|a| {
-        let len = searched.cell[a].iter().map(|x| x * x).sum::<f64>().sqrt();
-        (len / model.cell[a]).round().max(1.0) as u32
-    });
-    let (crystal, reduction) = reduce(&searched);
+    let (crystal, reduction) = reduce(&searched, site_tolerance(res, report.period));
     report.reduction = reduction;
     Ok((crystal, report))
 }
 
 /// As [`crystal_with`], in the cell of the functions' common period that was searched (sorted,
-/// not reduced): what [`super::sets::merge`] combines.
+/// not reduced; [`Report::period`] says how many model cells): what [`super::sets::merge`]
+/// combines.
 pub(crate) fn unreduced(model: &Model, res: u32, search: &FociSearch) -> Result<(Crystal, Report), BuildError> {
     let mut report = Report::default();
     let crystal = match model.atoms.as_ref().ok_or(BuildError::NoAtoms)? {
         AtomsSpec::Foci { field, max, min } => {
             let found = search(model, field, res)?;
+            report.period = [1; 3];
             let mut c = Crystal::orthorhombic(model.cell);
             let mut per_class: Vec<(Kind, usize, f64, usize)> = Vec::new();
             for f in &found {
@@ -170,6 +168,7 @@ pub(crate) fn unreduced(model: &Model, res: u32, search: &FociSearch) -> Result<
         } => {
             let s = surfaces.map(|i| &model.surfaces[i]);
             let (period, loci) = intersect(s, *levels, res)?;
+            report.period = period;
             let mut c = Crystal::orthorhombic([0, 1, 2].map(|a| model.cell[a] * period[a] as f64));
             for l in &loci {
                 c.push(species, l.frac);
@@ -197,6 +196,7 @@ pub(crate) fn unreduced(model: &Model, res: u32, search: &FociSearch) -> Result<
         } => {
             let s = surfaces.map(|i| &model.surfaces[i]);
             let period = super::loci::period(&s)?;
+            report.period = period;
             let lines = curves(s[0], s[1], [levels[0], levels[1]], period, res)?;
             let mut c = Crystal::orthorhombic([0, 1, 2].map(|a| model.cell[a] * period[a] as f64));
             let mut sites: Vec<[f64; 3]> = Vec::new();

@@ -11,8 +11,19 @@
 
 use super::crystal::{tidy, wrap, Crystal, Site};
 
-/// Two sites closer than this per axis, in fractions of the cell being reduced, are one site.
+/// The tightest tolerance [`site_tolerance`] gives: two sites closer than this per axis, in
+/// fractions of the cell being reduced, are always one site.
 pub const SAME_SITE: f64 = 1e-6;
+
+/// How close (per axis, in fractions of the searched cell of `period` model cells) two sites
+/// of a search on `res` samples per model cell must be to be one site: a quarter of a
+/// voxel, well above the accuracy of a sampled focus (a parabola through its neighbours) or
+/// of a modulation cut, and half the distance below which the search merges its sites.
+/// A tolerance tighter than the search's accuracy would make the cell depend on --res.
+pub fn site_tolerance(res: u32, period: [u32; 3]) -> f64 {
+    let cells = period.iter().copied().max().unwrap_or(1).max(1) as f64;
+    (0.25 / (res.max(1) as f64 * cells)).max(SAME_SITE)
+}
 
 /// Bases larger than this are not searched for centring translations (the search is
 /// quadratic in the sites); [`Reduction::translations`] is then `None`.
@@ -47,10 +58,12 @@ impl Reduction {
 }
 
 /// `crystal` in the smallest cell, cut along its own cell vectors, whose translations map its
-/// sites (with species) onto themselves; the basis is sorted. A crystal without sites comes
-/// back unchanged.
-pub fn reduce(crystal: &Crystal) -> (Crystal, Reduction) {
-    let lookup = Lookup::new(crystal);
+/// sites (with species) onto themselves, sites within `tol` (per axis, in fractions of
+/// `crystal`'s cell; see [`site_tolerance`]) being one; each site of the cut cell is the
+/// average of the sites that map onto it. The basis is sorted. A crystal without sites
+/// comes back unchanged.
+pub fn reduce(crystal: &Crystal, tol: f64) -> (Crystal, Reduction) {
+    let lookup = Lookup::new(crystal, tol);
     let mut divisions = [1u32; 3];
     if !crystal.sites.is_empty() {
         // A period of 1/m of the cell splits every species into m equal parts.
@@ -78,7 +91,7 @@ pub fn reduce(crystal: &Crystal) -> (Crystal, Reduction) {
         kinds: crystal.kinds.clone(),
         sites: Vec::with_capacity(crystal.sites.len()),
     };
-    let tol = divisions.map(|d| SAME_SITE * d as f64);
+    let tol = divisions.map(|d| tol * d as f64);
     let mut mapped: Vec<Site> = crystal
         .sites
         .iter()
@@ -90,6 +103,8 @@ pub fn reduce(crystal: &Crystal) -> (Crystal, Reduction) {
     mapped.sort_by(|a, b| a.kind.cmp(&b.kind).then(a.frac[0].total_cmp(&b.frac[0])));
     // Sorted by kind and x, a site's duplicates are among the last kept ones within the
     // tolerance in x, or, near x = 1, among the first ones of its kind near x = 0.
+    // Each kept site sums the (nearest-image) offsets of the sites that map onto it.
+    let mut sums: Vec<([f64; 3], usize)> = Vec::new();
     let mut first_of_kind = 0;
     for s in mapped {
         if out.sites.last().is_some_and(|l| l.kind != s.kind) {
@@ -98,33 +113,47 @@ pub fn reduce(crystal: &Crystal) -> (Crystal, Reduction) {
         let kept = &out.sites[first_of_kind..];
         let back = kept
             .iter()
+            .enumerate()
             .rev()
-            .take_while(|q| s.frac[0] - q.frac[0] < tol[0])
-            .any(|q| periodic_close(q.frac, s.frac, tol));
-        let front = s.frac[0] > 1.0 - tol[0]
-            && kept
-                .iter()
-                .take_while(|q| q.frac[0] < s.frac[0] + tol[0] - 1.0)
-                .any(|q| periodic_close(q.frac, s.frac, tol));
-        if !back && !front {
-            out.sites.push(s);
+            .take_while(|(_, q)| s.frac[0] - q.frac[0] < tol[0])
+            .find(|(_, q)| periodic_close(q.frac, s.frac, tol))
+            .map(|(i, _)| i);
+        let front = || {
+            kept.iter()
+                .enumerate()
+                .take_while(|(_, q)| q.frac[0] < s.frac[0] + tol[0] - 1.0)
+                .find(|(_, q)| periodic_close(q.frac, s.frac, tol))
+                .map(|(i, _)| i)
+        };
+        let same = back.or_else(|| if s.frac[0] > 1.0 - tol[0] { front() } else { None });
+        match same {
+            Some(i) => {
+                let q = out.sites[first_of_kind + i].frac;
+                let sum = &mut sums[first_of_kind + i];
+                for a in 0..3 {
+                    let d = s.frac[a] - q[a];
+                    sum.0[a] += d - d.round();
+                }
+                sum.1 += 1;
+            }
+            None => {
+                out.sites.push(s);
+                sums.push(([0.0; 3], 1));
+            }
         }
+    }
+    for (site, (sum, n)) in out.sites.iter_mut().zip(&sums) {
+        site.frac = [0, 1, 2].map(|a| tidy(wrap(site.frac[a] + sum[a] / *n as f64)));
     }
     let cells: usize = divisions.iter().map(|&d| d as usize).product();
     if out.sites.len() * cells != crystal.sites.len() {
         // Not a clean period after all (sites within the tolerance of two others): keep the cell.
         let mut same = crystal.clone();
         same.sort();
-        return (
-            same,
-            Reduction {
-                divisions: [1; 3],
-                translations: None,
-            },
-        );
+        return (same, Reduction::default());
     }
     out.sort();
-    let translations = centring(&out);
+    let translations = centring(&out, tol.iter().copied().fold(SAME_SITE, f64::max));
     (
         out,
         Reduction {
@@ -135,11 +164,11 @@ pub fn reduce(crystal: &Crystal) -> (Crystal, Reduction) {
 }
 
 /// The translations within the cell that map the sites of `c` onto themselves.
-fn centring(c: &Crystal) -> Option<usize> {
+fn centring(c: &Crystal, tol: f64) -> Option<usize> {
     if c.sites.is_empty() || c.sites.len() > MAX_CENTRING_SITES {
         return None;
     }
-    let lookup = Lookup::new(c);
+    let lookup = Lookup::new(c, tol);
     let counts = c.counts();
     let rare = (0..c.kinds.len())
         .filter(|&k| counts[k] > 0)
@@ -154,14 +183,15 @@ fn centring(c: &Crystal) -> Option<usize> {
     )
 }
 
-/// The sites of a crystal, per kind, sorted by x for lookups within [`SAME_SITE`].
+/// The sites of a crystal, per kind, sorted by x for lookups within `tol`.
 struct Lookup<'a> {
     crystal: &'a Crystal,
     by_kind: Vec<Vec<[f64; 3]>>,
+    tol: f64,
 }
 
 impl<'a> Lookup<'a> {
-    fn new(crystal: &'a Crystal) -> Self {
+    fn new(crystal: &'a Crystal, tol: f64) -> Self {
         let mut by_kind = vec![Vec::new(); crystal.kinds.len()];
         for s in &crystal.sites {
             by_kind[s.kind].push(s.frac.map(wrap));
@@ -169,14 +199,15 @@ impl<'a> Lookup<'a> {
         for v in &mut by_kind {
             v.sort_by(|a, b| a[0].total_cmp(&b[0]));
         }
-        Lookup { crystal, by_kind }
+        Lookup { crystal, by_kind, tol }
     }
 
-    /// Whether a site of `kind` lies within [`SAME_SITE`] of `p` (periodically).
+    /// Whether a site of `kind` lies within the tolerance of `p` (periodically).
     fn has(&self, kind: usize, p: [f64; 3]) -> bool {
         let v = &self.by_kind[kind];
         let p = p.map(wrap);
-        let tol = [SAME_SITE; 3];
+        let t = self.tol;
+        let tol = [t; 3];
         let scan = |lo: f64, hi: f64| {
             let start = v.partition_point(|q| q[0] < lo);
             v[start..]
@@ -184,9 +215,9 @@ impl<'a> Lookup<'a> {
                 .take_while(|q| q[0] <= hi)
                 .any(|q| periodic_close(*q, p, tol))
         };
-        scan(p[0] - SAME_SITE, p[0] + SAME_SITE)
-            || (p[0] < SAME_SITE && scan(1.0 + p[0] - SAME_SITE, 1.0))
-            || (p[0] > 1.0 - SAME_SITE && scan(0.0, p[0] + SAME_SITE - 1.0))
+        scan(p[0] - t, p[0] + t)
+            || (p[0] < t && scan(1.0 + p[0] - t, 1.0))
+            || (p[0] > 1.0 - t && scan(0.0, p[0] + t - 1.0))
     }
 
     /// Whether translating every site by `t` (fractions of the cell) lands on a site of the
@@ -199,14 +230,17 @@ impl<'a> Lookup<'a> {
     }
 }
 
-fn periodic_close(a: [f64; 3], b: [f64; 3], tol: [f64; 3]) -> bool {
+/// Whether `a` and `b` (cell fractions) are within `tol` of each other along every axis,
+/// periodically.
+pub(crate) fn periodic_close(a: [f64; 3], b: [f64; 3], tol: [f64; 3]) -> bool {
     (0..3).all(|i| {
         let d = (a[i] - b[i]).rem_euclid(1.0);
         d.min(1.0 - d) < tol[i]
     })
 }
 
-fn gcd(mut x: usize, mut y: usize) -> usize {
+/// The greatest common divisor.
+pub(crate) fn gcd(mut x: usize, mut y: usize) -> usize {
     while y != 0 {
         (x, y) = (y, x % y);
     }
@@ -268,7 +302,7 @@ mod tests {
                 1 + (trial as u32 / 3) % 4,
                 1 + (trial as u32 / 12) % 2,
             ];
-            let (back, r) = reduce(&repeated(&basis, reps));
+            let (back, r) = reduce(&repeated(&basis, reps), SAME_SITE);
             assert_eq!(r.divisions, reps, "trial {trial}");
             assert_eq!(r.translations, Some(1), "trial {trial}");
             assert_eq!(back.sites.len(), basis.sites.len(), "trial {trial}");
@@ -288,11 +322,42 @@ mod tests {
     }
 
     #[test]
+    fn sites_as_accurate_as_a_search_reduce_and_are_averaged() {
+        // A basis repeated 2×2×1 with each copy off by up to a tenth of a voxel of a --res 32
+        // search (what a sampled focus's parabola gives): one period, each site the mean.
+        let mut basis = Crystal::orthorhombic([2.0; 3]);
+        basis.push("Si", [0.1, 0.2, 0.3]);
+        basis.push("O", [0.6, 0.7, 0.8]);
+        let mut big = repeated(&basis, [2, 2, 1]);
+        let mut rng = Rng(3);
+        for s in &mut big.sites {
+            for f in &mut s.frac {
+                *f += (rng.next() - 0.5) * 0.2 / 64.0;
+            }
+        }
+        let tol = site_tolerance(32, [1, 1, 1]);
+        let (c, r) = reduce(&big, tol);
+        assert_eq!(r.divisions, [2, 2, 1]);
+        assert_eq!(c.sites.len(), 2);
+        // The mean of the four copies, in the reduced cell's fractions.
+        for site in &c.sites {
+            let want = basis.sites.iter().find(|b| b.kind == site.kind).unwrap().frac;
+            assert!(periodic_close(site.frac, want, [0.1 / 32.0; 3]), "{site:?} vs {want:?}");
+        }
+        let copies: Vec<_> = big.sites.iter().filter(|s| s.kind == 0).collect();
+        let mean_x = copies.iter().map(|s| (s.frac[0] * 2.0).rem_euclid(1.0)).sum::<f64>() / 4.0;
+        let si = c.sites.iter().find(|s| s.kind == 0).unwrap();
+        assert!((si.frac[0] - mean_x).abs() < 1e-12, "{} vs {mean_x}", si.frac[0]);
+        // The exact tolerance keeps the inexact copies apart: the cell stays.
+        assert!(reduce(&big, SAME_SITE).1.is_identity());
+    }
+
+    #[test]
     fn body_centring_stays_inside_a_cubic_cell() {
         let mut bcc = Crystal::orthorhombic([2.87; 3]);
         bcc.push("Fe", [0.0; 3]);
         bcc.push("Fe", [0.5; 3]);
-        let (c, r) = reduce(&repeated(&bcc, [2, 3, 1]));
+        let (c, r) = reduce(&repeated(&bcc, [2, 3, 1]), SAME_SITE);
         assert_eq!(r.divisions, [2, 3, 1]);
         assert_eq!(r.translations, Some(2));
         assert_eq!(c.sites.len(), 2);
@@ -305,19 +370,19 @@ mod tests {
         let mut c = Crystal::orthorhombic([4.0, 2.0, 2.0]);
         c.push("Cs", [0.1, 0.0, 0.0]);
         c.push("Cl", [0.6, 0.0, 0.0]);
-        let (same, r) = reduce(&c);
+        let (same, r) = reduce(&c, SAME_SITE);
         assert!(r.is_identity());
         assert_eq!(same.sites.len(), 2);
         c.push("Cl", [0.1, 0.5, 0.5]);
         c.push("Cs", [0.6, 0.5, 0.5]);
-        assert_eq!(reduce(&c).1.divisions, [1, 1, 1]);
+        assert_eq!(reduce(&c, SAME_SITE).1.divisions, [1, 1, 1]);
     }
 
     #[test]
     fn an_empty_crystal_is_left_alone() {
         let c = Crystal::orthorhombic([1.0; 3]);
         assert_eq!(
-            reduce(&c),
+            reduce(&c, SAME_SITE),
             (
                 c,
                 Reduction {

@@ -3,11 +3,9 @@
 //! cuts that cell down to the period of all the sites together.
 
 use super::build::{unreduced, BuildError, FociSearch, Report};
+use super::cell::{gcd, periodic_close, site_tolerance};
 use super::crystal::{wrap, Crystal};
 use crate::model::{AtomsSpec, Model};
-
-/// Two sites closer than this (in cell fractions, per axis) are the same site.
-const SAME_SITE: f64 = 1e-6;
 
 /// The crystal of every set in `sets` (foci searched by `search`), in a cell of the least
 /// common multiple of their functions' periods, not yet reduced; the report lists each set's
@@ -32,14 +30,15 @@ pub fn merge(
         built.push(unreduced(&one, res, search)?);
     }
     // Each set's crystal is orthorhombic over a whole number of the model's cells.
-    let period = |c: &Crystal| [0, 1, 2].map(|a| (c.cell[a][a] / model.cell[a]).round().max(1.0) as u64);
+    let period = |r: &Report| r.period.map(|p| p.max(1) as u64);
     let mut total = [1u64; 3];
-    for (c, _) in &built {
-        let p = period(c);
+    for (_, r) in &built {
+        let p = period(r);
         for a in 0..3 {
             total[a] = lcm(total[a], p[a]);
         }
     }
+    let tol = [site_tolerance(res, total.map(|t| t as u32)); 3];
     let mut out = Crystal::orthorhombic([0, 1, 2].map(|a| model.cell[a] * total[a] as f64));
     let mut owner: Vec<usize> = Vec::new();
     let mut report = Report::default();
@@ -47,7 +46,7 @@ pub fn merge(
         report
             .classes
             .extend(r.classes.iter().map(|l| format!("set {}: {l}", n + 1)));
-        let p = period(c);
+        let p = period(r);
         let copies = [0, 1, 2].map(|a| total[a] / p[a]);
         let first_new = out.sites.len();
         for s in &c.sites {
@@ -56,7 +55,10 @@ pub fn merge(
                     for k in 0..copies[2] {
                         let shift = [i, j, k];
                         let f = [0, 1, 2].map(|a| wrap((s.frac[a] + shift[a] as f64) / copies[a] as f64));
-                        if let Some(m) = out.sites[..first_new].iter().position(|o| same(o.frac, f)) {
+                        if let Some(m) = out.sites[..first_new]
+                            .iter()
+                            .position(|o| periodic_close(o.frac, f, tol))
+                        {
                             return Err(BuildError::Overlap {
                                 first: owner[m] + 1,
                                 second: n + 1,
@@ -70,24 +72,12 @@ pub fn merge(
             }
         }
     }
+    report.period = total.map(|t| t as u32);
     Ok((out, report))
 }
 
-fn same(a: [f64; 3], b: [f64; 3]) -> bool {
-    (0..3).all(|i| {
-        let d = (a[i] - b[i]).rem_euclid(1.0);
-        d.min(1.0 - d) < SAME_SITE
-    })
-}
-
 fn lcm(a: u64, b: u64) -> u64 {
-    let gcd = |mut x: u64, mut y: u64| {
-        while y != 0 {
-            (x, y) = (y, x % y);
-        }
-        x
-    };
-    a / gcd(a, b) * b
+    a / gcd(a as usize, b as usize) as u64 * b
 }
 
 #[cfg(test)]

@@ -376,3 +376,27 @@ fn a_mesh_made_in_slabs_says_its_non_finite_count_is_one_slab_s() {
         }
     }
 }
+
+#[test]
+fn the_cell_of_sampled_foci_does_not_depend_on_the_resolution() {
+    // φ = B³ + B repeats every half cell; its sampled foci are as accurate as a parabola
+    // through the samples, so sites one period apart differ by a fraction of a voxel, not
+    // by 1e-6: odd and even grids alike give the 2 Å cell with one maximum and one minimum.
+    let model = "[surfaces]\nB = { A = [1, 1, 1], H = [[2, 0, 0], [0, 2, 0], [0, 0, 2]] }\n\
+                 [model]\nphi = \"B*B*B + B\"\ncell = 4\n[atoms]\nmethod = \"foci\"\nfield = \"phi\"\n\
+                 species = { max = \"Si\", min = \"O\" }\n";
+    let dir = setup(model);
+    for b in backends() {
+        for res in ["31", "32", "33", "47", "48"] {
+            let o = cand_in(
+                dir.path(),
+                &["atoms", "m.toml", "--res", res, "-o", "out/a.xyz", "--backend", b],
+            );
+            let t = text(&o);
+            assert!(o.status.success(), "{b} --res {res}: {t}");
+            assert!(t.contains("cell: 2.0000 × 2.0000 × 2.0000 Å"), "{b} --res {res}: {t}");
+            let xyz = std::fs::read_to_string(dir.path().join("out/a.xyz")).unwrap();
+            assert_eq!(xyz.lines().next(), Some("2"), "{b} --res {res}: {xyz}");
+        }
+    }
+}
