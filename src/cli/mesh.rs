@@ -83,13 +83,7 @@ impl MeshSink for Counted<'_> {
     fn finish(&mut self) -> Result<(), cand_gpu::Error> {
         // No triangles: the level is not crossed. Refuse, so the file is never committed.
         if self.triangles == 0 {
-            let (lowest, highest) = cand_gpu::mesh::field_range(self.model, self.domain)?;
-            return Err(cand_gpu::mesh::MeshError::NoCrossing {
-                level: self.level,
-                lowest,
-                highest,
-            }
-            .into());
+            return Err(cand_gpu::mesh::no_crossing(self.model, self.domain, self.level));
         }
         self.inner.finish()
     }

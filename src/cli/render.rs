@@ -95,21 +95,11 @@ fn background(s: &str) -> Result<Background, String> {
 /// When the field does not cross its level over `cells` ([`cand_gpu::mesh::MeshError::NoCrossing`],
 /// with the field's range), and meshing errors.
 pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32) -> anyhow::Result<SurfaceMesh> {
-    let m = Mesher::new(
-        model,
-        Domain::new(cells, [res; 3])?,
-        MeshOptions::new(MeshKind::Surface),
-    )?
-    .mesh()?;
+    let domain = Domain::new(cells, [res; 3])?;
+    let m = Mesher::new(model, domain, MeshOptions::new(MeshKind::Surface))?.mesh()?;
     if m.triangles.is_empty() {
         // The field does not cross its level here: say so, with its range, rather than draw nothing.
-        let (lowest, highest) = cand_gpu::mesh::field_range(model, Domain::new(cells, [res; 3])?)?;
-        return Err(cand_gpu::mesh::MeshError::NoCrossing {
-            level: 0.0,
-            lowest,
-            highest,
-        }
-        .into());
+        return Err(cand_gpu::mesh::no_crossing(model, domain, 0.0).into());
     }
     Ok(SurfaceMesh {
         positions: m.positions,

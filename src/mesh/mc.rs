@@ -145,7 +145,7 @@ pub fn extract(
     let plane = ny * nz;
     let planes = slab.planes;
     assert_eq!(slab.values.len(), planes * plane, "a slab holds whole planes");
-    out.non_finite = slab.values.iter().filter(|v| !v.is_finite()).count() as u64;
+    out.non_finite = crate::stream::count_non_finite(slab.values);
     let Scratch {
         inside,
         mask,

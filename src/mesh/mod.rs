@@ -38,7 +38,7 @@ pub mod write;
 
 pub use analysis::{analyze, level_for_fraction, Analysis, Sampled, Topology};
 pub use mesher::{Mesher, MESH_BYTES_PER_SAMPLE};
-pub use sample::{field_range, RANGE_SAMPLES};
+pub use sample::{field_range, no_crossing, RANGE_SAMPLES};
 pub use write::{create_sink, MeshBytes, MeshFile, MeshFormat, MeshMeta, Unit};
 
 use std::collections::HashMap;
@@ -127,7 +127,8 @@ pub enum MeshError {
     #[error(
         "the field never reaches level {level} over the domain: its samples range from {lowest:.6} to \
          {highest:.6}, so there is no surface at that level; choose a level in that range (relative to the \
-         model's own level) or check `phi`"
+         model's own level) or check `phi`. The range is the samples': a surface thinner than the grid \
+         can fall between them, so a level just outside it may still be crossed at a higher --res"
     )]
     NoCrossing { level: f64, lowest: f64, highest: f64 },
     /// The output path's extension names no mesh format.

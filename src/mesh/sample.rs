@@ -308,6 +308,16 @@ pub(crate) fn check_source(source: &dyn TileSource, shape: [u64; 3], wrap: bool)
     Ok(())
 }
 
+/// The refusal of `level`, which the field never crosses over `domain`:
+/// [`MeshError::NoCrossing`] with the field's range there ([`field_range`]), or the error
+/// that range met.
+pub fn no_crossing(model: &Model, domain: crate::grid::Domain, level: f64) -> Error {
+    match field_range(model, domain) {
+        Ok((lowest, highest)) => MeshError::NoCrossing { level, lowest, highest }.into(),
+        Err(e) => e,
+    }
+}
+
 /// Samples per axis, at most, that [`field_range`] takes over a domain.
 pub const RANGE_SAMPLES: u64 = 96;
 
@@ -322,7 +332,8 @@ pub const RANGE_SAMPLES: u64 = 96;
 pub fn field_range(model: &Model, domain: crate::grid::Domain) -> Result<(f64, f64), Error> {
     let field = model.field();
     let shape = domain.shape();
-    let n = shape.map(|s| s.clamp(1, RANGE_SAMPLES));
+    // The lattice has shape + 1 points per axis, ends included.
+    let n = shape.map(|s| (s + 1).clamp(1, RANGE_SAMPLES));
     let mut range = (f64::INFINITY, f64::NEG_INFINITY);
     let mut non_finite = 0;
     for i in 0..n[0] {

@@ -119,6 +119,7 @@ fn a_level_the_field_never_crosses_is_refused() {
         "never reaches level 5",
         "range from -3.000000 to 3.000000",
         "choose a level",
+        "may still be crossed at a higher --res",
     ];
     for kind in [&[][..], &["--solid"][..], &["--sheet", "0.1"][..]] {
         let mut args = vec!["mesh", "m.toml", "--level", "5", "--res", "16", "-o", "out/m.stl"];
