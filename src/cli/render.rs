@@ -99,11 +99,8 @@ pub(super) type Checked = Option<(budget::RenderJob, budget::Limits)>;
 /// When the field does not cross its level over `cells` ([`cand_gpu::mesh::MeshError::NoCrossing`],
 /// with the field's range), the plan's refusal, and meshing errors.
 pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32, checked: Checked) -> anyhow::Result<SurfaceMesh> {
-    let mut mesher = Mesher::new(
-        model,
-        Domain::new(cells, [res; 3])?,
-        MeshOptions::new(MeshKind::Surface),
-    )?;
+    let domain = Domain::new(cells, [res; 3])?;
+    let mut mesher = Mesher::new(model, domain, MeshOptions::new(MeshKind::Surface))?;
     if let Some((job, limits)) = checked {
         mesher = mesher.with_check(Box::new(move |counts| {
             budget::render_counted(&job, counts).check(&limits)
@@ -112,13 +109,7 @@ pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32, checked: Checked
     let m = mesher.mesh()?;
     if m.triangles.is_empty() {
         // The field does not cross its level here: say so, with its range, rather than draw nothing.
-        let (lowest, highest) = cand_gpu::mesh::field_range(model, Domain::new(cells, [res; 3])?)?;
-        return Err(cand_gpu::mesh::MeshError::NoCrossing {
-            level: 0.0,
-            lowest,
-            highest,
-        }
-        .into());
+        return Err(cand_gpu::mesh::no_crossing(model, domain, 0.0).into());
     }
     // The indices at their exact size: a failure is an error, never an abort.
     let mut indices = Vec::new();

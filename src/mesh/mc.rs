@@ -210,7 +210,7 @@ pub fn extract_checked(
     let (ny, nz) = ((p.shape[1] + 1) as usize, (p.shape[2] + 1) as usize);
     let plane = ny * nz;
     let planes = slab.planes;
-    out.non_finite = slab.values.iter().filter(|v| !v.is_finite()).count() as u64;
+    out.non_finite = crate::stream::count_non_finite(slab.values);
     let counts = classify(slab, p, scratch)?;
 
     // 2. scan

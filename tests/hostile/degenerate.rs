@@ -119,6 +119,7 @@ fn a_level_the_field_never_crosses_is_refused() {
         "never reaches level 5",
         "range from -3.000000 to 3.000000",
         "choose a level",
+        "may still be crossed at a higher --res",
     ];
     for kind in [&[][..], &["--solid"][..], &["--sheet", "0.1"][..]] {
         let mut args = vec!["mesh", "m.toml", "--level", "5", "--res", "16", "-o", "out/m.stl"];
@@ -281,6 +282,23 @@ fn non_finite_samples_are_refused_alike_on_both_backends() {
             &["of 4913 samples are not finite numbers", "change `phi`"],
         );
     }
+    // min, max and the union and difference operations built on them propagate NaN on both
+    // backends, so the count sees it (f64::min would drop it; WGSL's min is undefined there).
+    for phi in [
+        "min((A - A) / (A - A), A)",
+        "max(A, (A - A) / (A - A))",
+        "union_min(A, (A - A) / (A - A))",
+        "union_max((A - A) / (A - A), A)",
+        "difference_min(A, (A - A) / (A - A))",
+        "difference_max((A - A) / (A - A), A)",
+    ] {
+        let dir = setup(&format!("{P}[model]\nphi = \"{phi}\"\n"));
+        refused_on_every_backend(
+            dir.path(),
+            &["eval", "m.toml", "--res", "16", "-o", "out/f.npy"],
+            &["4096 of 4096 samples are not finite numbers", "change `phi`"],
+        );
+    }
     // min(∞, A) is A on both backends, as IEEE 754 says: a right answer, written.
     let dir = setup(&format!("{P}[model]\nphi = \"min(1 / (A - A), A)\"\n"));
     for b in backends() {
@@ -289,5 +307,97 @@ fn non_finite_samples_are_refused_alike_on_both_backends() {
             &["eval", "m.toml", "--res", "16", "-o", "out/f.npy", "--backend", b],
         );
         assert!(o.status.success(), "{b}: {}", text(&o));
+    }
+}
+
+#[test]
+fn a_field_non_finite_everywhere_is_refused_before_its_candidates_are_extracted() {
+    // Every sample NaN: counted apart while sampling, not extracted as 200³ candidates (which
+    // the device could not hold in one binding).
+    let dir = setup(&foci_model("(A - A) / (A - A)"));
+    refused_on_every_backend(
+        dir.path(),
+        &["atoms", "m.toml", "--res", "200", "-o", "out/a.xyz"],
+        &[
+            "8000000 of 8000000 samples of the searched field are not finite numbers",
+            "change `phi`",
+        ],
+    );
+}
+
+#[test]
+fn a_constant_offset_does_not_make_a_field_constant() {
+    // ρ = ∇²φ of A·A varies by about 940 whatever constant is added to φ; the offset moves
+    // no focus, so the sites are those of A·A.
+    let sites = |phi: &str, b: &str| {
+        let dir = setup(&foci_model(phi));
+        let o = cand_in(dir.path(), &["atoms", "m.toml", "-o", "out/a.xyz", "--backend", b]);
+        assert!(o.status.success(), "{phi} on {b}: {}", text(&o));
+        std::fs::read_to_string(dir.path().join("out/a.xyz"))
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap()
+            .to_string()
+    };
+    for b in backends() {
+        assert_eq!(sites("A*A + 80000", b), sites("A*A", b), "{b}");
+    }
+    // An offset the search cannot take off (a surface's level) that leaves f32 too few
+    // digits for ρ says so, on both backends.
+    let model = foci_model("B + A*A").replace("[model]", "B = { preset = \"P\", level = 1e9 }\n[model]");
+    let dir = setup(&model);
+    refused_on_every_backend(
+        dir.path(),
+        &["atoms", "m.toml", "-o", "out/a.xyz"],
+        &[
+            "no more than rounding the samples of φ",
+            "subtract the constant from `phi`",
+            "lower --res",
+        ],
+    );
+}
+
+#[test]
+fn a_mesh_made_in_slabs_says_its_non_finite_count_is_one_slab_s() {
+    // 1 / A at res 64 in 1 MiB tiles: the mesh stops at the first slab with a pole, and the
+    // count it gives is that slab's, said so, not the grid's (a device that meshes the grid
+    // in one slab gives the grid's).
+    let dir = setup(&format!("{P}[model]\nphi = \"1 / A\"\n"));
+    let args = ["mesh", "m.toml", "--res", "64", "--tile-mib", "1", "-o", "out/m.stl"];
+    refused_on_every_backend(dir.path(), &args, &["are not finite numbers", "change `phi`"]);
+    for b in backends() {
+        let mut all = args.to_vec();
+        all.extend(["--backend", b]);
+        let e = text(&cand_in(dir.path(), &all));
+        let slab = e.contains("samples in x planes 0..=") && e.contains("the first slab of the mesh with any");
+        assert!(slab || e.contains("of 274625 samples are"), "{b}: {e}");
+        if b == "cpu" {
+            assert!(slab, "{e}");
+        }
+    }
+}
+
+#[test]
+fn the_cell_of_sampled_foci_does_not_depend_on_the_resolution() {
+    // φ = B³ + B repeats every half cell; its sampled foci are as accurate as a parabola
+    // through the samples, so sites one period apart differ by a fraction of a voxel, not
+    // by 1e-6: odd and even grids alike give the 2 Å cell with one maximum and one minimum.
+    let model = "[surfaces]\nB = { A = [1, 1, 1], H = [[2, 0, 0], [0, 2, 0], [0, 0, 2]] }\n\
+                 [model]\nphi = \"B*B*B + B\"\ncell = 4\n[atoms]\nmethod = \"foci\"\nfield = \"phi\"\n\
+                 species = { max = \"Si\", min = \"O\" }\n";
+    let dir = setup(model);
+    for b in backends() {
+        for res in ["31", "32", "33", "47", "48"] {
+            let o = cand_in(
+                dir.path(),
+                &["atoms", "m.toml", "--res", res, "-o", "out/a.xyz", "--backend", b],
+            );
+            let t = text(&o);
+            assert!(o.status.success(), "{b} --res {res}: {t}");
+            assert!(t.contains("cell: 2.0000 × 2.0000 × 2.0000 Å"), "{b} --res {res}: {t}");
+            let xyz = std::fs::read_to_string(dir.path().join("out/a.xyz")).unwrap();
+            assert_eq!(xyz.lines().next(), Some("2"), "{b} --res {res}: {xyz}");
+        }
     }
 }
