@@ -95,6 +95,7 @@ pub fn check(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
 /// [`GpuError::Model`] naming the limit crossed.
 pub fn check_portable(expr: &Expr, surfaces: &[PeriodicSurface]) -> Result<(), GpuError> {
     check(expr, surfaces.len())?;
+    check_range(expr, surfaces)?;
     let slots = slots(expr);
     check_slots(slots.len())?;
     check_params(slots.len() + numbers(expr))?;
@@ -127,6 +128,28 @@ fn numbers(expr: &Expr) -> usize {
         stack.extend(e.children());
     }
     count
+}
+
+/// Refuses a model whose numbers or bounded subexpressions can pass f32's range: the device
+/// computes in f32, where such a value overflows to ±∞ (and `x - x` to NaN) while the CPU's f64
+/// stays finite, so the two backends would disagree. Each subexpression with a finite
+/// [`Expr::magnitude`] (coordinates counted over one cell) must stay within `f32::MAX`;
+/// unbounded ones (divisions, negative powers) are judged by their operands and, after
+/// sampling, by the non-finite rule both backends share.
+fn check_range(expr: &Expr, surfaces: &[PeriodicSurface]) -> Result<(), GpuError> {
+    let mut stack = vec![expr];
+    while let Some(e) = stack.pop() {
+        let bound = e.magnitude(surfaces, 1.0);
+        if bound.is_finite() && bound > f32::MAX as f64 {
+            return Err(GpuError::model(format!(
+                "the model's values can reach {bound:.3e}, past the {:.3e} of f32, in which the GPU computes (the \
+                 CPU computes in f64): use the CPU backend (--backend cpu), or scale the amplitudes down",
+                f32::MAX
+            )));
+        }
+        stack.extend(e.children());
+    }
+    Ok(())
 }
 
 fn check_slots(count: usize) -> Result<(), GpuError> {
@@ -195,6 +218,7 @@ pub fn slots(expr: &Expr) -> Vec<usize> {
 /// [`GpuError::Codegen`] (with the source saved to a file) if the WGSL fails naga's validation.
 pub fn generate(expr: &Expr, surfaces: &[PeriodicSurface], cfg: &KernelConfig) -> Result<Program, GpuError> {
     check(expr, surfaces.len())?;
+    check_range(expr, surfaces)?;
     let slots = slots(expr);
     check_slots(slots.len())?;
     let model = ModelPlan::new(&slots, surfaces);
@@ -537,6 +561,26 @@ mod tests {
                 generate(&e, &surfaces(), &cfg).unwrap_or_else(|err| panic!("{e:?}: {err}"));
             }
         }
+    }
+
+    #[test]
+    fn values_past_f32_are_refused_and_poles_are_not() {
+        let big = vec![PeriodicSurface::new(vec![crate::model::Term::new(1e300, [1.0, 0.0, 0.0], 0.0, 1.0)])];
+        let a = || Box::new(Expr::Surface(0));
+        // x − x is 0 in f64 but NaN in f32 when x overflows: refused before the device runs.
+        let e = Expr::binary(Binary::Sub, Expr::Surface(0), Expr::Surface(0));
+        let err = check_portable(&e, &big).unwrap_err().to_string();
+        assert!(err.contains("f32") && err.contains("--backend cpu"), "{err}");
+        assert!(generate(&e, &big, &cfgs()[0]).is_err());
+        // Inside a division too, although the quotient itself is unbounded.
+        let e = Expr::Binary(Binary::Div, a(), a());
+        assert!(check_portable(&e, &big).is_err());
+        // Ordinary amplitudes, and a pole (an unbounded quotient of bounded operands), pass.
+        let unit = surfaces();
+        let e = Expr::Binary(Binary::Div, Box::new(Expr::Num(1.0)), Box::new(Expr::Surface(0)));
+        assert!(check_portable(&e, &unit).is_ok());
+        assert!(check_portable(&Expr::Num(1e39), &unit).is_err());
+        assert!(check_portable(&Expr::Num(1e38), &unit).is_ok());
     }
 
     #[test]
