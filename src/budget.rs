@@ -13,6 +13,9 @@
 //!   plus cap triangles on the domain's faces, and three vertices per lattice point; a smooth
 //!   surface has far fewer, so the bound can refuse a job whose real mesh would fit (the
 //!   message says so, and `--max-memory` lets it run);
+//! - searches for atoms: exact samples, over one cell for foci and over the functions' common
+//!   period for loci (up to 8 cells an axis, read from the model: [`search_cost`]), at a
+//!   measured cost per sample;
 //! - atoms: exact, sites × cells; output bytes per atom are a lower estimate per format;
 //! - bonds: from the cutoff and the density of sites ([`estimate_bonds`]);
 //! - images: exact, width × height pixels.
@@ -615,47 +618,130 @@ pub fn analyze(domain: &Domain) -> Budget {
 }
 
 /// Bytes per sample of a foci search: the field and its Laplacian in f64, and the flags of the
-/// candidate search (measured: about 8 at `--res 256`).
+/// candidate search (measured: about 8 at `--res 256` for a cosine sum, whose Laplacian is
+/// exact, and about 16 for other fields, which hold φ and its finite-difference Laplacian).
+/// Foci are searched over one cell: `res`³ samples.
 pub const FOCI_BYTES_PER_SAMPLE: u64 = 32;
 
-/// Bytes per sample of a search for loci by intersection (Eq. 7 minima; measured: about 66 at
-/// `--res 128`).
-pub const INTERSECT_BYTES_PER_SAMPLE: u64 = 96;
+/// Bytes per sample of a search for loci by intersection: Eq. 7 in f64 over the functions'
+/// common period, `(period · res)` samples along each axis (measured: 8.0 at `--res 128` over
+/// a period of 2×2×2 cells and at `--res 96` over 4×4×4).
+pub const INTERSECT_BYTES_PER_SAMPLE: u64 = 12;
 
-/// Bytes per sample of a search for loci by modulation, with its curves (measured: about 1000
-/// at `--res` 64 and 128).
+/// Bytes per sample of a search for loci by modulation, with its curves: two f64 fields and
+/// the crossing points of the tetrahedra's faces, over the functions' common period,
+/// `(period · res + 1)` samples along each axis (measured: 876 to 952 at `--res` 32 and 64,
+/// over periods of 1×1×1 and 2×2×2 cells).
 pub const MODULATION_BYTES_PER_SAMPLE: u64 = 1280;
 
-/// Bytes per search sample of an `[atoms]` method.
-pub fn search_bytes_per_sample(spec: Option<&crate::model::AtomsSpec>) -> u64 {
-    use crate::model::AtomsSpec::*;
-    match spec {
-        None | Some(Foci { .. }) => FOCI_BYTES_PER_SAMPLE,
-        Some(Intersect { .. }) => INTERSECT_BYTES_PER_SAMPLE,
-        Some(Modulation { .. }) => MODULATION_BYTES_PER_SAMPLE,
-        // Sets are searched one after another: the costliest one's peak.
-        Some(Sets(sets)) => sets
-            .iter()
-            .map(|set| match set {
-                Intersect { .. } => INTERSECT_BYTES_PER_SAMPLE,
-                Modulation { .. } => MODULATION_BYTES_PER_SAMPLE,
-                Foci { .. } => FOCI_BYTES_PER_SAMPLE,
-                // Model files cannot nest sets; a nested one counts at the costliest method.
-                Sets(_) => MODULATION_BYTES_PER_SAMPLE,
-            })
-            .max()
-            .unwrap_or(FOCI_BYTES_PER_SAMPLE),
+/// What an `[atoms]` search holds at its peak: its samples and the bytes each costs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SearchCost {
+    /// Samples of the search grid: over one cell for foci, over the functions' common period
+    /// for loci.
+    pub samples: u64,
+    /// Bytes held per sample ([`FOCI_BYTES_PER_SAMPLE`], [`INTERSECT_BYTES_PER_SAMPLE`],
+    /// [`MODULATION_BYTES_PER_SAMPLE`]).
+    pub bytes_per_sample: u64,
+    /// The cells per axis the grid spans: `[1, 1, 1]` for foci, the functions' common period
+    /// for loci.
+    pub period: [u32; 3],
+    /// Samples per cell edge.
+    pub res: u32,
+}
+
+impl SearchCost {
+    /// Bytes at the peak, saturating.
+    pub fn bytes(&self) -> u64 {
+        self.samples.saturating_mul(self.bytes_per_sample)
     }
 }
 
-/// `atoms`, before the search: the search grid of `res`³ samples of one cell at
-/// `bytes_per_sample` ([`search_bytes_per_sample`]), and a supercell of `cells` with at least
-/// one atom a cell, written as `format` (the basis is not known yet).
-pub fn atom_search(res: u32, bytes_per_sample: u64, cells: [u32; 3], format: crate::atoms::AtomFormat) -> Budget {
-    let r = res as u64;
+/// The costliest search of `model`'s `[atoms]` section at `res` samples per cell edge (sets are
+/// searched one after another: the one with the largest peak); a model without one costs a
+/// foci search. Loci are searched over the functions' common period ([`crate::atoms::loci::period`],
+/// read from the surfaces' terms, without sampling), which can be 8 cells along each axis.
+///
+/// # Errors
+/// [`crate::atoms::loci::LociError::NoPeriod`] when the surfaces of a loci search have no
+/// common period: the search itself would fail with it.
+pub fn search_cost(model: &crate::Model, res: u32) -> Result<SearchCost, crate::atoms::loci::LociError> {
+    use crate::model::AtomsSpec::{self, *};
+    fn one(model: &crate::Model, spec: &AtomsSpec, res: u32) -> Result<SearchCost, crate::atoms::loci::LociError> {
+        let period_of = |surfaces: &[usize; 3]| {
+            let s: Vec<_> = surfaces.iter().filter_map(|&i| model.surfaces.get(i)).collect();
+            crate::atoms::loci::period(&s)
+        };
+        // Both loci searches sample at least 4 a cell edge.
+        let edges = |period: [u32; 3], extra: u64| period.map(|p| (p as u64).saturating_mul(res.max(4) as u64) + extra);
+        Ok(match spec {
+            Foci { .. } => foci_cost(res),
+            Intersect { surfaces, .. } => {
+                let period = period_of(surfaces)?;
+                SearchCost {
+                    samples: product(edges(period, 0)),
+                    bytes_per_sample: INTERSECT_BYTES_PER_SAMPLE,
+                    period,
+                    res,
+                }
+            }
+            // One sample more than the period along each axis closes the grid.
+            Modulation { surfaces, .. } => {
+                let period = period_of(surfaces)?;
+                SearchCost {
+                    samples: product(edges(period, 1)),
+                    bytes_per_sample: MODULATION_BYTES_PER_SAMPLE,
+                    period,
+                    res,
+                }
+            }
+            Sets(sets) => {
+                let mut worst: Option<SearchCost> = None;
+                for set in sets {
+                    let c = one(model, set, res)?;
+                    if worst.is_none_or(|w| c.bytes() > w.bytes()) {
+                        worst = Some(c);
+                    }
+                }
+                worst.unwrap_or_else(|| foci_cost(res))
+            }
+        })
+    }
+    fn foci_cost(res: u32) -> SearchCost {
+        SearchCost {
+            samples: product([res as u64; 3]),
+            bytes_per_sample: FOCI_BYTES_PER_SAMPLE,
+            period: [1; 3],
+            res,
+        }
+    }
+    match &model.atoms {
+        None => Ok(foci_cost(res)),
+        Some(spec) => one(model, spec, res),
+    }
+}
+
+/// The part of a plan that a search of `cost` holds: "search samples (the functions' common
+/// period of 4×4×4 cells, 64 a cell edge)".
+fn search_part(b: Budget, cost: &SearchCost) -> Budget {
+    let p = cost.period;
+    let what = if p == [1; 3] {
+        format!("search samples (one cell, {} a cell edge)", cost.res)
+    } else {
+        format!(
+            "search samples (the functions' common period of {}×{}×{} cells, {} a cell edge)",
+            p[0], p[1], p[2], cost.res
+        )
+    };
+    b.memory(what, cost.samples, cost.bytes_per_sample)
+}
+
+/// `atoms`, before the search: the search grid of `search` ([`search_cost`]), and a
+/// supercell of `cells` with at least one atom a cell, written as `format` (the basis is not
+/// known yet).
+pub fn atom_search(search: &SearchCost, cells: [u32; 3], format: crate::atoms::AtomFormat) -> Budget {
     let atoms = product(cells.map(u64::from));
-    Budget::new("`atoms`", "lower --res or --cells")
-        .memory("search samples", product([r, r, r]), bytes_per_sample)
+    search_part(Budget::new("`atoms`", "lower --res or --cells"), search)
         .memory(
             "blocks of atoms listed (one atom a cell, at least)",
             atoms.div_ceil(1 << 15),
@@ -717,6 +803,8 @@ pub struct RenderJob {
     pub surface_repeats: [u32; 3],
     /// Cells of the lattice (`--cells` with an [atoms] section).
     pub lattice: Option<[u32; 3]>,
+    /// The search for the lattice's sites ([`search_cost`]), when there is a lattice.
+    pub search: Option<SearchCost>,
 }
 
 /// Bytes per pixel of a render: the RGBA image, its readback and the PNG encoder's copy.
@@ -735,7 +823,8 @@ pub const RENDER_BYTES_PER_EDGE_CELL: u64 = 5 << 20;
 pub const RENDER_DEVICE_BYTES: u64 = 128 << 20;
 
 /// `render`: the device, the image, the surface's mesh (bounded from the grid, held twice while
-/// it is turned into the renderer's mesh), the surface copies and the lattice's culling passes.
+/// it is turned into the renderer's mesh), the surface copies, the lattice's culling passes and
+/// the search for the lattice's sites.
 pub fn render(job: &RenderJob) -> Budget {
     let pixels = job.size.0 as u64 * job.size.1 as u64;
     let mut b = Budget::new("`render`", "lower --size, --res, --cells or --surface-cells")
@@ -765,6 +854,9 @@ pub fn render(job: &RenderJob) -> Budget {
     if let Some(cells) = job.lattice {
         let edge = cells.iter().copied().max().unwrap_or(1) as u64;
         b = b.memory("lattice cells along the longest edge", edge, RENDER_BYTES_PER_EDGE_CELL);
+    }
+    if let Some(search) = &job.search {
+        b = search_part(b, search);
     }
     b
 }
@@ -924,10 +1016,25 @@ mod tests {
             surface: Some(Domain::cube(1, 48).unwrap()),
             surface_repeats: [1; 3],
             lattice: Some([80; 3]),
+            search: None,
         };
         let base = render(&job).memory_bytes();
         assert!(base < 1 << 30, "the default scene plans {}", human(base));
         let huge = |j: RenderJob| render(&j).memory_bytes();
+        let search = SearchCost {
+            samples: 256 * 256 * 256,
+            bytes_per_sample: INTERSECT_BYTES_PER_SAMPLE,
+            period: [8; 3],
+            res: 32,
+        };
+        assert_eq!(
+            huge(RenderJob {
+                search: Some(search),
+                ..job
+            }),
+            base + search.bytes(),
+            "the lattice's search is planned"
+        );
         assert!(
             huge(RenderJob {
                 lattice: Some([100_000; 3]),
@@ -961,7 +1068,13 @@ mod tests {
     #[test]
     fn atom_plans_count_the_supercell_before_and_after_the_search() {
         use crate::atoms::AtomFormat;
-        let before = atom_search(32, FOCI_BYTES_PER_SAMPLE, [100_000; 3], AtomFormat::Extxyz);
+        let search = SearchCost {
+            samples: 32 * 32 * 32,
+            bytes_per_sample: FOCI_BYTES_PER_SAMPLE,
+            period: [1; 3],
+            res: 32,
+        };
+        let before = atom_search(&search, [100_000; 3], AtomFormat::Extxyz);
         assert_eq!(before.disk_bytes(), 28 * 1_000_000_000_000_000);
         assert!(before.memory_bytes() > 200 << 30);
         let mut c = crate::atoms::Crystal::orthorhombic([2.87; 3]);
@@ -978,22 +1091,58 @@ mod tests {
     }
 
     #[test]
-    fn searches_cost_what_their_method_costs() {
+    fn searches_cost_what_their_method_costs_over_the_period_they_search() {
         let load = |text: &str| crate::Model::from_toml(text, "example").unwrap();
-        let per = |text: &str| search_bytes_per_sample(load(text).atoms.as_ref());
+        let cost = |text: &str, res| search_cost(&load(text), res).unwrap();
+        let c = cost(include_str!("../examples/fig14_bcc_from_p.toml"), 32);
         assert_eq!(
-            per(include_str!("../examples/fig14_bcc_from_p.toml")),
-            FOCI_BYTES_PER_SAMPLE
+            (c.samples, c.bytes_per_sample, c.period),
+            (32 * 32 * 32, FOCI_BYTES_PER_SAMPLE, [1; 3])
         );
+        // Sodalite's functions repeat over 2×2×2 cells: the search grid is 64³ at --res 32.
+        let c = cost(include_str!("../examples/fig12_sodalite.toml"), 32);
         assert_eq!(
-            per(include_str!("../examples/fig12_sodalite.toml")),
-            INTERSECT_BYTES_PER_SAMPLE
+            (c.samples, c.bytes_per_sample, c.period),
+            (64 * 64 * 64, INTERSECT_BYTES_PER_SAMPLE, [2; 3])
         );
+        // Modulation closes its grid with one sample more along each axis.
+        let c = cost(include_str!("../examples/fig13_modulation_loci.toml"), 32);
         assert_eq!(
-            per(include_str!("../examples/fig13_modulation_loci.toml")),
-            MODULATION_BYTES_PER_SAMPLE
+            (c.samples, c.bytes_per_sample),
+            (33 * 33 * 33, MODULATION_BYTES_PER_SAMPLE)
         );
-        assert_eq!(search_bytes_per_sample(None), FOCI_BYTES_PER_SAMPLE);
+        // Terms of wavelength 4 cells: 256³ samples at --res 64, 64 times sodalite's grid.
+        let l4 = "[surfaces]\nA = { preset = \"P\" }\n\
+                  U = { A = [1, 1], H = [[1, -1, -1], [1, 1, 1]], P = [0, 0], L = [4, 4] }\n\
+                  V = { A = [1], H = [[2, 0, 0]], P = [0], L = [4] }\n\
+                  [model]\nphi = \"intersection(A, U, V)\"\n\
+                  [atoms]\nmethod = \"intersect\"\nsurfaces = [\"A\", \"U\", \"V\"]\nlevels = [0, 0, 0]\nspecies = \"Si\"\n";
+        let c = cost(l4, 64);
+        assert_eq!((c.samples, c.period), (256 * 256 * 256, [4; 3]));
+        let plan = atom_search(&c, [1; 3], crate::atoms::AtomFormat::Extxyz);
+        assert!(
+            plan.memory_bytes() > 30 << 20,
+            "the grid that peaked at 138 MB plans {}",
+            human(plan.memory_bytes())
+        );
+        assert!(plan.check(&limits(30 << 20, None)).unwrap_err().to_string().contains(
+            "16,777,216 search samples (the functions' common period of 4×4×4 cells, 64 a cell edge) × 12 B"
+        ));
+        let modulated = l4.replace("method = \"intersect\"", "method = \"modulation\"");
+        assert_eq!(cost(&modulated, 64).samples, 257 * 257 * 257);
+        // Sets are searched one after another: the costliest one plans.
+        let sets = "[surfaces]\nA = { preset = \"P\" }\nCX = { A = [1], H = [[1, 0, 0]] }\n\
+                    CY = { A = [1], H = [[0, 1, 0]] }\n\
+                    U = { A = [1, 1], H = [[1, -1, -1], [1, 1, 1]], P = [0, 0], L = [4, 4] }\n\
+                    V = { A = [1], H = [[2, 0, 0]], P = [0], L = [4] }\n[model]\nphi = \"A\"\n\
+                    [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"A\", \"CX\", \"CY\"]\nspecies = \"K\"\n\
+                    [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"A\", \"U\", \"V\"]\nspecies = \"Si\"\n";
+        assert_eq!(cost(sets, 16).samples, 64 * 64 * 64);
+        let no_atoms = cost("[surfaces]\nP = { preset = \"P\" }\n[model]\nphi = \"P\"\n", 8);
+        assert_eq!(
+            (no_atoms.samples, no_atoms.bytes_per_sample),
+            (512, FOCI_BYTES_PER_SAMPLE)
+        );
     }
 
     #[test]

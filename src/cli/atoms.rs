@@ -74,8 +74,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let paths: Vec<&Path> = outputs.iter().map(|&(_, p)| p).collect();
     let limits = args.common.limits(&paths);
     let model = Model::load(&args.file)?;
-    let per_sample = budget::search_bytes_per_sample(model.atoms.as_ref());
-    budget::atom_search(args.res, per_sample, args.cells, format).check(&limits)?;
+    // The search's grid spans the functions' common period (up to 8 cells an axis), read from
+    // the surfaces' terms before anything is sampled.
+    budget::atom_search(&budget::search_cost(&model, args.res)?, args.cells, format).check(&limits)?;
     // Convolutions become cosine sums, so the search sees only pointwise fields.
     let model = cand_gpu::spectral::lower(&model)?;
     let engine = super::backend::compute_engine(&args.common)?;

@@ -13,6 +13,9 @@ use cand_gpu::{budget, Domain, Model};
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// Samples per cell edge of the search for a model's sites.
+const SEARCH_RES: u32 = 32;
+
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The model file (TOML). Without one: the CsCl-type lattice from the P surface's foci,
@@ -140,7 +143,7 @@ fn scene(args: &Args, view: &View, bond_limit: u64) -> anyhow::Result<Scene> {
             let model = cand_gpu::spectral::lower(&Model::load(path)?)?;
             match model.atoms {
                 Some(_) => {
-                    let (crystal, _) = cand_gpu::atoms::build::crystal(&model, 32)?;
+                    let (crystal, _) = cand_gpu::atoms::build::crystal(&model, SEARCH_RES)?;
                     let reps = args.cells.unwrap_or([3; 3]);
                     let meshes = match args.no_surface {
                         true => Vec::new(),
@@ -201,10 +204,22 @@ fn surface_item(mesh: SurfaceMesh, model: &Model, cells: [u32; 3]) -> MeshItem {
 
 /// The resource plan of the scene `args` describe (see [`scene`]), before anything is built.
 fn plan(args: &Args) -> anyhow::Result<budget::Budget> {
-    let has_atoms = match &args.file {
-        None => true,
-        Some(path) => Model::load(path)?.atoms.is_some(),
+    // The lattice's sites are searched at a fixed resolution, over the functions' common
+    // period for loci.
+    let search = match &args.file {
+        None => Some(budget::search_cost(
+            &Model::from_toml(DEFAULT_MODEL, "the default scene")?,
+            cand_gpu::render::FOCI_RES,
+        )?),
+        Some(path) => {
+            let model = Model::load(path)?;
+            match model.atoms {
+                Some(_) => Some(budget::search_cost(&model, SEARCH_RES)?),
+                None => None,
+            }
+        }
     };
+    let has_atoms = search.is_some();
     let surface_cells = match (&args.file, has_atoms) {
         (Some(_), false) => args.cells.unwrap_or([1; 3]),
         _ => [1; 3],
@@ -221,6 +236,7 @@ fn plan(args: &Args) -> anyhow::Result<budget::Budget> {
             Some(_) if has_atoms => Some(args.cells.unwrap_or([3; 3])),
             Some(_) => None,
         },
+        search,
     };
     Ok(budget::render(&job))
 }

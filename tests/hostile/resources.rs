@@ -330,6 +330,75 @@ fn atoms_by_modulation_plan_their_costlier_search() {
             "100G",
         ],
         "--max-memory",
-        &["134,217,728 search samples × 1280 B", "lower --res"],
+        &[
+            "135,005,697 search samples (one cell, 512 a cell edge) × 1280 B",
+            "lower --res",
+        ],
+    );
+}
+
+/// Loci by intersection of P with surfaces of wavelength `l` cells: the functions' common
+/// period is `l`×`l`×`l` cells, and the search samples all of it.
+fn long_period_loci(l: u32) -> String {
+    format!(
+        "[surfaces]\nA = {{ preset = \"P\" }}\n\
+         U = {{ A = [1, 1, 1, 1], H = [[1, -1, -1], [1, -1, 1], [1, 1, -1], [1, 1, 1]], P = [0, 0, 0, 0], L = [{l}, {l}, {l}, {l}] }}\n\
+         V = {{ A = [1, 1, 1], H = [[2, 0, 0], [0, 2, 0], [0, 0, 2]], P = [0, 0, 0], L = [{l}, {l}, {l}] }}\n\
+         [model]\nphi = \"intersection(A, U, V)\"\ncell = [8.87, 8.87, 8.87]\n\
+         [atoms]\nmethod = \"intersect\"\nsurfaces = [\"A\", \"U\", \"V\"]\nlevels = [0.0, 0.0, 0.0]\nspecies = \"Si\"\n"
+    )
+}
+
+#[test]
+fn loci_searches_plan_the_functions_whole_period() {
+    // Accepted, then peaked at 138 MB resident: the plan counted 64³ samples of one cell, not
+    // the 256³ of the 4×4×4 cells searched.
+    let (dir, out) = setup(&long_period_loci(4));
+    refused(
+        dir.path(),
+        &out,
+        &[
+            "atoms",
+            "model.toml",
+            "--res",
+            "64",
+            "-o",
+            "out/a.xyz",
+            "--max-memory",
+            "30M",
+        ],
+        "--max-memory",
+        &["16,777,216 search samples (the functions' common period of 4×4×4 cells, 64 a cell edge) × 12 B"],
+    );
+    small_job_follows_the_flag(
+        dir.path(),
+        &out,
+        &["atoms", "model.toml", "--res", "8", "-o", "out/a.xyz"],
+    );
+}
+
+#[test]
+fn render_plans_the_search_for_its_sites() {
+    // The renderer searches the sites at 32 samples a cell edge over the whole period: 256³
+    // samples for a period of 8×8×8 cells, which its plan left out.
+    let (dir, out) = setup(&long_period_loci(8));
+    refused(
+        dir.path(),
+        &out,
+        &[
+            "render",
+            "model.toml",
+            "--no-surface",
+            "--cells",
+            "1",
+            "--size",
+            "32x24",
+            "-o",
+            "out/r.png",
+            "--max-memory",
+            "250M",
+        ],
+        "--max-memory",
+        &["16,777,216 search samples (the functions' common period of 8×8×8 cells, 32 a cell edge) × 12 B"],
     );
 }
