@@ -20,8 +20,10 @@
 //! - bonds: from the cutoff and the density of sites ([`estimate_bonds`]);
 //! - images: exact, width × height pixels.
 //!
-//! The memory limit defaults to [`MEMORY_FRACTION`] of physical memory (`MemTotal` in
-//! `/proc/meminfo`; [`FALLBACK_MEMORY`] where it cannot be read), the disk limit to the free
+//! The memory limit defaults to [`MEMORY_FRACTION`] of the least of physical memory (`MemTotal`
+//! in `/proc/meminfo`), the process's cgroup memory limit (a container's, a SLURM job's) and its
+//! `RLIMIT_AS`/`RLIMIT_DATA` ([`default_memory`]; [`FALLBACK_MEMORY`] where none can be read),
+//! and the refusal says which one it was; the disk limit defaults to the free
 //! space of the output's file system (`statvfs`). Both can be set: `--max-memory SIZE`,
 //! `--max-disk SIZE`.
 
@@ -70,6 +72,12 @@ pub enum Origin {
     Flag,
     /// [`MEMORY_FRACTION`] of this much physical memory.
     Physical(u64),
+    /// [`MEMORY_FRACTION`] of the memory limit of the process's control group: its bytes and
+    /// the file it was read from (`memory.max`, or `memory.limit_in_bytes` for cgroup v1).
+    Cgroup(u64, String),
+    /// [`MEMORY_FRACTION`] of a resource limit of the process (`RLIMIT_AS` or `RLIMIT_DATA`,
+    /// the soft one): its bytes and its name.
+    ProcessLimit(u64, &'static str),
     /// Physical memory could not be read: [`FALLBACK_MEMORY`].
     Fallback,
     /// The free space of the file system that holds this directory.
@@ -96,7 +104,7 @@ pub struct Limits {
 
 impl Limits {
     /// The limits for a job writing into the directories of `outputs`: `max_memory` or the
-    /// default share of physical memory, `max_disk` or the least free space among the outputs'
+    /// default share of memory ([`default_memory`]), `max_disk` or the least free space among the outputs'
     /// file systems (outputs that exist and are not regular files, such as `/dev/stdout`, are
     /// left out).
     pub fn new(max_memory: Option<u64>, max_disk: Option<u64>, outputs: &[&Path]) -> Limits {
@@ -140,18 +148,140 @@ impl Limits {
     }
 }
 
-/// The default memory limit: [`MEMORY_FRACTION`] of physical memory.
+/// The default memory limit: [`MEMORY_FRACTION`] of the least of physical memory, the memory
+/// limit of the process's control group ([`cgroup_limit`]: a container, a systemd unit, a
+/// SLURM job) and its address-space and data limits ([`process_limits`]), so that a plan that
+/// passes is not killed for memory by a limit it did not see.
 pub fn default_memory() -> Limit {
-    match physical_memory() {
-        Some(total) => Limit {
+    let physical = physical_memory().map(|total| (total, Origin::Physical(total)));
+    let cgroup = cgroup_limit().map(|(bytes, file)| (bytes, Origin::Cgroup(bytes, file)));
+    let process = process_limits()
+        .into_iter()
+        .map(|(b, name)| (b, Origin::ProcessLimit(b, name)));
+    match physical.into_iter().chain(cgroup).chain(process).min_by_key(|c| c.0) {
+        Some((total, origin)) => Limit {
             bytes: (total as f64 * MEMORY_FRACTION) as u64,
-            origin: Origin::Physical(total),
+            origin,
         },
         None => Limit {
             bytes: FALLBACK_MEMORY,
             origin: Origin::Fallback,
         },
     }
+}
+
+/// A limit at or past this many bytes is no limit (cgroup v1 writes 2⁶³ less a page for none).
+const NO_LIMIT: u64 = 1 << 60;
+
+/// The least memory limit of the control groups that hold this process, in bytes, and the file
+/// it was read from; `None` where there is none or it cannot be read (no `/proc`, no cgroup
+/// file system, `max` everywhere). Reads `/proc/self/cgroup` and `/proc/self/mountinfo` to find
+/// the process's group in each memory hierarchy, then that group's limit and its ancestors'
+/// up to the root of the mount ([`cgroup_limit_files`]).
+pub fn cgroup_limit() -> Option<(u64, String)> {
+    let cgroup = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    let mountinfo = std::fs::read_to_string("/proc/self/mountinfo").unwrap_or_default();
+    cgroup_limit_files(&cgroup, &mountinfo)
+        .into_iter()
+        .filter_map(|f| {
+            let bytes = parse_cgroup_limit(&std::fs::read_to_string(&f).ok()?)?;
+            Some((bytes, f.display().to_string()))
+        })
+        .min_by_key(|l| l.0)
+}
+
+/// A cgroup memory limit file's text in bytes: `None` for `max` (cgroup v2's "no limit"), for
+/// cgroup v1's near-2⁶³ "unlimited", and for anything that is not a number.
+pub fn parse_cgroup_limit(text: &str) -> Option<u64> {
+    let bytes: u64 = text.trim().parse().ok()?;
+    (bytes < NO_LIMIT).then_some(bytes)
+}
+
+/// The memory limit files that bound a process, from the texts of its `/proc/self/cgroup` and
+/// `/proc/self/mountinfo`: for the unified hierarchy (`0::/path`) `memory.max`, for a cgroup
+/// v1 hierarchy with the memory controller `memory.limit_in_bytes`, in the process's group and
+/// in each ancestor up to the mount's root (a parent's limit holds its children too), the
+/// process's own group first. A group outside the mount (a container that sees only its own)
+/// is read at the mount point. Without a mount in `mountinfo`, the usual ones:
+/// `/sys/fs/cgroup` (v2) and `/sys/fs/cgroup/memory` (v1).
+pub fn cgroup_limit_files(cgroup: &str, mountinfo: &str) -> Vec<std::path::PathBuf> {
+    // (v2?, mount root, mount point) of each cgroup mount that can limit memory.
+    let mut mounts: Vec<(bool, &str, &str)> = Vec::new();
+    for line in mountinfo.lines() {
+        let fields: Vec<&str> = line.split(' ').collect();
+        let Some(dash) = fields.iter().position(|&f| f == "-") else {
+            continue;
+        };
+        let (Some(&root), Some(&point), Some(&fstype)) = (fields.get(3), fields.get(4), fields.get(dash + 1)) else {
+            continue;
+        };
+        let options = fields.get(dash + 3).copied().unwrap_or("");
+        match fstype {
+            "cgroup2" => mounts.push((true, root, point)),
+            "cgroup" if options.split(',').any(|o| o == "memory") => mounts.push((false, root, point)),
+            _ => {}
+        }
+    }
+    if !mounts.iter().any(|m| m.0) {
+        mounts.push((true, "/", "/sys/fs/cgroup"));
+    }
+    if !mounts.iter().any(|m| !m.0) {
+        mounts.push((false, "/", "/sys/fs/cgroup/memory"));
+    }
+    let mut files = Vec::new();
+    for line in cgroup.lines() {
+        let mut parts = line.splitn(3, ':');
+        let (Some(id), Some(controllers), Some(path)) = (parts.next(), parts.next(), parts.next()) else {
+            continue;
+        };
+        let v2 = id == "0" && controllers.is_empty();
+        if !v2 && !controllers.split(',').any(|c| c == "memory") {
+            continue;
+        }
+        let name = if v2 { "memory.max" } else { "memory.limit_in_bytes" };
+        for &(_, root, point) in mounts.iter().filter(|m| m.0 == v2) {
+            // The group's path below the mount's root; the mount point itself when the group
+            // lies outside it.
+            let below = match path.strip_prefix(root.trim_end_matches('/')) {
+                Some(rest) if rest.is_empty() || rest.starts_with('/') => rest,
+                _ => "",
+            };
+            let mut dir = std::path::PathBuf::from(point);
+            dir.extend(below.split('/').filter(|c| !c.is_empty() && *c != ".." && *c != "."));
+            loop {
+                files.push(dir.join(name));
+                if dir == Path::new(point) || !dir.pop() {
+                    break;
+                }
+            }
+        }
+    }
+    files
+}
+
+/// The process's soft address-space and data limits (`RLIMIT_AS`, `RLIMIT_DATA`) in bytes,
+/// where set, from `/proc/self/limits`; none where it cannot be read.
+pub fn process_limits() -> Vec<(u64, &'static str)> {
+    std::fs::read_to_string("/proc/self/limits")
+        .map(|t| parse_limits(&t))
+        .unwrap_or_default()
+}
+
+/// The soft `Max address space` and `Max data size` of a `/proc/self/limits` text, in bytes,
+/// as (bytes, `RLIMIT_AS` or `RLIMIT_DATA`); `unlimited` ones are left out.
+pub fn parse_limits(text: &str) -> Vec<(u64, &'static str)> {
+    let mut out = Vec::new();
+    for (label, name) in [("Max address space", "RLIMIT_AS"), ("Max data size", "RLIMIT_DATA")] {
+        let soft = text
+            .lines()
+            .find_map(|l| l.strip_prefix(label))
+            .and_then(|rest| rest.split_whitespace().next())
+            .and_then(|v| v.parse::<u64>().ok());
+        if let Some(bytes) = soft.filter(|&b| b < NO_LIMIT) {
+            out.push((bytes, name));
+        }
+    }
+    out
 }
 
 /// Physical memory in bytes: `MemTotal` of `/proc/meminfo`, or `None` where it cannot be read.
@@ -329,6 +459,17 @@ fn origin_text(o: &Origin, r: Resource) -> String {
             "{}% of the {} of physical memory",
             (MEMORY_FRACTION * 100.0).round(),
             human(*total)
+        ),
+        Origin::Cgroup(bytes, file) => format!(
+            "{}% of the {} cgroup limit in `{file}`",
+            (MEMORY_FRACTION * 100.0).round(),
+            human(*bytes)
+        ),
+        Origin::ProcessLimit(bytes, name) => format!(
+            "{}% of the {} process limit {name}, `ulimit -{}`",
+            (MEMORY_FRACTION * 100.0).round(),
+            human(*bytes),
+            if *name == "RLIMIT_AS" { 'v' } else { 'd' }
         ),
         Origin::Fallback => "physical memory could not be read".to_string(),
         Origin::FreeSpace(dir) => format!("the free space where `{dir}` is"),
@@ -898,6 +1039,106 @@ mod tests {
     }
 
     #[test]
+    fn cgroup_limits_are_read_where_the_process_is() {
+        assert_eq!(parse_cgroup_limit("2147483648\n"), Some(2 << 30));
+        assert_eq!(parse_cgroup_limit("max\n"), None, "cgroup v2: no limit");
+        assert_eq!(parse_cgroup_limit("9223372036854771712\n"), None, "cgroup v1: no limit");
+        assert_eq!(parse_cgroup_limit(""), None);
+        let paths = |cgroup, mountinfo| -> Vec<String> {
+            cgroup_limit_files(cgroup, mountinfo)
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect()
+        };
+        // cgroup v2 (a SLURM step in a systemd slice): the group and its ancestors, own first.
+        let v2 = "30 23 0:26 / /sys/fs/cgroup rw,nosuid shared:4 - cgroup2 cgroup2 rw,nsdelegate\n";
+        assert_eq!(
+            paths("0::/system.slice/slurmstepd.scope/job_7/step_0\n", v2),
+            [
+                "/sys/fs/cgroup/system.slice/slurmstepd.scope/job_7/step_0/memory.max",
+                "/sys/fs/cgroup/system.slice/slurmstepd.scope/job_7/memory.max",
+                "/sys/fs/cgroup/system.slice/slurmstepd.scope/memory.max",
+                "/sys/fs/cgroup/system.slice/memory.max",
+                "/sys/fs/cgroup/memory.max",
+            ]
+        );
+        // A container with its own cgroup namespace sees its group as the root.
+        assert_eq!(paths("0::/\n", v2), ["/sys/fs/cgroup/memory.max"]);
+        // cgroup v1 beside a unified hierarchy: the memory controller's files, and v2's.
+        let hybrid = "33 32 0:30 / /sys/fs/cgroup/cpu rw,relatime - cgroup cgroup rw,cpu\n\
+                      36 32 0:33 / /sys/fs/cgroup/memory rw,relatime - cgroup cgroup rw,memory\n\
+                      42 32 0:39 / /sys/fs/cgroup/unified rw,relatime - cgroup2 cgroup2 rw\n";
+        assert_eq!(
+            paths("4:memory:/jobs/j1\n1:cpu:/jobs/j1\n0::/\n", hybrid),
+            [
+                "/sys/fs/cgroup/memory/jobs/j1/memory.limit_in_bytes",
+                "/sys/fs/cgroup/memory/jobs/memory.limit_in_bytes",
+                "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                "/sys/fs/cgroup/unified/memory.max",
+            ]
+        );
+        // A container whose mount's root is its own group (Docker without a namespace).
+        let docker = "612 601 0:33 /docker/ab12 /sys/fs/cgroup/memory ro - cgroup cgroup rw,memory\n";
+        assert_eq!(
+            paths("9:memory:/docker/ab12\n", docker),
+            ["/sys/fs/cgroup/memory/memory.limit_in_bytes"]
+        );
+        assert_eq!(
+            paths("9:memory:/elsewhere\n", docker),
+            ["/sys/fs/cgroup/memory/memory.limit_in_bytes"],
+            "a group outside the mount is read at the mount point"
+        );
+        // Without mountinfo: the usual mount points.
+        assert_eq!(
+            paths("0::/a\n", ""),
+            ["/sys/fs/cgroup/a/memory.max", "/sys/fs/cgroup/memory.max"]
+        );
+        assert_eq!(paths("", v2), Vec::<String>::new());
+    }
+
+    #[test]
+    fn process_limits_are_read_from_their_soft_values() {
+        let text = "Limit                     Soft Limit           Hard Limit           Units     \n\
+                    Max cpu time              unlimited            unlimited            seconds   \n\
+                    Max data size             unlimited            unlimited            bytes     \n\
+                    Max address space         4294967296           unlimited            bytes     \n";
+        assert_eq!(parse_limits(text), [(4 << 30, "RLIMIT_AS")]);
+        let both = text.replace(
+            "Max data size             unlimited",
+            "Max data size             1073741824",
+        );
+        assert_eq!(parse_limits(&both), [(4 << 30, "RLIMIT_AS"), (1 << 30, "RLIMIT_DATA")]);
+        assert_eq!(parse_limits(""), []);
+    }
+
+    #[test]
+    fn refusals_say_which_limit_set_the_default() {
+        let refuse = |origin| {
+            let l = Limits {
+                memory: Limit { bytes: 1, origin },
+                disk: None,
+            };
+            Budget::new("`x`", "lower --res")
+                .memory("samples", 2, 1)
+                .check(&l)
+                .unwrap_err()
+                .to_string()
+        };
+        let m = refuse(Origin::Cgroup(2 << 30, "/sys/fs/cgroup/memory.max".into()));
+        assert!(
+            m.contains("(75% of the 2.0 GiB cgroup limit in `/sys/fs/cgroup/memory.max`)"),
+            "{m}"
+        );
+        let m = refuse(Origin::ProcessLimit(1 << 30, "RLIMIT_AS"));
+        assert!(
+            m.contains("(75% of the 1.0 GiB process limit RLIMIT_AS, `ulimit -v`)"),
+            "{m}"
+        );
+        let m = refuse(Origin::Physical(16 << 30));
+        assert!(m.contains("(75% of the 16.0 GiB of physical memory)"), "{m}");
+    }
+
+    #[test]
     fn human_sizes() {
         assert_eq!(human(512), "512 B");
         assert_eq!(human(1536), "1.5 KiB");
@@ -1169,6 +1410,9 @@ mod tests {
         let l = Limits::new(None, None, &[Path::new("x.npy")]);
         match l.memory.origin {
             Origin::Physical(total) => assert_eq!(l.memory.bytes, (total as f64 * MEMORY_FRACTION) as u64),
+            Origin::Cgroup(bytes, _) | Origin::ProcessLimit(bytes, _) => {
+                assert_eq!(l.memory.bytes, (bytes as f64 * MEMORY_FRACTION) as u64)
+            }
             Origin::Fallback => assert_eq!(l.memory.bytes, FALLBACK_MEMORY),
             ref o => panic!("{o:?}"),
         }

@@ -37,7 +37,8 @@ impl Common {
 pub struct LimitArgs {
     /// Most memory the job may hold, e.g. 8G or 512M (K, M, G, T are powers of 1024). A job
     /// whose estimate is larger is refused before it starts, with the estimate. Default: 3/4
-    /// of physical memory.
+    /// of physical memory, or of the process's cgroup memory limit (a container, a SLURM job)
+    /// or its `ulimit -v`/`-d` where one is smaller.
     #[arg(long, value_name = "SIZE", value_parser = size)]
     pub max_memory: Option<u64>,
     /// Most bytes the job may write, e.g. 100G. Default: the free space of the output's file

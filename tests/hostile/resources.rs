@@ -402,3 +402,27 @@ fn render_plans_the_search_for_its_sites() {
         &["16,777,216 search samples (the functions' common period of 8×8×8 cells, 32 a cell edge) × 12 B"],
     );
 }
+
+#[cfg(target_os = "linux")]
+#[test]
+fn the_default_memory_limit_heeds_the_process_limits() {
+    // A job under `ulimit -v` (or in a cgroup) was planned against physical memory, passed,
+    // and was killed for memory; the default limit is now the least of them, and says which.
+    let (dir, out) = setup(GYROID);
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 1048576 && exec \"$0\" analyze model.toml --res 200 --backend cpu")
+        .arg(env!("CARGO_BIN_EXE_cand-gpu"))
+        .current_dir(dir.path())
+        .env("CAND_ADAPTER", "")
+        .output()
+        .expect("sh runs");
+    assert_refused(
+        &o,
+        &[
+            "`analyze` needs about",
+            "limit of 768.0 MiB (75% of the 1.0 GiB process limit RLIMIT_AS, `ulimit -v`)",
+        ],
+    );
+    assert_eq!(listing(&out), Vec::<String>::new());
+}
