@@ -1002,14 +1002,20 @@ pub fn render(job: &RenderJob) -> Budget {
     b
 }
 
-/// `fit`: a field of `samples` samples read whole (f32 and the f64 copy the transform reads)
-/// and its complex spectrum.
-pub fn fit(samples: u64) -> Budget {
+/// Bytes per sample of a fit: the f32 values, their f64 copy, the half spectrum, the FFT's
+/// scratch and the list of ±k pairs it ranks (measured: 59 to 60 at 96³ to 200³ samples of
+/// one cell, 26 at 100³ over 2×2×2 cells, where fewer pairs are on the lattice).
+pub const FIT_BYTES_PER_SAMPLE: u64 = 80;
+
+/// `fit`: a file of `file_bytes` bytes read whole, and a field of `samples` samples fitted
+/// ([`FIT_BYTES_PER_SAMPLE`]).
+pub fn fit(samples: u64, file_bytes: u64) -> Budget {
     Budget::new(
         "`fit`",
         "fit a coarser field (e.g. from `cand-gpu eval` with a lower --res)",
     )
-    .memory("samples", samples, 4 + 8 + 16)
+    .memory("file bytes (read whole)", file_bytes, 1)
+    .memory("samples", samples, FIT_BYTES_PER_SAMPLE)
 }
 
 #[cfg(test)]

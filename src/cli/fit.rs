@@ -2,7 +2,7 @@
 
 use super::args::triple;
 use anyhow::{bail, Context};
-use cand_gpu::field::{cube::BOHR_ANGSTROM, read_cube, read_npy, read_vti, FieldFormat};
+use cand_gpu::field::{cube, cube::BOHR_ANGSTROM, read_cube, read_npy, read_vti, FieldFormat};
 use cand_gpu::output::{check_paths, AtomicFile};
 use cand_gpu::spectral::{self, Fit};
 use std::io::Write;
@@ -38,13 +38,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("--terms 0 asks for no terms: give at least 1, e.g. --terms 8");
     }
     // The samples a file can hold, at most: 4 bytes each in binary formats, 2 in text (a
-    // digit and a separator).
+    // digit and a separator); for a cube file no more than its header claims (the reader
+    // refuses a file whose values are not the header's count).
     if let Ok(meta) = std::fs::metadata(&args.field) {
-        let per = match FieldFormat::from_path(&args.field) {
-            Ok(FieldFormat::Cube) => 2,
-            _ => 4,
+        let samples = match FieldFormat::from_path(&args.field) {
+            Ok(FieldFormat::Cube) => {
+                let claimed = cube::read_cube_shape(&args.field)
+                    .map_or(u64::MAX, |s| cand_gpu::budget::product(s.map(|n| n as u64)));
+                claimed.min(meta.len() / 2)
+            }
+            _ => meta.len() / 4,
         };
-        cand_gpu::budget::fit(meta.len() / per).check(&args.limits.limits(&[&args.output]))?;
+        cand_gpu::budget::fit(samples, meta.len()).check(&args.limits.limits(&[&args.output]))?;
     }
     let (shape, values, extent) = read(&args.field)?;
     let cells = args.cells.map(|c| c as usize);

@@ -407,6 +407,39 @@ pub fn read_cube(path: &Path) -> Result<CubeField, FieldError> {
     })
 }
 
+/// The most bytes [`read_cube_shape`] reads of a file's start.
+const HEAD_BYTES: u64 = 64 << 10;
+
+/// The grid a cube file's header claims, from its first six lines only (the start of the file,
+/// at most 64 KiB): cheap, for a plan made before the file is read whole. `None` where the
+/// file cannot be opened or does not start with six whole lines of a cube header. A claim, not
+/// a fact: [`read_cube`] checks it against the values the file holds.
+pub fn read_cube_shape(path: &Path) -> Option<[usize; 3]> {
+    use std::io::Read;
+    let mut head = Vec::new();
+    std::fs::File::open(path)
+        .ok()?
+        .take(HEAD_BYTES)
+        .read_to_end(&mut head)
+        .ok()?;
+    cube_shape(&String::from_utf8_lossy(&head))
+}
+
+/// The grid of a cube header's axis lines (lines 4 to 6: a count first, negative for Ångström),
+/// when `text` holds them whole (each ended by a new line).
+pub fn cube_shape(text: &str) -> Option<[usize; 3]> {
+    let lines: Vec<&str> = text.splitn(7, '\n').collect();
+    if lines.len() < 7 {
+        return None;
+    }
+    let mut shape = [0usize; 3];
+    for (a, n) in shape.iter_mut().enumerate() {
+        let count: i64 = lines[3 + a].split_whitespace().next()?.parse().ok()?;
+        *n = usize::try_from(count.unsigned_abs()).ok()?;
+    }
+    Some(shape)
+}
+
 /// Takes the next line off `rest`.
 fn next_line<'a>(rest: &mut &'a str) -> Option<&'a str> {
     if rest.is_empty() {
@@ -436,6 +469,20 @@ mod tests {
         let mut b = [0u8; 13];
         format_value(v, &mut b);
         String::from_utf8(b.to_vec()).unwrap()
+    }
+
+    #[test]
+    fn header_shapes_come_from_the_axis_lines() {
+        let head = "c\nOUTER\n1 0 0 0\n4 0.1 0 0\n-5 0 0.1 0\n6 0 0 0.1\n0 0.0 0.0 0.0 0.0\n";
+        assert_eq!(cube_shape(head), Some([4, 5, 6]));
+        assert_eq!(
+            cube_shape("c\nc\n1 0 0 0\n4 0.1 0 0\n5 0 0.1 0\n6 0 0 0.1\n"),
+            Some([4, 5, 6])
+        );
+        // A last axis line cut short could read as a smaller count: none.
+        assert_eq!(cube_shape("c\nc\n1 0 0 0\n4 0.1 0 0\n5 0 0.1 0\n600"), None);
+        assert_eq!(cube_shape("c\nc\n1 0 0 0\nfour 0.1 0 0\n5 0 0.1 0\n6 0 0 0.1\n"), None);
+        assert_eq!(cube_shape(""), None);
     }
 
     #[test]

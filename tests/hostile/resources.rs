@@ -426,3 +426,30 @@ fn the_default_memory_limit_heeds_the_process_limits() {
     );
     assert_eq!(listing(&out), Vec::<String>::new());
 }
+
+#[test]
+fn a_cube_file_is_planned_by_the_grid_its_header_claims() {
+    // A cube file holds 13 bytes a value; the plan counted one sample every 2 bytes and
+    // refused fits 6.5 times smaller than its estimate.
+    let (dir, out) = setup(GYROID);
+    let o = cand_in(
+        dir.path(),
+        &["eval", "model.toml", "--res", "32", "-o", "f.cube", "--backend", "cpu"],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let fit = ["fit", "f.cube", "--terms", "2", "-o", "out/fit.toml"];
+    // 32³ samples at 80 B and the file's 0.4 MiB: about 3 MiB.
+    let o = cand_in(dir.path(), &[&fit[..], &["--max-memory", "4M"]].concat());
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    std::fs::remove_file(out.join("fit.toml")).unwrap();
+    let o = cand_in(dir.path(), &[&fit[..], &["--max-memory", "2M"]].concat());
+    assert_refused(
+        &o,
+        &[
+            "`fit` needs about 2.9 MiB",
+            "32,768 samples × 80 B",
+            "file bytes (read whole)",
+        ],
+    );
+    assert_eq!(listing(&out), Vec::<String>::new());
+}
