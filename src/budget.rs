@@ -1400,15 +1400,47 @@ mod tests {
     }
 
     #[test]
-    fn the_bond_estimate_is_the_renderers() {
-        let mut c = crate::atoms::Crystal::orthorhombic([2.87; 3]);
-        c.push("Fe", [0.0; 3]);
-        c.push("Fe", [0.5; 3]);
-        for cutoff in [1.0, 2.6, 10.0, 1e3] {
-            let ours = estimate_bonds(2, 2.87f64.powi(3), cutoff) as f64;
-            let theirs = crate::render::bonds::estimate_bonds(&c, cutoff);
-            assert!((ours - theirs.floor()).abs() <= 1.0, "{cutoff}: {ours} vs {theirs}");
+    fn the_bond_estimate_is_within_twice_the_real_count() {
+        // Sites spread evenly (BCC, FCC, simple cubic, sodalite's framework), cutoffs from just
+        // past the nearest neighbours to five times them: the estimate is the real count of
+        // bonds within a factor of 2 (clustered sites can pass it; the list stops at the limit).
+        use crate::atoms::{bonds::neighbours, Crystal};
+        let lattice = |a: f64, sites: &[[f64; 3]]| {
+            let mut c = Crystal::orthorhombic([a; 3]);
+            for &f in sites {
+                c.push("X", f);
+            }
+            c
+        };
+        let sodalite = {
+            let model = crate::Model::from_toml(include_str!("../examples/fig12_sodalite.toml"), "sodalite").unwrap();
+            crate::atoms::build::crystal(&model, 16).unwrap().0
+        };
+        let crystals = [
+            ("BCC", lattice(2.87, &[[0.0; 3], [0.5; 3]])),
+            (
+                "FCC",
+                lattice(3.61, &[[0.0; 3], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]]),
+            ),
+            ("simple cubic", lattice(3.35, &[[0.0; 3]])),
+            ("sodalite", sodalite),
+        ];
+        for (name, c) in &crystals {
+            let nearest = neighbours(c, 20.0)
+                .iter()
+                .map(|b| b.length)
+                .fold(f64::INFINITY, f64::min);
+            for factor in [1.1, 1.6, 2.3, 3.2, 5.0] {
+                let cutoff = nearest * factor;
+                let real = neighbours(c, cutoff).len() as f64;
+                let estimate = estimate_bonds(c.sites.len() as u64, cell_volume(&c.cell), cutoff) as f64;
+                assert!(
+                    estimate <= 2.0 * real && real <= 2.0 * estimate,
+                    "{name} at {factor}× the nearest neighbours: {estimate} estimated, {real} real"
+                );
+            }
         }
+        assert_eq!(estimate_bonds(2, 0.0, 1.0), 0, "a degenerate cell");
     }
 
     #[test]
