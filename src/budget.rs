@@ -18,7 +18,8 @@
 //!   measured cost per sample;
 //! - atoms: exact, sites × cells; output bytes per atom are a lower estimate per format;
 //! - bonds: from the cutoff and the density of sites ([`estimate_bonds`]);
-//! - images: exact, width × height pixels.
+//! - images: exact, width × height pixels; the file at most what the encoder can write (PNG's
+//!   stored rows with their filter bytes, block and chunk headers; JPEG's costliest 8×8 blocks).
 //!
 //! The memory limit defaults to [`MEMORY_FRACTION`] of the least of physical memory (`MemTotal`
 //! in `/proc/meminfo`), the process's cgroup memory limit (a container's, a SLURM job's) and its
@@ -744,9 +745,11 @@ pub fn mesh(domain: &Domain, tile_samples: u64, caps: bool) -> Budget {
 
 /// `analyze`: every lattice point of `domain` sampled at once, the capped solid's mesh in
 /// memory with owner keys, and the welded copy the topology is counted on (vertex map, edge
-/// map, union-find), all bounded from the grid.
-pub fn analyze(domain: &Domain) -> Budget {
+/// map, union-find), all bounded from the grid; with `volume_fraction` (`--volume-fraction`)
+/// also the sorted copy of the samples its bisection is bracketed from.
+pub fn analyze(domain: &Domain, volume_fraction: bool) -> Budget {
     let bound = mesh_bound(domain, true);
+    let sorted = if volume_fraction { lattice_points(domain) } else { 0 };
     Budget::new(
         "`analyze`",
         "lower --cells or --res (the mesh is bounded from the grid: at most 5 triangles a cube)",
@@ -756,6 +759,7 @@ pub fn analyze(domain: &Domain) -> Budget {
     .memory("vertices (at most)", bound.vertices, 12 + 8 + 24 + 4)
     // The mesh's, the walls' and the welded triangles; 1.5 edges each in the edge map.
     .memory("triangles (at most)", bound.triangles, 3 * TRIANGLE_BYTES + 30)
+    .memory("lattice points sorted for --volume-fraction", sorted, 4)
 }
 
 /// Bytes per sample of a foci search: the field and its Laplacian in f64, and the flags of the
@@ -946,6 +950,49 @@ pub struct RenderJob {
     pub lattice: Option<[u32; 3]>,
     /// The search for the lattice's sites ([`search_cost`]), when there is a lattice.
     pub search: Option<SearchCost>,
+    /// The image file's format.
+    pub format: crate::render::ImageFormat,
+}
+
+/// The most bytes of deflate's stored block, which the PNG encoder falls back to when its
+/// compression would be larger.
+const STORED_BLOCK: u64 = 65_535;
+
+/// The most bytes of one PNG `IDAT` chunk's data (the encoder's split).
+const IDAT_CHUNK: u64 = (1 << 31) - 1;
+
+/// The most bytes a baseline JPEG spends on one 8×8 block of one component: 64 symbols (the
+/// DC difference, then each AC coefficient or a zero run; an end of block stands for at least
+/// one zero) of at most a 16-bit Huffman code and 11 bits of magnitude, every byte doubled by
+/// stuffing (an `FF` is written `FF 00`).
+pub const JPEG_BLOCK_BYTES: u64 = 2 * (64 * (16 + 11u64)).div_ceil(8);
+
+/// The image file's bytes, at most, beyond [`HEADER_BYTES`] (signature, `IHDR`, `IEND`, the
+/// zlib header and checksum; JFIF's markers and tables): for PNG, each row of 4 bytes a pixel
+/// (RGBA, RGB when opaque) and its filter byte, a stored block's 5-byte header every 64 KiB
+/// and a chunk's 12 bytes every 2 GiB; for JPEG (three components, no subsampling), three 8×8
+/// blocks per 64 pixels, the edges padded, at [`JPEG_BLOCK_BYTES`] each.
+fn image_parts(b: Budget, format: crate::render::ImageFormat, (w, h): (u32, u32)) -> Budget {
+    let (w, h) = (w as u64, h as u64);
+    match format {
+        crate::render::ImageFormat::Png => {
+            let raw = h.saturating_mul(w.saturating_mul(4).saturating_add(1));
+            let blocks = raw.div_ceil(STORED_BLOCK).max(1);
+            let chunks = raw.saturating_add(blocks.saturating_mul(5)).div_ceil(IDAT_CHUNK).max(1);
+            b.disk(
+                "PNG rows (a filter byte and 4 B a pixel)",
+                h,
+                w.saturating_mul(4).saturating_add(1),
+            )
+            .disk("deflate stored blocks (at most)", blocks, 5)
+            .disk("PNG data chunks (at most)", chunks, 12)
+        }
+        crate::render::ImageFormat::Jpeg => b.disk(
+            "JPEG 8×8 blocks, 3 a block of pixels (at most)",
+            w.div_ceil(8).saturating_mul(h.div_ceil(8)).saturating_mul(3),
+            JPEG_BLOCK_BYTES,
+        ),
+    }
 }
 
 /// Bytes per pixel of a render: the RGBA image, its readback and the PNG encoder's copy.
@@ -970,9 +1017,8 @@ pub fn render(job: &RenderJob) -> Budget {
     let pixels = job.size.0 as u64 * job.size.1 as u64;
     let mut b = Budget::new("`render`", "lower --size, --res, --cells or --surface-cells")
         .memory("device (pipelines, fixed buffers)", 1, RENDER_DEVICE_BYTES)
-        .memory("pixels", pixels, PIXEL_BYTES)
-        .disk("pixels (PNG, at most)", pixels, 4)
-        .disk("header (at most)", 1, HEADER_BYTES);
+        .memory("pixels", pixels, PIXEL_BYTES);
+    b = image_parts(b, job.format, job.size).disk("header (at most)", 1, HEADER_BYTES);
     if let Some(d) = &job.surface {
         let m = mesh_bound(d, false);
         b = b
@@ -1214,6 +1260,13 @@ mod tests {
     }
 
     #[test]
+    fn analyze_plans_the_sorted_copy_of_a_volume_fraction() {
+        let d = Domain::cube(1, 16).unwrap();
+        let plain = analyze(&d, false).memory_bytes();
+        assert_eq!(analyze(&d, true).memory_bytes(), plain + 17 * 17 * 17 * 4);
+    }
+
+    #[test]
     fn mesh_bounds_come_from_the_grid() {
         let d = Domain::new([1; 3], [4, 5, 6]).unwrap();
         let m = mesh_bound(&d, false);
@@ -1264,6 +1317,7 @@ mod tests {
             surface_repeats: [1; 3],
             lattice: Some([80; 3]),
             search: None,
+            format: crate::render::ImageFormat::Png,
         };
         let base = render(&job).memory_bytes();
         assert!(base < 1 << 30, "the default scene plans {}", human(base));
@@ -1308,8 +1362,65 @@ mod tests {
                 ..job
             })
             .disk_bytes(),
-            1920 * 1080 * 4 + HEADER_BYTES
+            1080 * (1920 * 4 + 1) + 127 * 5 + 12 + HEADER_BYTES
         );
+    }
+
+    #[test]
+    fn image_files_are_never_larger_than_planned() {
+        use crate::render::{Image, ImageFormat};
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut noise = |n: usize| -> Vec<u8> {
+            (0..n)
+                .map(|_| {
+                    seed ^= seed << 13;
+                    seed ^= seed >> 7;
+                    seed ^= seed << 17;
+                    (seed >> 24) as u8
+                })
+                .collect()
+        };
+        // Noise does not compress; a tall, narrow image has the most rows (a filter byte each)
+        // per pixel: 4 B a pixel and a header were not enough for it.
+        for (w, h) in [(1, 1), (2, 9000), (67, 33), (300, 200), (9, 9)] {
+            for opaque in [false, true] {
+                let mut rgba = noise(w * h * 4);
+                if opaque {
+                    rgba.iter_mut().skip(3).step_by(4).for_each(|a| *a = 255);
+                }
+                let image = Image {
+                    width: w as u32,
+                    height: h as u32,
+                    rgba,
+                    opaque,
+                };
+                let mut formats = vec![ImageFormat::Png];
+                if opaque {
+                    formats.push(ImageFormat::Jpeg);
+                }
+                for format in formats {
+                    let mut file = Vec::new();
+                    match format {
+                        ImageFormat::Png => image.write_png(&mut file).unwrap(),
+                        ImageFormat::Jpeg => image.write_jpeg(&mut file).unwrap(),
+                    }
+                    let planned = render(&RenderJob {
+                        size: (w as u32, h as u32),
+                        surface: None,
+                        surface_repeats: [1; 3],
+                        lattice: None,
+                        search: None,
+                        format,
+                    })
+                    .disk_bytes();
+                    assert!(
+                        file.len() as u64 <= planned,
+                        "{format:?} {w}×{h} (opaque {opaque}): {} bytes written, {planned} planned",
+                        file.len()
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -36,7 +36,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let domain = Domain::new(args.cells, args.res)?;
-    cand_gpu::budget::analyze(&domain).check(&args.common.limits(&[]))?;
+    cand_gpu::budget::analyze(&domain, args.volume_fraction.is_some()).check(&args.common.limits(&[]))?;
     let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     let sampled = Sampled::new(&model, domain)?;
     let mut out = std::io::stdout().lock();

@@ -237,6 +237,7 @@ fn plan(args: &Args) -> anyhow::Result<budget::Budget> {
             Some(_) => None,
         },
         search,
+        format: ImageFormat::from_path(&args.output)?,
     };
     Ok(budget::render(&job))
 }
