@@ -9,6 +9,8 @@ use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
+// analyze writes no file: --max-disk is not offered.
+#[command(mut_arg("max_disk", |a| a.hide(true).value_parser(super::args::no_disk)))]
 pub struct Args {
     /// The model file (TOML).
     pub file: PathBuf,

@@ -42,7 +42,9 @@ pub struct LimitArgs {
     #[arg(long, value_name = "SIZE", value_parser = size)]
     pub max_memory: Option<u64>,
     /// Most bytes the job may write, e.g. 100G. Default: the free space of the output's file
-    /// system.
+    /// system. Checked by eval, atoms and render, which plan their outputs' sizes; mesh does
+    /// not (its file's size depends on the surface: a full disk fails the write, and the
+    /// partial file is removed), nor fit (its model file is small).
     #[arg(long, value_name = "SIZE", value_parser = size)]
     pub max_disk: Option<u64>,
 }
@@ -52,6 +54,11 @@ impl LimitArgs {
     pub fn limits(&self, outputs: &[&Path]) -> Limits {
         Limits::new(self.max_memory, self.max_disk, outputs)
     }
+}
+
+/// The `--max-disk` parser of a subcommand that writes no file: refuses any value.
+pub fn no_disk(_: &str) -> Result<u64, String> {
+    Err("this subcommand writes no file, so there is no disk to limit: leave --max-disk out".into())
 }
 
 /// A clap value parser for sizes such as `8G` ([`cand_gpu::budget::parse_size`]).

@@ -453,3 +453,20 @@ fn a_cube_file_is_planned_by_the_grid_its_header_claims() {
     );
     assert_eq!(listing(&out), Vec::<String>::new());
 }
+
+#[test]
+fn analyze_writes_no_file_and_takes_no_disk_limit() {
+    // --max-disk was accepted and had no effect.
+    let (dir, _out) = setup(GYROID);
+    let o = cand_in(dir.path(), &["analyze", "model.toml", "--res", "8", "--max-disk", "1G"]);
+    assert_eq!(o.status.code(), Some(2), "a usage error:\n{}", text(&o));
+    assert!(
+        text(&o).contains("writes no file, so there is no disk to limit: leave --max-disk out"),
+        "{}",
+        text(&o)
+    );
+    let help = text(&cand_in(dir.path(), &["analyze", "--help"]));
+    assert!(help.contains("--max-memory") && !help.contains("--max-disk"), "{help}");
+    let help = text(&cand_in(dir.path(), &["mesh", "--help"]));
+    assert!(help.contains("Checked by eval, atoms and render"), "{help}");
+}
