@@ -21,12 +21,18 @@
 //!   with those counts ([`mesh_counted`], [`analyze_counted`], [`render_counted`]), refusing
 //!   in the same words. Mesh vectors are then reserved at their exact size with
 //!   `try_reserve`, so even memory taken by other programs gives an error, not an abort;
+//! - searches for atoms: exact samples, over one cell for foci and over the functions' common
+//!   period for loci (up to 8 cells an axis, read from the model: [`search_cost`]), at a
+//!   measured cost per sample;
 //! - atoms: exact, sites × cells; output bytes per atom are a lower estimate per format;
 //! - bonds: from the cutoff and the density of sites ([`estimate_bonds`]);
-//! - images: exact, width × height pixels.
+//! - images: exact, width × height pixels; the file at most what the encoder can write (PNG's
+//!   stored rows with their filter bytes, block and chunk headers; JPEG's costliest 8×8 blocks).
 //!
-//! The memory limit defaults to [`MEMORY_FRACTION`] of physical memory (`MemTotal` in
-//! `/proc/meminfo`; [`FALLBACK_MEMORY`] where it cannot be read), the disk limit to the free
+//! The memory limit defaults to [`MEMORY_FRACTION`] of the least of physical memory (`MemTotal`
+//! in `/proc/meminfo`), the process's cgroup memory limit (a container's, a SLURM job's) and its
+//! `RLIMIT_AS`/`RLIMIT_DATA` ([`default_memory`]; [`FALLBACK_MEMORY`] where none can be read),
+//! and the refusal says which one it was; the disk limit defaults to the free
 //! space of the output's file system (`statvfs`). Both can be set: `--max-memory SIZE`,
 //! `--max-disk SIZE`.
 
@@ -75,6 +81,12 @@ pub enum Origin {
     Flag,
     /// [`MEMORY_FRACTION`] of this much physical memory.
     Physical(u64),
+    /// [`MEMORY_FRACTION`] of the memory limit of the process's control group: its bytes and
+    /// the file it was read from (`memory.max`, or `memory.limit_in_bytes` for cgroup v1).
+    Cgroup(u64, String),
+    /// [`MEMORY_FRACTION`] of a resource limit of the process (`RLIMIT_AS` or `RLIMIT_DATA`,
+    /// the soft one): its bytes and its name.
+    ProcessLimit(u64, &'static str),
     /// Physical memory could not be read: [`FALLBACK_MEMORY`].
     Fallback,
     /// The free space of the file system that holds this directory.
@@ -101,7 +113,7 @@ pub struct Limits {
 
 impl Limits {
     /// The limits for a job writing into the directories of `outputs`: `max_memory` or the
-    /// default share of physical memory, `max_disk` or the least free space among the outputs'
+    /// default share of memory ([`default_memory`]), `max_disk` or the least free space among the outputs'
     /// file systems (outputs that exist and are not regular files, such as `/dev/stdout`, are
     /// left out).
     pub fn new(max_memory: Option<u64>, max_disk: Option<u64>, outputs: &[&Path]) -> Limits {
@@ -145,18 +157,140 @@ impl Limits {
     }
 }
 
-/// The default memory limit: [`MEMORY_FRACTION`] of physical memory.
+/// The default memory limit: [`MEMORY_FRACTION`] of the least of physical memory, the memory
+/// limit of the process's control group ([`cgroup_limit`]: a container, a systemd unit, a
+/// SLURM job) and its address-space and data limits ([`process_limits`]), so that a plan that
+/// passes is not killed for memory by a limit it did not see.
 pub fn default_memory() -> Limit {
-    match physical_memory() {
-        Some(total) => Limit {
+    let physical = physical_memory().map(|total| (total, Origin::Physical(total)));
+    let cgroup = cgroup_limit().map(|(bytes, file)| (bytes, Origin::Cgroup(bytes, file)));
+    let process = process_limits()
+        .into_iter()
+        .map(|(b, name)| (b, Origin::ProcessLimit(b, name)));
+    match physical.into_iter().chain(cgroup).chain(process).min_by_key(|c| c.0) {
+        Some((total, origin)) => Limit {
             bytes: (total as f64 * MEMORY_FRACTION) as u64,
-            origin: Origin::Physical(total),
+            origin,
         },
         None => Limit {
             bytes: FALLBACK_MEMORY,
             origin: Origin::Fallback,
         },
     }
+}
+
+/// A limit at or past this many bytes is no limit (cgroup v1 writes 2⁶³ less a page for none).
+const NO_LIMIT: u64 = 1 << 60;
+
+/// The least memory limit of the control groups that hold this process, in bytes, and the file
+/// it was read from; `None` where there is none or it cannot be read (no `/proc`, no cgroup
+/// file system, `max` everywhere). Reads `/proc/self/cgroup` and `/proc/self/mountinfo` to find
+/// the process's group in each memory hierarchy, then that group's limit and its ancestors'
+/// up to the root of the mount ([`cgroup_limit_files`]).
+pub fn cgroup_limit() -> Option<(u64, String)> {
+    let cgroup = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    let mountinfo = std::fs::read_to_string("/proc/self/mountinfo").unwrap_or_default();
+    cgroup_limit_files(&cgroup, &mountinfo)
+        .into_iter()
+        .filter_map(|f| {
+            let bytes = parse_cgroup_limit(&std::fs::read_to_string(&f).ok()?)?;
+            Some((bytes, f.display().to_string()))
+        })
+        .min_by_key(|l| l.0)
+}
+
+/// A cgroup memory limit file's text in bytes: `None` for `max` (cgroup v2's "no limit"), for
+/// cgroup v1's near-2⁶³ "unlimited", and for anything that is not a number.
+pub fn parse_cgroup_limit(text: &str) -> Option<u64> {
+    let bytes: u64 = text.trim().parse().ok()?;
+    (bytes < NO_LIMIT).then_some(bytes)
+}
+
+/// The memory limit files that bound a process, from the texts of its `/proc/self/cgroup` and
+/// `/proc/self/mountinfo`: for the unified hierarchy (`0::/path`) `memory.max`, for a cgroup
+/// v1 hierarchy with the memory controller `memory.limit_in_bytes`, in the process's group and
+/// in each ancestor up to the mount's root (a parent's limit holds its children too), the
+/// process's own group first. A group outside the mount (a container that sees only its own)
+/// is read at the mount point. Without a mount in `mountinfo`, the usual ones:
+/// `/sys/fs/cgroup` (v2) and `/sys/fs/cgroup/memory` (v1).
+pub fn cgroup_limit_files(cgroup: &str, mountinfo: &str) -> Vec<std::path::PathBuf> {
+    // (v2?, mount root, mount point) of each cgroup mount that can limit memory.
+    let mut mounts: Vec<(bool, &str, &str)> = Vec::new();
+    for line in mountinfo.lines() {
+        let fields: Vec<&str> = line.split(' ').collect();
+        let Some(dash) = fields.iter().position(|&f| f == "-") else {
+            continue;
+        };
+        let (Some(&root), Some(&point), Some(&fstype)) = (fields.get(3), fields.get(4), fields.get(dash + 1)) else {
+            continue;
+        };
+        let options = fields.get(dash + 3).copied().unwrap_or("");
+        match fstype {
+            "cgroup2" => mounts.push((true, root, point)),
+            "cgroup" if options.split(',').any(|o| o == "memory") => mounts.push((false, root, point)),
+            _ => {}
+        }
+    }
+    if !mounts.iter().any(|m| m.0) {
+        mounts.push((true, "/", "/sys/fs/cgroup"));
+    }
+    if !mounts.iter().any(|m| !m.0) {
+        mounts.push((false, "/", "/sys/fs/cgroup/memory"));
+    }
+    let mut files = Vec::new();
+    for line in cgroup.lines() {
+        let mut parts = line.splitn(3, ':');
+        let (Some(id), Some(controllers), Some(path)) = (parts.next(), parts.next(), parts.next()) else {
+            continue;
+        };
+        let v2 = id == "0" && controllers.is_empty();
+        if !v2 && !controllers.split(',').any(|c| c == "memory") {
+            continue;
+        }
+        let name = if v2 { "memory.max" } else { "memory.limit_in_bytes" };
+        for &(_, root, point) in mounts.iter().filter(|m| m.0 == v2) {
+            // The group's path below the mount's root; the mount point itself when the group
+            // lies outside it.
+            let below = match path.strip_prefix(root.trim_end_matches('/')) {
+                Some(rest) if rest.is_empty() || rest.starts_with('/') => rest,
+                _ => "",
+            };
+            let mut dir = std::path::PathBuf::from(point);
+            dir.extend(below.split('/').filter(|c| !c.is_empty() && *c != ".." && *c != "."));
+            loop {
+                files.push(dir.join(name));
+                if dir == Path::new(point) || !dir.pop() {
+                    break;
+                }
+            }
+        }
+    }
+    files
+}
+
+/// The process's soft address-space and data limits (`RLIMIT_AS`, `RLIMIT_DATA`) in bytes,
+/// where set, from `/proc/self/limits`; none where it cannot be read.
+pub fn process_limits() -> Vec<(u64, &'static str)> {
+    std::fs::read_to_string("/proc/self/limits")
+        .map(|t| parse_limits(&t))
+        .unwrap_or_default()
+}
+
+/// The soft `Max address space` and `Max data size` of a `/proc/self/limits` text, in bytes,
+/// as (bytes, `RLIMIT_AS` or `RLIMIT_DATA`); `unlimited` ones are left out.
+pub fn parse_limits(text: &str) -> Vec<(u64, &'static str)> {
+    let mut out = Vec::new();
+    for (label, name) in [("Max address space", "RLIMIT_AS"), ("Max data size", "RLIMIT_DATA")] {
+        let soft = text
+            .lines()
+            .find_map(|l| l.strip_prefix(label))
+            .and_then(|rest| rest.split_whitespace().next())
+            .and_then(|v| v.parse::<u64>().ok());
+        if let Some(bytes) = soft.filter(|&b| b < NO_LIMIT) {
+            out.push((bytes, name));
+        }
+    }
+    out
 }
 
 /// Physical memory in bytes: `MemTotal` of `/proc/meminfo`, or `None` where it cannot be read.
@@ -334,6 +468,17 @@ fn origin_text(o: &Origin, r: Resource) -> String {
             "{}% of the {} of physical memory",
             (MEMORY_FRACTION * 100.0).round(),
             human(*total)
+        ),
+        Origin::Cgroup(bytes, file) => format!(
+            "{}% of the {} cgroup limit in `{file}`",
+            (MEMORY_FRACTION * 100.0).round(),
+            human(*bytes)
+        ),
+        Origin::ProcessLimit(bytes, name) => format!(
+            "{}% of the {} process limit {name}, `ulimit -{}`",
+            (MEMORY_FRACTION * 100.0).round(),
+            human(*bytes),
+            if *name == "RLIMIT_AS" { 'v' } else { 'd' }
         ),
         Origin::Fallback => "physical memory could not be read".to_string(),
         Origin::FreeSpace(dir) => format!("the free space where `{dir}` is"),
@@ -688,9 +833,11 @@ const ANALYZE_SMALLER: &str = "lower --cells or --res";
 /// `analyze`, up front: every lattice point of `domain` sampled at once with marching cubes'
 /// scratch, and the capped solid's mesh in memory with owner keys and the welded copy the
 /// topology is counted on, estimated ([`mesh_estimate`]) and checked exactly after sampling
-/// ([`analyze_counted`]).
-pub fn analyze(domain: &Domain) -> Budget {
+/// ([`analyze_counted`]); with `volume_fraction` (`--volume-fraction`) also the sorted copy of
+/// the samples its bisection is bracketed from.
+pub fn analyze(domain: &Domain, volume_fraction: bool) -> Budget {
     let m = mesh_estimate(domain, true);
+    let sorted = if volume_fraction { lattice_points(domain) } else { 0 };
     Budget::new("`analyze`", ANALYZE_SMALLER)
         .memory(
             "lattice points (samples and scratch)",
@@ -707,10 +854,12 @@ pub fn analyze(domain: &Domain) -> Budget {
             m.triangles,
             ANALYZE_TRIANGLE_BYTES,
         )
+        .memory("lattice points sorted for --volume-fraction", sorted, 4)
 }
 
 /// `analyze`, once the samples exist: [`analyze`] with the mesh's exact counts.
-pub fn analyze_counted(domain: &Domain, mesh: crate::mesh::MeshCount) -> Budget {
+pub fn analyze_counted(domain: &Domain, volume_fraction: bool, mesh: crate::mesh::MeshCount) -> Budget {
+    let sorted = if volume_fraction { lattice_points(domain) } else { 0 };
     Budget::new("`analyze`", ANALYZE_SMALLER)
         .memory(
             "lattice points (samples and scratch)",
@@ -723,50 +872,134 @@ pub fn analyze_counted(domain: &Domain, mesh: crate::mesh::MeshCount) -> Budget 
             mesh.triangles,
             ANALYZE_TRIANGLE_BYTES,
         )
+        .memory("lattice points sorted for --volume-fraction", sorted, 4)
 }
 
 /// Bytes per sample of a foci search: the field and its Laplacian in f64, and the flags of the
-/// candidate search (measured: about 8 at `--res 256`).
+/// candidate search (measured: about 8 at `--res 256` for a cosine sum, whose Laplacian is
+/// exact, and about 16 for other fields, which hold φ and its finite-difference Laplacian).
+/// Foci are searched over one cell: `res`³ samples.
 pub const FOCI_BYTES_PER_SAMPLE: u64 = 32;
 
-/// Bytes per sample of a search for loci by intersection (Eq. 7 minima; measured: about 66 at
-/// `--res 128`).
-pub const INTERSECT_BYTES_PER_SAMPLE: u64 = 96;
+/// Bytes per sample of a search for loci by intersection: Eq. 7 in f64 over the functions'
+/// common period, `(period · res)` samples along each axis (measured: 8.0 at `--res 128` over
+/// a period of 2×2×2 cells and at `--res 96` over 4×4×4).
+pub const INTERSECT_BYTES_PER_SAMPLE: u64 = 12;
 
-/// Bytes per sample of a search for loci by modulation, with its curves (measured: about 1000
-/// at `--res` 64 and 128).
+/// Bytes per sample of a search for loci by modulation, with its curves: two f64 fields and
+/// the crossing points of the tetrahedra's faces, over the functions' common period,
+/// `(period · res + 1)` samples along each axis (measured: 876 to 952 at `--res` 32 and 64,
+/// over periods of 1×1×1 and 2×2×2 cells).
 pub const MODULATION_BYTES_PER_SAMPLE: u64 = 1280;
 
-/// Bytes per search sample of an `[atoms]` method.
-pub fn search_bytes_per_sample(spec: Option<&crate::model::AtomsSpec>) -> u64 {
-    use crate::model::AtomsSpec::*;
-    match spec {
-        None | Some(Foci { .. }) => FOCI_BYTES_PER_SAMPLE,
-        Some(Intersect { .. }) => INTERSECT_BYTES_PER_SAMPLE,
-        Some(Modulation { .. }) => MODULATION_BYTES_PER_SAMPLE,
-        // Sets are searched one after another: the costliest one's peak.
-        Some(Sets(sets)) => sets
-            .iter()
-            .map(|set| match set {
-                Intersect { .. } => INTERSECT_BYTES_PER_SAMPLE,
-                Modulation { .. } => MODULATION_BYTES_PER_SAMPLE,
-                Foci { .. } => FOCI_BYTES_PER_SAMPLE,
-                // Model files cannot nest sets; a nested one counts at the costliest method.
-                Sets(_) => MODULATION_BYTES_PER_SAMPLE,
-            })
-            .max()
-            .unwrap_or(FOCI_BYTES_PER_SAMPLE),
+/// What an `[atoms]` search holds at its peak: its samples and the bytes each costs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SearchCost {
+    /// Samples of the search grid: over one cell for foci, over the functions' common period
+    /// for loci.
+    pub samples: u64,
+    /// Bytes held per sample ([`FOCI_BYTES_PER_SAMPLE`], [`INTERSECT_BYTES_PER_SAMPLE`],
+    /// [`MODULATION_BYTES_PER_SAMPLE`]).
+    pub bytes_per_sample: u64,
+    /// The cells per axis the grid spans: `[1, 1, 1]` for foci, the functions' common period
+    /// for loci.
+    pub period: [u32; 3],
+    /// Samples per cell edge.
+    pub res: u32,
+}
+
+impl SearchCost {
+    /// Bytes at the peak, saturating.
+    pub fn bytes(&self) -> u64 {
+        self.samples.saturating_mul(self.bytes_per_sample)
     }
 }
 
-/// `atoms`, before the search: the search grid of `res`³ samples of one cell at
-/// `bytes_per_sample` ([`search_bytes_per_sample`]), and a supercell of `cells` with at least
-/// one atom a cell, written as `format` (the basis is not known yet).
-pub fn atom_search(res: u32, bytes_per_sample: u64, cells: [u32; 3], format: crate::atoms::AtomFormat) -> Budget {
-    let r = res as u64;
+/// The costliest search of `model`'s `[atoms]` section at `res` samples per cell edge (sets are
+/// searched one after another: the one with the largest peak); a model without one costs a
+/// foci search. Loci are searched over the functions' common period ([`crate::atoms::loci::period`],
+/// read from the surfaces' terms, without sampling), which can be 8 cells along each axis.
+///
+/// # Errors
+/// [`crate::atoms::loci::LociError::NoPeriod`] when the surfaces of a loci search have no
+/// common period: the search itself would fail with it.
+pub fn search_cost(model: &crate::Model, res: u32) -> Result<SearchCost, crate::atoms::loci::LociError> {
+    use crate::model::AtomsSpec::{self, *};
+    fn one(model: &crate::Model, spec: &AtomsSpec, res: u32) -> Result<SearchCost, crate::atoms::loci::LociError> {
+        let period_of = |surfaces: &[usize; 3]| {
+            let s: Vec<_> = surfaces.iter().filter_map(|&i| model.surfaces.get(i)).collect();
+            crate::atoms::loci::period(&s)
+        };
+        // Both loci searches sample at least 4 a cell edge.
+        let edges = |period: [u32; 3], extra: u64| period.map(|p| (p as u64).saturating_mul(res.max(4) as u64) + extra);
+        Ok(match spec {
+            Foci { .. } => foci_cost(res),
+            Intersect { surfaces, .. } => {
+                let period = period_of(surfaces)?;
+                SearchCost {
+                    samples: product(edges(period, 0)),
+                    bytes_per_sample: INTERSECT_BYTES_PER_SAMPLE,
+                    period,
+                    res,
+                }
+            }
+            // One sample more than the period along each axis closes the grid.
+            Modulation { surfaces, .. } => {
+                let period = period_of(surfaces)?;
+                SearchCost {
+                    samples: product(edges(period, 1)),
+                    bytes_per_sample: MODULATION_BYTES_PER_SAMPLE,
+                    period,
+                    res,
+                }
+            }
+            Sets(sets) => {
+                let mut worst: Option<SearchCost> = None;
+                for set in sets {
+                    let c = one(model, set, res)?;
+                    if worst.is_none_or(|w| c.bytes() > w.bytes()) {
+                        worst = Some(c);
+                    }
+                }
+                worst.unwrap_or_else(|| foci_cost(res))
+            }
+        })
+    }
+    fn foci_cost(res: u32) -> SearchCost {
+        SearchCost {
+            samples: product([res as u64; 3]),
+            bytes_per_sample: FOCI_BYTES_PER_SAMPLE,
+            period: [1; 3],
+            res,
+        }
+    }
+    match &model.atoms {
+        None => Ok(foci_cost(res)),
+        Some(spec) => one(model, spec, res),
+    }
+}
+
+/// The part of a plan that a search of `cost` holds: "search samples (the functions' common
+/// period of 4×4×4 cells, 64 a cell edge)".
+fn search_part(b: Budget, cost: &SearchCost) -> Budget {
+    let p = cost.period;
+    let what = if p == [1; 3] {
+        format!("search samples (one cell, {} a cell edge)", cost.res)
+    } else {
+        format!(
+            "search samples (the functions' common period of {}×{}×{} cells, {} a cell edge)",
+            p[0], p[1], p[2], cost.res
+        )
+    };
+    b.memory(what, cost.samples, cost.bytes_per_sample)
+}
+
+/// `atoms`, before the search: the search grid of `search` ([`search_cost`]), and a
+/// supercell of `cells` with at least one atom a cell, written as `format` (the basis is not
+/// known yet).
+pub fn atom_search(search: &SearchCost, cells: [u32; 3], format: crate::atoms::AtomFormat) -> Budget {
     let atoms = product(cells.map(u64::from));
-    Budget::new("`atoms`", "lower --res or --cells")
-        .memory("search samples", product([r, r, r]), bytes_per_sample)
+    search_part(Budget::new("`atoms`", "lower --res or --cells"), search)
         .memory(
             "blocks of atoms listed (one atom a cell, at least)",
             atoms.div_ceil(1 << 15),
@@ -828,6 +1061,51 @@ pub struct RenderJob {
     pub surface_repeats: [u32; 3],
     /// Cells of the lattice (`--cells` with an [atoms] section).
     pub lattice: Option<[u32; 3]>,
+    /// The search for the lattice's sites ([`search_cost`]), when there is a lattice.
+    pub search: Option<SearchCost>,
+    /// The image file's format.
+    pub format: crate::render::ImageFormat,
+}
+
+/// The most bytes of deflate's stored block, which the PNG encoder falls back to when its
+/// compression would be larger.
+const STORED_BLOCK: u64 = 65_535;
+
+/// The most bytes of one PNG `IDAT` chunk's data (the encoder's split).
+const IDAT_CHUNK: u64 = (1 << 31) - 1;
+
+/// The most bytes a baseline JPEG spends on one 8×8 block of one component: 64 symbols (the
+/// DC difference, then each AC coefficient or a zero run; an end of block stands for at least
+/// one zero) of at most a 16-bit Huffman code and 11 bits of magnitude, every byte doubled by
+/// stuffing (an `FF` is written `FF 00`).
+pub const JPEG_BLOCK_BYTES: u64 = 2 * (64 * (16 + 11u64)).div_ceil(8);
+
+/// The image file's bytes, at most, beyond [`HEADER_BYTES`] (signature, `IHDR`, `IEND`, the
+/// zlib header and checksum; JFIF's markers and tables): for PNG, each row of 4 bytes a pixel
+/// (RGBA, RGB when opaque) and its filter byte, a stored block's 5-byte header every 64 KiB
+/// and a chunk's 12 bytes every 2 GiB; for JPEG (three components, no subsampling), three 8×8
+/// blocks per 64 pixels, the edges padded, at [`JPEG_BLOCK_BYTES`] each.
+fn image_parts(b: Budget, format: crate::render::ImageFormat, (w, h): (u32, u32)) -> Budget {
+    let (w, h) = (w as u64, h as u64);
+    match format {
+        crate::render::ImageFormat::Png => {
+            let raw = h.saturating_mul(w.saturating_mul(4).saturating_add(1));
+            let blocks = raw.div_ceil(STORED_BLOCK).max(1);
+            let chunks = raw.saturating_add(blocks.saturating_mul(5)).div_ceil(IDAT_CHUNK).max(1);
+            b.disk(
+                "PNG rows (a filter byte and 4 B a pixel)",
+                h,
+                w.saturating_mul(4).saturating_add(1),
+            )
+            .disk("deflate stored blocks (at most)", blocks, 5)
+            .disk("PNG data chunks (at most)", chunks, 12)
+        }
+        crate::render::ImageFormat::Jpeg => b.disk(
+            "JPEG 8×8 blocks, 3 a block of pixels (at most)",
+            w.div_ceil(8).saturating_mul(h.div_ceil(8)).saturating_mul(3),
+            JPEG_BLOCK_BYTES,
+        ),
+    }
 }
 
 /// Bytes per pixel of a render: the RGBA image, its readback and the PNG encoder's copy.
@@ -852,8 +1130,9 @@ const RENDER_SMALLER: &str = "lower --size, --res, --cells or --surface-cells";
 pub const RENDER_VERTEX_BYTES: u64 = 24;
 
 /// `render`, up front: the device, the image, the surface's mesh (estimated, see
-/// [`render_surface`]), the surface copies and the lattice's culling passes. The surface is
-/// checked again with its exact counts after sampling ([`render_counted`]).
+/// [`render_surface`]), the surface copies, the lattice's culling passes and the search for
+/// the lattice's sites. The surface is checked again with its exact counts after sampling
+/// ([`render_counted`]).
 pub fn render(job: &RenderJob) -> Budget {
     let m = job.surface.map(|d| {
         let e = mesh_estimate(&d, false);
@@ -886,9 +1165,8 @@ fn render_with(job: &RenderJob, surface: Option<(crate::mesh::MeshCount, &str)>)
     let pixels = job.size.0 as u64 * job.size.1 as u64;
     let mut b = Budget::new("`render`", RENDER_SMALLER)
         .memory("device (pipelines, fixed buffers)", 1, RENDER_DEVICE_BYTES)
-        .memory("pixels", pixels, PIXEL_BYTES)
-        .disk("pixels (PNG, at most)", pixels, 4)
-        .disk("header (at most)", 1, HEADER_BYTES);
+        .memory("pixels", pixels, PIXEL_BYTES);
+    b = image_parts(b, job.format, job.size).disk("header (at most)", 1, HEADER_BYTES);
     if let Some((m, how)) = surface {
         let held = render_surface(m);
         b = b
@@ -912,17 +1190,26 @@ fn render_with(job: &RenderJob, surface: Option<(crate::mesh::MeshCount, &str)>)
         let edge = cells.iter().copied().max().unwrap_or(1) as u64;
         b = b.memory("lattice cells along the longest edge", edge, RENDER_BYTES_PER_EDGE_CELL);
     }
+    if let Some(search) = &job.search {
+        b = search_part(b, search);
+    }
     b
 }
 
-/// `fit`: a field of `samples` samples read whole (f32 and the f64 copy the transform reads)
-/// and its complex spectrum.
-pub fn fit(samples: u64) -> Budget {
+/// Bytes per sample of a fit: the f32 values, their f64 copy, the half spectrum, the FFT's
+/// scratch and the list of ±k pairs it ranks (measured: 59 to 60 at 96³ to 200³ samples of
+/// one cell, 26 at 100³ over 2×2×2 cells, where fewer pairs are on the lattice).
+pub const FIT_BYTES_PER_SAMPLE: u64 = 80;
+
+/// `fit`: a file of `file_bytes` bytes read whole, and a field of `samples` samples fitted
+/// ([`FIT_BYTES_PER_SAMPLE`]).
+pub fn fit(samples: u64, file_bytes: u64) -> Budget {
     Budget::new(
         "`fit`",
         "fit a coarser field (e.g. from `cand-gpu eval` with a lower --res)",
     )
-    .memory("samples", samples, 4 + 8 + 16)
+    .memory("file bytes (read whole)", file_bytes, 1)
+    .memory("samples", samples, FIT_BYTES_PER_SAMPLE)
 }
 
 #[cfg(test)]
@@ -949,6 +1236,106 @@ mod tests {
         assert_eq!(parse_meminfo(text), Some(24683536 * 1024));
         assert_eq!(parse_meminfo("MemFree: 1 kB\n"), None);
         assert_eq!(parse_meminfo("MemTotal: lots kB\n"), None);
+    }
+
+    #[test]
+    fn cgroup_limits_are_read_where_the_process_is() {
+        assert_eq!(parse_cgroup_limit("2147483648\n"), Some(2 << 30));
+        assert_eq!(parse_cgroup_limit("max\n"), None, "cgroup v2: no limit");
+        assert_eq!(parse_cgroup_limit("9223372036854771712\n"), None, "cgroup v1: no limit");
+        assert_eq!(parse_cgroup_limit(""), None);
+        let paths = |cgroup, mountinfo| -> Vec<String> {
+            cgroup_limit_files(cgroup, mountinfo)
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect()
+        };
+        // cgroup v2 (a SLURM step in a systemd slice): the group and its ancestors, own first.
+        let v2 = "30 23 0:26 / /sys/fs/cgroup rw,nosuid shared:4 - cgroup2 cgroup2 rw,nsdelegate\n";
+        assert_eq!(
+            paths("0::/system.slice/slurmstepd.scope/job_7/step_0\n", v2),
+            [
+                "/sys/fs/cgroup/system.slice/slurmstepd.scope/job_7/step_0/memory.max",
+                "/sys/fs/cgroup/system.slice/slurmstepd.scope/job_7/memory.max",
+                "/sys/fs/cgroup/system.slice/slurmstepd.scope/memory.max",
+                "/sys/fs/cgroup/system.slice/memory.max",
+                "/sys/fs/cgroup/memory.max",
+            ]
+        );
+        // A container with its own cgroup namespace sees its group as the root.
+        assert_eq!(paths("0::/\n", v2), ["/sys/fs/cgroup/memory.max"]);
+        // cgroup v1 beside a unified hierarchy: the memory controller's files, and v2's.
+        let hybrid = "33 32 0:30 / /sys/fs/cgroup/cpu rw,relatime - cgroup cgroup rw,cpu\n\
+                      36 32 0:33 / /sys/fs/cgroup/memory rw,relatime - cgroup cgroup rw,memory\n\
+                      42 32 0:39 / /sys/fs/cgroup/unified rw,relatime - cgroup2 cgroup2 rw\n";
+        assert_eq!(
+            paths("4:memory:/jobs/j1\n1:cpu:/jobs/j1\n0::/\n", hybrid),
+            [
+                "/sys/fs/cgroup/memory/jobs/j1/memory.limit_in_bytes",
+                "/sys/fs/cgroup/memory/jobs/memory.limit_in_bytes",
+                "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                "/sys/fs/cgroup/unified/memory.max",
+            ]
+        );
+        // A container whose mount's root is its own group (Docker without a namespace).
+        let docker = "612 601 0:33 /docker/ab12 /sys/fs/cgroup/memory ro - cgroup cgroup rw,memory\n";
+        assert_eq!(
+            paths("9:memory:/docker/ab12\n", docker),
+            ["/sys/fs/cgroup/memory/memory.limit_in_bytes"]
+        );
+        assert_eq!(
+            paths("9:memory:/elsewhere\n", docker),
+            ["/sys/fs/cgroup/memory/memory.limit_in_bytes"],
+            "a group outside the mount is read at the mount point"
+        );
+        // Without mountinfo: the usual mount points.
+        assert_eq!(
+            paths("0::/a\n", ""),
+            ["/sys/fs/cgroup/a/memory.max", "/sys/fs/cgroup/memory.max"]
+        );
+        assert_eq!(paths("", v2), Vec::<String>::new());
+    }
+
+    #[test]
+    fn process_limits_are_read_from_their_soft_values() {
+        let text = "Limit                     Soft Limit           Hard Limit           Units     \n\
+                    Max cpu time              unlimited            unlimited            seconds   \n\
+                    Max data size             unlimited            unlimited            bytes     \n\
+                    Max address space         4294967296           unlimited            bytes     \n";
+        assert_eq!(parse_limits(text), [(4 << 30, "RLIMIT_AS")]);
+        let both = text.replace(
+            "Max data size             unlimited",
+            "Max data size             1073741824",
+        );
+        assert_eq!(parse_limits(&both), [(4 << 30, "RLIMIT_AS"), (1 << 30, "RLIMIT_DATA")]);
+        assert_eq!(parse_limits(""), []);
+    }
+
+    #[test]
+    fn refusals_say_which_limit_set_the_default() {
+        let refuse = |origin| {
+            let l = Limits {
+                memory: Limit { bytes: 1, origin },
+                disk: None,
+            };
+            Budget::new("`x`", "lower --res")
+                .memory("samples", 2, 1)
+                .check(&l)
+                .unwrap_err()
+                .to_string()
+        };
+        let m = refuse(Origin::Cgroup(2 << 30, "/sys/fs/cgroup/memory.max".into()));
+        assert!(
+            m.contains("(75% of the 2.0 GiB cgroup limit in `/sys/fs/cgroup/memory.max`)"),
+            "{m}"
+        );
+        let m = refuse(Origin::ProcessLimit(1 << 30, "RLIMIT_AS"));
+        assert!(
+            m.contains("(75% of the 1.0 GiB process limit RLIMIT_AS, `ulimit -v`)"),
+            "{m}"
+        );
+        let m = refuse(Origin::Physical(16 << 30));
+        assert!(m.contains("(75% of the 16.0 GiB of physical memory)"), "{m}");
     }
 
     #[test]
@@ -1021,6 +1408,13 @@ mod tests {
     }
 
     #[test]
+    fn analyze_plans_the_sorted_copy_of_a_volume_fraction() {
+        let d = Domain::cube(1, 16).unwrap();
+        let plain = analyze(&d, false).memory_bytes();
+        assert_eq!(analyze(&d, true).memory_bytes(), plain + 17 * 17 * 17 * 4);
+    }
+
+    #[test]
     fn mesh_bounds_come_from_the_grid() {
         let d = Domain::new([1; 3], [4, 5, 6]).unwrap();
         let m = mesh_bound(&d, false);
@@ -1080,16 +1474,16 @@ mod tests {
             vertices: 1000,
             triangles: 2000,
         };
-        let b = analyze_counted(&d, m);
+        let b = analyze_counted(&d, false, m);
         assert_eq!(
             b.memory_bytes(),
             193u64.pow(3) * 15 + 1000 * ANALYZE_VERTEX_BYTES + 2000 * ANALYZE_TRIANGLE_BYTES
         );
         // The plan up front is far below the grid's bound of old (3.4 GB at --res 192).
         assert!(
-            analyze(&d).memory_bytes() < 400 << 20,
+            analyze(&d, false).memory_bytes() < 400 << 20,
             "{}",
-            human(analyze(&d).memory_bytes())
+            human(analyze(&d, false).memory_bytes())
         );
         let counts = crate::mesh::MeshCounts {
             slab: m,
@@ -1154,10 +1548,26 @@ mod tests {
             surface: Some(Domain::cube(1, 48).unwrap()),
             surface_repeats: [1; 3],
             lattice: Some([80; 3]),
+            search: None,
+            format: crate::render::ImageFormat::Png,
         };
         let base = render(&job).memory_bytes();
         assert!(base < 1 << 30, "the default scene plans {}", human(base));
         let huge = |j: RenderJob| render(&j).memory_bytes();
+        let search = SearchCost {
+            samples: 256 * 256 * 256,
+            bytes_per_sample: INTERSECT_BYTES_PER_SAMPLE,
+            period: [8; 3],
+            res: 32,
+        };
+        assert_eq!(
+            huge(RenderJob {
+                search: Some(search),
+                ..job
+            }),
+            base + search.bytes(),
+            "the lattice's search is planned"
+        );
         assert!(
             huge(RenderJob {
                 lattice: Some([100_000; 3]),
@@ -1184,14 +1594,77 @@ mod tests {
                 ..job
             })
             .disk_bytes(),
-            1920 * 1080 * 4 + HEADER_BYTES
+            1080 * (1920 * 4 + 1) + 127 * 5 + 12 + HEADER_BYTES
         );
+    }
+
+    #[test]
+    fn image_files_are_never_larger_than_planned() {
+        use crate::render::{Image, ImageFormat};
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut noise = |n: usize| -> Vec<u8> {
+            (0..n)
+                .map(|_| {
+                    seed ^= seed << 13;
+                    seed ^= seed >> 7;
+                    seed ^= seed << 17;
+                    (seed >> 24) as u8
+                })
+                .collect()
+        };
+        // Noise does not compress; a tall, narrow image has the most rows (a filter byte each)
+        // per pixel: 4 B a pixel and a header were not enough for it.
+        for (w, h) in [(1, 1), (2, 9000), (67, 33), (300, 200), (9, 9)] {
+            for opaque in [false, true] {
+                let mut rgba = noise(w * h * 4);
+                if opaque {
+                    rgba.iter_mut().skip(3).step_by(4).for_each(|a| *a = 255);
+                }
+                let image = Image {
+                    width: w as u32,
+                    height: h as u32,
+                    rgba,
+                    opaque,
+                };
+                let mut formats = vec![ImageFormat::Png];
+                if opaque {
+                    formats.push(ImageFormat::Jpeg);
+                }
+                for format in formats {
+                    let mut file = Vec::new();
+                    match format {
+                        ImageFormat::Png => image.write_png(&mut file).unwrap(),
+                        ImageFormat::Jpeg => image.write_jpeg(&mut file).unwrap(),
+                    }
+                    let planned = render(&RenderJob {
+                        size: (w as u32, h as u32),
+                        surface: None,
+                        surface_repeats: [1; 3],
+                        lattice: None,
+                        search: None,
+                        format,
+                    })
+                    .disk_bytes();
+                    assert!(
+                        file.len() as u64 <= planned,
+                        "{format:?} {w}×{h} (opaque {opaque}): {} bytes written, {planned} planned",
+                        file.len()
+                    );
+                }
+            }
+        }
     }
 
     #[test]
     fn atom_plans_count_the_supercell_before_and_after_the_search() {
         use crate::atoms::AtomFormat;
-        let before = atom_search(32, FOCI_BYTES_PER_SAMPLE, [100_000; 3], AtomFormat::Extxyz);
+        let search = SearchCost {
+            samples: 32 * 32 * 32,
+            bytes_per_sample: FOCI_BYTES_PER_SAMPLE,
+            period: [1; 3],
+            res: 32,
+        };
+        let before = atom_search(&search, [100_000; 3], AtomFormat::Extxyz);
         assert_eq!(before.disk_bytes(), 28 * 1_000_000_000_000_000);
         assert!(before.memory_bytes() > 200 << 30);
         let mut c = crate::atoms::Crystal::orthorhombic([2.87; 3]);
@@ -1208,22 +1681,58 @@ mod tests {
     }
 
     #[test]
-    fn searches_cost_what_their_method_costs() {
+    fn searches_cost_what_their_method_costs_over_the_period_they_search() {
         let load = |text: &str| crate::Model::from_toml(text, "example").unwrap();
-        let per = |text: &str| search_bytes_per_sample(load(text).atoms.as_ref());
+        let cost = |text: &str, res| search_cost(&load(text), res).unwrap();
+        let c = cost(include_str!("../examples/fig14_bcc_from_p.toml"), 32);
         assert_eq!(
-            per(include_str!("../examples/fig14_bcc_from_p.toml")),
-            FOCI_BYTES_PER_SAMPLE
+            (c.samples, c.bytes_per_sample, c.period),
+            (32 * 32 * 32, FOCI_BYTES_PER_SAMPLE, [1; 3])
         );
+        // Sodalite's functions repeat over 2×2×2 cells: the search grid is 64³ at --res 32.
+        let c = cost(include_str!("../examples/fig12_sodalite.toml"), 32);
         assert_eq!(
-            per(include_str!("../examples/fig12_sodalite.toml")),
-            INTERSECT_BYTES_PER_SAMPLE
+            (c.samples, c.bytes_per_sample, c.period),
+            (64 * 64 * 64, INTERSECT_BYTES_PER_SAMPLE, [2; 3])
         );
+        // Modulation closes its grid with one sample more along each axis.
+        let c = cost(include_str!("../examples/fig13_modulation_loci.toml"), 32);
         assert_eq!(
-            per(include_str!("../examples/fig13_modulation_loci.toml")),
-            MODULATION_BYTES_PER_SAMPLE
+            (c.samples, c.bytes_per_sample),
+            (33 * 33 * 33, MODULATION_BYTES_PER_SAMPLE)
         );
-        assert_eq!(search_bytes_per_sample(None), FOCI_BYTES_PER_SAMPLE);
+        // Terms of wavelength 4 cells: 256³ samples at --res 64, 64 times sodalite's grid.
+        let l4 = "[surfaces]\nA = { preset = \"P\" }\n\
+                  U = { A = [1, 1], H = [[1, -1, -1], [1, 1, 1]], P = [0, 0], L = [4, 4] }\n\
+                  V = { A = [1], H = [[2, 0, 0]], P = [0], L = [4] }\n\
+                  [model]\nphi = \"intersection(A, U, V)\"\n\
+                  [atoms]\nmethod = \"intersect\"\nsurfaces = [\"A\", \"U\", \"V\"]\nlevels = [0, 0, 0]\nspecies = \"Si\"\n";
+        let c = cost(l4, 64);
+        assert_eq!((c.samples, c.period), (256 * 256 * 256, [4; 3]));
+        let plan = atom_search(&c, [1; 3], crate::atoms::AtomFormat::Extxyz);
+        assert!(
+            plan.memory_bytes() > 30 << 20,
+            "the grid that peaked at 138 MB plans {}",
+            human(plan.memory_bytes())
+        );
+        assert!(plan.check(&limits(30 << 20, None)).unwrap_err().to_string().contains(
+            "16,777,216 search samples (the functions' common period of 4×4×4 cells, 64 a cell edge) × 12 B"
+        ));
+        let modulated = l4.replace("method = \"intersect\"", "method = \"modulation\"");
+        assert_eq!(cost(&modulated, 64).samples, 257 * 257 * 257);
+        // Sets are searched one after another: the costliest one plans.
+        let sets = "[surfaces]\nA = { preset = \"P\" }\nCX = { A = [1], H = [[1, 0, 0]] }\n\
+                    CY = { A = [1], H = [[0, 1, 0]] }\n\
+                    U = { A = [1, 1], H = [[1, -1, -1], [1, 1, 1]], P = [0, 0], L = [4, 4] }\n\
+                    V = { A = [1], H = [[2, 0, 0]], P = [0], L = [4] }\n[model]\nphi = \"A\"\n\
+                    [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"A\", \"CX\", \"CY\"]\nspecies = \"K\"\n\
+                    [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"A\", \"U\", \"V\"]\nspecies = \"Si\"\n";
+        assert_eq!(cost(sets, 16).samples, 64 * 64 * 64);
+        let no_atoms = cost("[surfaces]\nP = { preset = \"P\" }\n[model]\nphi = \"P\"\n", 8);
+        assert_eq!(
+            (no_atoms.samples, no_atoms.bytes_per_sample),
+            (512, FOCI_BYTES_PER_SAMPLE)
+        );
     }
 
     #[test]
@@ -1234,15 +1743,47 @@ mod tests {
     }
 
     #[test]
-    fn the_bond_estimate_is_the_renderers() {
-        let mut c = crate::atoms::Crystal::orthorhombic([2.87; 3]);
-        c.push("Fe", [0.0; 3]);
-        c.push("Fe", [0.5; 3]);
-        for cutoff in [1.0, 2.6, 10.0, 1e3] {
-            let ours = estimate_bonds(2, 2.87f64.powi(3), cutoff) as f64;
-            let theirs = crate::render::bonds::estimate_bonds(&c, cutoff);
-            assert!((ours - theirs.floor()).abs() <= 1.0, "{cutoff}: {ours} vs {theirs}");
+    fn the_bond_estimate_is_within_twice_the_real_count() {
+        // Sites spread evenly (BCC, FCC, simple cubic, sodalite's framework), cutoffs from just
+        // past the nearest neighbours to five times them: the estimate is the real count of
+        // bonds within a factor of 2 (clustered sites can pass it; the list stops at the limit).
+        use crate::atoms::{bonds::neighbours, Crystal};
+        let lattice = |a: f64, sites: &[[f64; 3]]| {
+            let mut c = Crystal::orthorhombic([a; 3]);
+            for &f in sites {
+                c.push("X", f);
+            }
+            c
+        };
+        let sodalite = {
+            let model = crate::Model::from_toml(include_str!("../examples/fig12_sodalite.toml"), "sodalite").unwrap();
+            crate::atoms::build::crystal(&model, 16).unwrap().0
+        };
+        let crystals = [
+            ("BCC", lattice(2.87, &[[0.0; 3], [0.5; 3]])),
+            (
+                "FCC",
+                lattice(3.61, &[[0.0; 3], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]]),
+            ),
+            ("simple cubic", lattice(3.35, &[[0.0; 3]])),
+            ("sodalite", sodalite),
+        ];
+        for (name, c) in &crystals {
+            let nearest = neighbours(c, 20.0)
+                .iter()
+                .map(|b| b.length)
+                .fold(f64::INFINITY, f64::min);
+            for factor in [1.1, 1.6, 2.3, 3.2, 5.0] {
+                let cutoff = nearest * factor;
+                let real = neighbours(c, cutoff).len() as f64;
+                let estimate = estimate_bonds(c.sites.len() as u64, cell_volume(&c.cell), cutoff) as f64;
+                assert!(
+                    estimate <= 2.0 * real && real <= 2.0 * estimate,
+                    "{name} at {factor}× the nearest neighbours: {estimate} estimated, {real} real"
+                );
+            }
         }
+        assert_eq!(estimate_bonds(2, 0.0, 1.0), 0, "a degenerate cell");
     }
 
     #[test]
@@ -1250,6 +1791,9 @@ mod tests {
         let l = Limits::new(None, None, &[Path::new("x.npy")]);
         match l.memory.origin {
             Origin::Physical(total) => assert_eq!(l.memory.bytes, (total as f64 * MEMORY_FRACTION) as u64),
+            Origin::Cgroup(bytes, _) | Origin::ProcessLimit(bytes, _) => {
+                assert_eq!(l.memory.bytes, (bytes as f64 * MEMORY_FRACTION) as u64)
+            }
             Origin::Fallback => assert_eq!(l.memory.bytes, FALLBACK_MEMORY),
             ref o => panic!("{o:?}"),
         }

@@ -9,6 +9,8 @@ use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
+// analyze writes no file: --max-disk is not offered.
+#[command(mut_arg("max_disk", |a| a.hide(true).value_parser(super::args::no_disk)))]
 pub struct Args {
     /// The model file (TOML).
     pub file: PathBuf,
@@ -36,12 +38,13 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let domain = Domain::new(args.cells, args.res)?;
+    let volume_fraction = args.volume_fraction.is_some();
     let limits = args.common.limits(&[]);
-    cand_gpu::budget::analyze(&domain).check(&limits)?;
+    cand_gpu::budget::analyze(&domain, volume_fraction).check(&limits)?;
     let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     // The mesh was estimated; it is counted exactly before it is made.
     let sampled = Sampled::new(&model, domain)?.with_check(Box::new(move |m| {
-        cand_gpu::budget::analyze_counted(&domain, m).check(&limits)
+        cand_gpu::budget::analyze_counted(&domain, volume_fraction, m).check(&limits)
     }));
     let mut out = std::io::stdout().lock();
     let level = match args.volume_fraction {

@@ -13,6 +13,9 @@ use cand_gpu::{budget, Domain, Model};
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// Samples per cell edge of the search for a model's sites.
+const SEARCH_RES: u32 = 32;
+
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The model file (TOML). Without one: the CsCl-type lattice from the P surface's foci,
@@ -149,7 +152,7 @@ fn scene(args: &Args, view: &View, bond_limit: u64, checked: Checked) -> anyhow:
             let model = cand_gpu::spectral::lower(&Model::load(path)?)?;
             match model.atoms {
                 Some(_) => {
-                    let (crystal, _) = cand_gpu::atoms::build::crystal(&model, 32)?;
+                    let (crystal, _) = cand_gpu::atoms::build::crystal(&model, SEARCH_RES)?;
                     let reps = args.cells.unwrap_or([3; 3]);
                     let meshes = match args.no_surface {
                         true => Vec::new(),
@@ -211,10 +214,22 @@ fn surface_item(mesh: SurfaceMesh, model: &Model, cells: [u32; 3]) -> MeshItem {
 /// What the scene `args` describe draws (see [`scene`]), for its resource plan
 /// ([`budget::render`]), known before anything is built.
 fn plan(args: &Args) -> anyhow::Result<budget::RenderJob> {
-    let has_atoms = match &args.file {
-        None => true,
-        Some(path) => Model::load(path)?.atoms.is_some(),
+    // The lattice's sites are searched at a fixed resolution, over the functions' common
+    // period for loci.
+    let search = match &args.file {
+        None => Some(budget::search_cost(
+            &Model::from_toml(DEFAULT_MODEL, "the default scene")?,
+            cand_gpu::render::FOCI_RES,
+        )?),
+        Some(path) => {
+            let model = Model::load(path)?;
+            match model.atoms {
+                Some(_) => Some(budget::search_cost(&model, SEARCH_RES)?),
+                None => None,
+            }
+        }
     };
+    let has_atoms = search.is_some();
     let surface_cells = match (&args.file, has_atoms) {
         (Some(_), false) => args.cells.unwrap_or([1; 3]),
         _ => [1; 3],
@@ -231,6 +246,8 @@ fn plan(args: &Args) -> anyhow::Result<budget::RenderJob> {
             Some(_) if has_atoms => Some(args.cells.unwrap_or([3; 3])),
             Some(_) => None,
         },
+        search,
+        format: ImageFormat::from_path(&args.output)?,
     };
     Ok(job)
 }

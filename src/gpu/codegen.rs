@@ -565,7 +565,12 @@ mod tests {
 
     #[test]
     fn values_past_f32_are_refused_and_poles_are_not() {
-        let big = vec![PeriodicSurface::new(vec![crate::model::Term::new(1e300, [1.0, 0.0, 0.0], 0.0, 1.0)])];
+        let big = vec![PeriodicSurface::new(vec![crate::model::Term::new(
+            1e300,
+            [1.0, 0.0, 0.0],
+            0.0,
+            1.0,
+        )])];
         let a = || Box::new(Expr::Surface(0));
         // x − x is 0 in f64 but NaN in f32 when x overflows: refused before the device runs.
         let e = Expr::binary(Binary::Sub, Expr::Surface(0), Expr::Surface(0));

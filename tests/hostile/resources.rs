@@ -333,7 +333,10 @@ fn atoms_by_modulation_plan_their_costlier_search() {
             "100G",
         ],
         "--max-memory",
-        &["134,217,728 search samples × 1280 B", "lower --res"],
+        &[
+            "135,005,697 search samples (one cell, 512 a cell edge) × 1280 B",
+            "lower --res",
+        ],
     );
 }
 
@@ -466,4 +469,138 @@ fn a_mesh_over_the_limit_is_refused_after_sampling_with_its_exact_count() {
             "surface triangles (counted after sampling; ×6 held)",
         ],
     );
+}
+
+/// Loci by intersection of P with surfaces of wavelength `l` cells: the functions' common
+/// period is `l`×`l`×`l` cells, and the search samples all of it.
+fn long_period_loci(l: u32) -> String {
+    format!(
+        "[surfaces]\nA = {{ preset = \"P\" }}\n\
+         U = {{ A = [1, 1, 1, 1], H = [[1, -1, -1], [1, -1, 1], [1, 1, -1], [1, 1, 1]], P = [0, 0, 0, 0], L = [{l}, {l}, {l}, {l}] }}\n\
+         V = {{ A = [1, 1, 1], H = [[2, 0, 0], [0, 2, 0], [0, 0, 2]], P = [0, 0, 0], L = [{l}, {l}, {l}] }}\n\
+         [model]\nphi = \"intersection(A, U, V)\"\ncell = [8.87, 8.87, 8.87]\n\
+         [atoms]\nmethod = \"intersect\"\nsurfaces = [\"A\", \"U\", \"V\"]\nlevels = [0.0, 0.0, 0.0]\nspecies = \"Si\"\n"
+    )
+}
+
+#[test]
+fn loci_searches_plan_the_functions_whole_period() {
+    // Accepted, then peaked at 138 MB resident: the plan counted 64³ samples of one cell, not
+    // the 256³ of the 4×4×4 cells searched.
+    let (dir, out) = setup(&long_period_loci(4));
+    refused(
+        dir.path(),
+        &out,
+        &[
+            "atoms",
+            "model.toml",
+            "--res",
+            "64",
+            "-o",
+            "out/a.xyz",
+            "--max-memory",
+            "30M",
+        ],
+        "--max-memory",
+        &["16,777,216 search samples (the functions' common period of 4×4×4 cells, 64 a cell edge) × 12 B"],
+    );
+    small_job_follows_the_flag(
+        dir.path(),
+        &out,
+        &["atoms", "model.toml", "--res", "8", "-o", "out/a.xyz"],
+    );
+}
+
+#[test]
+fn render_plans_the_search_for_its_sites() {
+    // The renderer searches the sites at 32 samples a cell edge over the whole period: 256³
+    // samples for a period of 8×8×8 cells, which its plan left out.
+    let (dir, out) = setup(&long_period_loci(8));
+    refused(
+        dir.path(),
+        &out,
+        &[
+            "render",
+            "model.toml",
+            "--no-surface",
+            "--cells",
+            "1",
+            "--size",
+            "32x24",
+            "-o",
+            "out/r.png",
+            "--max-memory",
+            "250M",
+        ],
+        "--max-memory",
+        &["16,777,216 search samples (the functions' common period of 8×8×8 cells, 32 a cell edge) × 12 B"],
+    );
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn the_default_memory_limit_heeds_the_process_limits() {
+    // A job under `ulimit -v` (or in a cgroup) was planned against physical memory, passed,
+    // and was killed for memory; the default limit is now the least of them, and says which.
+    let (dir, out) = setup(GYROID);
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 1048576 && exec \"$0\" analyze model.toml --res 200 --backend cpu")
+        .arg(env!("CARGO_BIN_EXE_cand-gpu"))
+        .current_dir(dir.path())
+        .env("CAND_ADAPTER", "")
+        .output()
+        .expect("sh runs");
+    assert_refused(
+        &o,
+        &[
+            "`analyze` needs about",
+            "limit of 768.0 MiB (75% of the 1.0 GiB process limit RLIMIT_AS, `ulimit -v`)",
+        ],
+    );
+    assert_eq!(listing(&out), Vec::<String>::new());
+}
+
+#[test]
+fn a_cube_file_is_planned_by_the_grid_its_header_claims() {
+    // A cube file holds 13 bytes a value; the plan counted one sample every 2 bytes and
+    // refused fits 6.5 times smaller than its estimate.
+    let (dir, out) = setup(GYROID);
+    let o = cand_in(
+        dir.path(),
+        &["eval", "model.toml", "--res", "32", "-o", "f.cube", "--backend", "cpu"],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let fit = ["fit", "f.cube", "--terms", "2", "-o", "out/fit.toml"];
+    // 32³ samples at 80 B and the file's 0.4 MiB: about 3 MiB.
+    let o = cand_in(dir.path(), &[&fit[..], &["--max-memory", "4M"]].concat());
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    std::fs::remove_file(out.join("fit.toml")).unwrap();
+    let o = cand_in(dir.path(), &[&fit[..], &["--max-memory", "2M"]].concat());
+    assert_refused(
+        &o,
+        &[
+            "`fit` needs about 2.9 MiB",
+            "32,768 samples × 80 B",
+            "file bytes (read whole)",
+        ],
+    );
+    assert_eq!(listing(&out), Vec::<String>::new());
+}
+
+#[test]
+fn analyze_writes_no_file_and_takes_no_disk_limit() {
+    // --max-disk was accepted and had no effect.
+    let (dir, _out) = setup(GYROID);
+    let o = cand_in(dir.path(), &["analyze", "model.toml", "--res", "8", "--max-disk", "1G"]);
+    assert_eq!(o.status.code(), Some(2), "a usage error:\n{}", text(&o));
+    assert!(
+        text(&o).contains("writes no file, so there is no disk to limit: leave --max-disk out"),
+        "{}",
+        text(&o)
+    );
+    let help = text(&cand_in(dir.path(), &["analyze", "--help"]));
+    assert!(help.contains("--max-memory") && !help.contains("--max-disk"), "{help}");
+    let help = text(&cand_in(dir.path(), &["mesh", "--help"]));
+    assert!(help.contains("Checked by eval, atoms and render"), "{help}");
 }
