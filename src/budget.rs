@@ -1502,6 +1502,8 @@ mod tests {
             surface: Some(d),
             surface_repeats: [1; 3],
             lattice: None,
+            search: None,
+            format: crate::render::ImageFormat::Png,
         };
         let r = render_counted(&job, &counts);
         let base = render(&RenderJob { surface: None, ..job }).memory_bytes();
