@@ -51,7 +51,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(f) => {
             // Every step of the bisection meshes the solid; with --backend gpu (or a hardware
             // GPU) those meshes are made and measured on the device.
-            let level = match backend::compute_engine(&args.common)? {
+            let level = match backend::compute_engine(&args.common, &model)? {
                 Some(engine) => sampled.level_for_fraction_on(&GpuMarcher::new(&engine)?, f)?,
                 None => sampled.level_for_fraction(f)?,
             };

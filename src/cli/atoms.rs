@@ -79,7 +79,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     budget::atom_search(&budget::search_cost(&model, args.res)?, args.cells, format).check(&limits)?;
     // Convolutions become cosine sums, so the search sees only pointwise fields.
     let model = cand_gpu::spectral::lower(&model)?;
-    let engine = super::backend::compute_engine(&args.common)?;
+    let engine = super::backend::compute_engine(&args.common, &model)?;
     let (mut crystal, report) = match &engine {
         Some(e) => {
             let search = GpuFoci::new(e)?;

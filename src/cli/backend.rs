@@ -53,21 +53,32 @@ pub fn engine(common: &Common) -> anyhow::Result<Option<Engine>> {
     }
 }
 
-/// The engine that computes, where `--backend` asks for the GPU: `auto` uses a hardware GPU
-/// when there is one; a software adapter such as lavapipe runs on the same cores as the CPU
-/// path and measures slower than it (BENCHMARKS.md), so `auto` stays on the CPU there (`gpu`
-/// forces it).
-pub fn compute_engine(common: &Common) -> anyhow::Result<Option<Engine>> {
-    Ok(engine(common)?.filter(|e| {
+/// The engine that computes `model` (lowered), where `--backend` asks for the GPU: `auto` uses
+/// a hardware GPU when there is one; a software adapter such as lavapipe runs on the same
+/// cores as the CPU path and measures slower than it (BENCHMARKS.md), so `auto` stays on the
+/// CPU there (`gpu` forces it). Where the GPU would refuse the model (its kernel limits, f32's
+/// range: what `check` notes), `auto` computes on the CPU and says so; `gpu` lets the GPU's
+/// refusal stand.
+pub fn compute_engine(common: &Common, model: &Model) -> anyhow::Result<Option<Engine>> {
+    let engine = engine(common)?.filter(|e| {
         common.backend == BackendArg::Gpu || e.adapter_info().device_type != cand_gpu::wgpu::DeviceType::Cpu
-    }))
+    });
+    if engine.is_some() && common.backend == BackendArg::Auto {
+        if let Err(e) = cand_gpu::gpu::codegen::check_portable(&model.field(), &model.surfaces) {
+            if !common.quiet {
+                eprintln!("computing on the CPU: {e}");
+            }
+            return Ok(None);
+        }
+    }
+    Ok(engine)
 }
 
 /// The evaluator `--backend` asks for (see [`compute_engine`]).
 pub fn evaluator(common: &Common, model: &Model, domain: Domain) -> anyhow::Result<Box<dyn Named>> {
     // Convolutions become cosine sums first, so that every backend samples cosine sums only.
     let model = &cand_gpu::spectral::lower(model)?;
-    match compute_engine(common)? {
+    match compute_engine(common, model)? {
         Some(engine) => Ok(Box::new(engine.evaluator(&model.field(), &model.surfaces, domain)?)),
         None => Ok(Box::new(cpu::Evaluator::new(&model.field(), &model.surfaces, domain)?)),
     }

@@ -21,7 +21,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Err(e) = cand_gpu::gpu::codegen::check_portable(&lowered.field(), &lowered.surfaces) {
         writeln!(
             out,
-            "note: `--backend gpu` would refuse this model; the CPU samples it: {e}"
+            "note: `--backend gpu` would refuse this model; the CPU samples it, as `--backend auto` does: {e}"
         )?;
     }
     Ok(())

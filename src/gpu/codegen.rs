@@ -95,7 +95,7 @@ pub fn check(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
 /// [`GpuError::Model`] naming the limit crossed.
 pub fn check_portable(expr: &Expr, surfaces: &[PeriodicSurface]) -> Result<(), GpuError> {
     check(expr, surfaces.len())?;
-    check_range(expr, surfaces)?;
+    check_range(expr, surfaces, 1.0)?;
     let slots = slots(expr);
     check_slots(slots.len())?;
     check_params(slots.len() + numbers(expr))?;
@@ -130,20 +130,25 @@ fn numbers(expr: &Expr) -> usize {
     count
 }
 
-/// Refuses a model whose numbers or bounded subexpressions can pass f32's range: the device
-/// computes in f32, where such a value overflows to ±∞ (and `x - x` to NaN) while the CPU's f64
-/// stays finite, so the two backends would disagree. Each subexpression with a finite
-/// [`Expr::magnitude`] (coordinates counted over one cell) must stay within `f32::MAX`;
-/// unbounded ones (divisions, negative powers) are judged by their operands and, after
-/// sampling, by the non-finite rule both backends share.
-fn check_range(expr: &Expr, surfaces: &[PeriodicSurface]) -> Result<(), GpuError> {
+/// Refuses a model whose numbers or bounded subexpressions can pass f32's range over
+/// coordinates within `coord_bound` cells: the device computes in f32, where such a value
+/// overflows to ±∞ (and `x - x` to NaN) while the CPU's f64 stays finite, so the two backends
+/// would disagree. Each subexpression with a finite [`Expr::magnitude`] must stay within
+/// `f32::MAX`; unbounded ones (divisions, negative powers) are judged by their operands and,
+/// after sampling, by the non-finite rule both backends share. [`check_portable`] judges one
+/// cell; the GPU evaluator judges its domain again before it runs.
+///
+/// # Errors
+/// [`GpuError::Model`] with the bound reached and the fix.
+pub fn check_range(expr: &Expr, surfaces: &[PeriodicSurface], coord_bound: f64) -> Result<(), GpuError> {
     let mut stack = vec![expr];
     while let Some(e) = stack.pop() {
-        let bound = e.magnitude(surfaces, 1.0);
+        let bound = e.magnitude(surfaces, coord_bound);
         if bound.is_finite() && bound > f32::MAX as f64 {
             return Err(GpuError::model(format!(
-                "the model's values can reach {bound:.3e}, past the {:.3e} of f32, in which the GPU computes (the \
-                 CPU computes in f64): use the CPU backend (--backend cpu), or scale the amplitudes down",
+                "the model's values can reach {bound:.3e} over {coord_bound} cell(s), past the {:.3e} of f32, in \
+                 which the GPU computes (the CPU computes in f64): use the CPU backend (--backend cpu), or scale the \
+                 amplitudes down",
                 f32::MAX
             )));
         }
@@ -218,7 +223,6 @@ pub fn slots(expr: &Expr) -> Vec<usize> {
 /// [`GpuError::Codegen`] (with the source saved to a file) if the WGSL fails naga's validation.
 pub fn generate(expr: &Expr, surfaces: &[PeriodicSurface], cfg: &KernelConfig) -> Result<Program, GpuError> {
     check(expr, surfaces.len())?;
-    check_range(expr, surfaces)?;
     let slots = slots(expr);
     check_slots(slots.len())?;
     let model = ModelPlan::new(&slots, surfaces);
@@ -576,10 +580,18 @@ mod tests {
         let e = Expr::binary(Binary::Sub, Expr::Surface(0), Expr::Surface(0));
         let err = check_portable(&e, &big).unwrap_err().to_string();
         assert!(err.contains("f32") && err.contains("--backend cpu"), "{err}");
-        assert!(generate(&e, &big, &cfgs()[0]).is_err());
         // Inside a division too, although the quotient itself is unbounded.
         let e = Expr::Binary(Binary::Div, a(), a());
         assert!(check_portable(&e, &big).is_err());
+        // Coordinates grow with the domain: x²⁰·10³⁰ fits f32 over one cell, not over 100.
+        let x20 = Expr::Binary(
+            Binary::Mul,
+            Box::new(Expr::Pow(Box::new(Expr::Coord(0)), 20)),
+            Box::new(Expr::Num(1e30)),
+        );
+        let e = Expr::binary(Binary::Sub, x20.clone(), x20);
+        assert!(check_range(&e, &big[..0], 1.0).is_ok());
+        assert!(check_range(&e, &big[..0], 100.0).is_err());
         // Ordinary amplitudes, and a pole (an unbounded quotient of bounded operands), pass.
         let unit = surfaces();
         let e = Expr::Binary(Binary::Div, Box::new(Expr::Num(1.0)), Box::new(Expr::Surface(0)));

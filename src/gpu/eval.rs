@@ -140,6 +140,10 @@ impl GpuEvaluator {
     ) -> Result<Self, GpuError> {
         let inner = &engine.inner;
         let program = codegen::generate(expr, surfaces, &inner.config)?;
+        // After `generate`, which checks the surfaces named: coordinates run over the
+        // domain's cells (cell units).
+        let extent = domain.cells.iter().copied().max().unwrap_or(1) as f64;
+        codegen::check_range(expr, surfaces, extent)?;
         let pipeline = inner.pipeline(&program.source)?;
         let mut numbers = program.params.clone();
         numbers.resize(numbers.len().max(1).next_multiple_of(4), 0.0);

@@ -401,3 +401,56 @@ fn the_cell_of_sampled_foci_does_not_depend_on_the_resolution() {
         }
     }
 }
+
+#[test]
+fn values_past_f32_are_refused_by_the_gpu_before_it_runs_and_computed_by_the_cpu() {
+    // x − x of an x past f32's range is NaN on the device and 0 in the CPU's f64: the GPU
+    // refuses such a model up front (also where coordinates grow it over many cells), `check`
+    // notes it, and the CPU writes the right answer.
+    for (surfaces, phi, cells) in [
+        (
+            "A = { preset = \"P\" }\nB = { A = [1e300], H = [[1, 0, 0]] }",
+            "(B - B) + A",
+            "1",
+        ),
+        ("A = { preset = \"P\" }", "(x^20 * 1e30) - (x^20 * 1e30) + A", "100,1,1"),
+    ] {
+        let dir = setup(&format!("[surfaces]\n{surfaces}\n[model]\nphi = \"{phi}\"\n"));
+        let eval = |backend: &str| {
+            cand_in(
+                dir.path(),
+                &[
+                    "eval",
+                    "m.toml",
+                    "--cells",
+                    cells,
+                    "--res",
+                    "4",
+                    "--backend",
+                    backend,
+                    "-o",
+                    "out/f.npy",
+                ],
+            )
+        };
+        let cpu = eval("cpu");
+        assert_eq!(cpu.status.code(), Some(0), "{phi}: {}", text(&cpu));
+        let (_, values) = cand_gpu::field::read_npy(&dir.path().join("out/f.npy")).unwrap();
+        assert!(values.iter().all(|v| v.is_finite()), "{phi}");
+        std::fs::remove_file(dir.path().join("out/f.npy")).unwrap();
+        if backends().contains(&"gpu") {
+            let gpu = eval("gpu");
+            assert_refused(&gpu, &["past the", "of f32", "--backend cpu"]);
+            assert!(listing(&dir.path().join("out")).is_empty());
+        }
+        if cells == "1" {
+            let check = cand_in(dir.path(), &["check", "m.toml"]);
+            assert_eq!(check.status.code(), Some(0), "{}", text(&check));
+            assert!(
+                text(&check).contains("note: `--backend gpu` would refuse"),
+                "{}",
+                text(&check)
+            );
+        }
+    }
+}

@@ -545,7 +545,7 @@ fn the_default_memory_limit_heeds_the_process_limits() {
     let (dir, out) = setup(GYROID);
     let o = std::process::Command::new("sh")
         .arg("-c")
-        .arg("ulimit -v 1048576 && exec \"$0\" analyze model.toml --res 200 --backend cpu")
+        .arg("ulimit -v 1048576 && exec \"$0\" analyze model.toml --res 400 --backend cpu")
         .arg(env!("CARGO_BIN_EXE_cand-gpu"))
         .current_dir(dir.path())
         .env("CAND_ADAPTER", "")
