@@ -37,8 +37,7 @@ pub struct Program {
     pub model: ModelPlan,
 }
 
-/// The largest integer exponent: exponents are stored as f32, exact up to 2²⁴.
-const MAX_EXPONENT: i32 = 1 << 24;
+use crate::model::limits::MAX_EXPONENT;
 
 /// The most numbers one kernel reads. They are loaded into registers once per lane, and
 /// shader compilers take time superlinear in their count: on lavapipe 200 numbers compile in
@@ -183,7 +182,7 @@ fn check_nodes(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
         Expr::Coord(a) if *a > 2 => Err(GpuError::model(format!(
             "coordinate axis {a} does not exist (x, y, z are 0, 1, 2)"
         ))),
-        Expr::Pow(_, n) if n.unsigned_abs() > MAX_EXPONENT as u32 => Err(GpuError::model(format!(
+        Expr::Pow(_, n) if n.unsigned_abs() > MAX_EXPONENT => Err(GpuError::model(format!(
             "the exponent {n} is too large for the GPU (at most ±{MAX_EXPONENT})"
         ))),
         Expr::Extremum(_, xs) if xs.is_empty() => Err(GpuError::model("min(…) or max(…) needs at least one argument")),

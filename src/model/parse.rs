@@ -446,6 +446,15 @@ impl Parser<'_, '_> {
                 format!("the exponent {n} is larger than {MAX_EXPONENT} (2^24), the largest both backends take"),
             )
             .help("a power that high is 0 or infinite at almost every point: use a smaller exponent")),
+            // A whole number too long for an integer token is a number token.
+            Tok::Num(v) if v.fract() == 0.0 && v.abs() > MAX_EXPONENT as f64 => Err(ParseError::new(
+                span.clone(),
+                format!(
+                    "the exponent {} is larger than {MAX_EXPONENT} (2^24), the largest both backends take",
+                    &self.lexer.src[span]
+                ),
+            )
+            .help("a power that high is 0 or infinite at almost every point: use a smaller exponent")),
             _ => Err(ParseError::new(span, "the exponent of `^` must be an integer").help("write e.g. `A^2`")),
         }
     }
@@ -821,5 +830,14 @@ mod tests {
         assert!(e.message.contains("larger than 16777216"), "{e:?}");
         assert_eq!(e.span, 2..10);
         assert!(p("A^-16777217").is_err());
+        // Too long for an integer token: still the exponent's size, not its kind.
+        let e = &p("A^99999999999999999999999").unwrap_err()[0];
+        assert!(
+            e.message
+                .contains("the exponent 99999999999999999999999 is larger than 16777216"),
+            "{e:?}"
+        );
+        let e = &p("A^2.5").unwrap_err()[0];
+        assert!(e.message.contains("must be an integer"), "{e:?}");
     }
 }
