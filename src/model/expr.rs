@@ -96,6 +96,12 @@ pub enum Extremum {
 
 /// A field expression. Surfaces are referred to by their index in the model's surface list;
 /// coordinates are in cell units.
+///
+/// A tree must stay within [`limits`](super::limits) ([`Expr::check_limits`]): the engine walks
+/// it by recursion, one stack frame per level. Loaded models always do; a tree built in code
+/// deeper or larger than that is refused by the evaluators and by
+/// [`spectral::lower`](crate::spectral::lower()) where they check, and may overflow the stack in
+/// walks that do not (cloning, comparing and dropping are recursive too).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Expr {
     /// A constant.

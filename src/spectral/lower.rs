@@ -72,7 +72,8 @@ impl Default for LowerOptions {
 /// module docs for how). A model without convolutions comes back unchanged.
 ///
 /// # Errors
-/// [`SpectralError`] when an operand is not periodic over the cell (coordinates, or terms
+/// [`SpectralError`] when the tree is beyond [`crate::model::limits`]
+/// ([`SpectralError::Limits`]), when an operand is not periodic over the cell (coordinates, or terms
 /// such as X2's of period 2), when the sampled route would need too many samples or keep too
 /// many terms, or when sampling fails.
 pub fn lower(model: &Model) -> Result<Model, SpectralError> {
@@ -84,6 +85,8 @@ pub fn lower(model: &Model) -> Result<Model, SpectralError> {
 /// # Errors
 /// As [`lower`].
 pub fn lower_with(model: &Model, options: &LowerOptions) -> Result<Model, SpectralError> {
+    // Lowering walks the tree by recursion: a tree built in code is held to the same limits.
+    model.phi.check_limits().map_err(SpectralError::Limits)?;
     if !model.phi.has_conv() {
         return Ok(model.clone());
     }
@@ -376,6 +379,17 @@ mod tests {
 
     fn model(surfaces: &str, phi: &str) -> Model {
         Model::from_toml(&format!("[surfaces]\n{surfaces}\n[model]\nphi = \"{phi}\"\n"), "test").unwrap()
+    }
+
+    #[test]
+    fn trees_built_in_code_beyond_the_limits_are_refused() {
+        let mut m = model("A = { preset = \"P\" }", "conv(A, A)");
+        for _ in 0..1_000 {
+            m.phi = Expr::binary(crate::model::Binary::Add, m.phi, Expr::Num(1.0));
+        }
+        let e = lower(&m).unwrap_err();
+        assert!(matches!(e, SpectralError::Limits(_)), "{e}");
+        assert!(e.to_string().contains("MAX_DEPTH"), "{e}");
     }
 
     #[test]

@@ -94,6 +94,10 @@ pub enum SpectralError {
         /// What went wrong.
         source: EvalError,
     },
+    /// The model's tree (built in code, not loaded) is beyond the limits of model files,
+    /// which the recursive walks of lowering rely on.
+    #[error("cannot lower the model: {0}; build smaller trees (model files are refused beyond these limits)")]
+    Limits(String),
     /// The FFT could not run.
     #[error(transparent)]
     Fft(#[from] FftError),
