@@ -77,7 +77,7 @@ pub enum OutputError {
 }
 
 /// The OS message without its " (os error N)" suffix, which tells users nothing.
-fn os_message(e: &io::Error) -> String {
+pub(crate) fn os_message(e: &io::Error) -> String {
     let s = e.to_string();
     match s.rfind(" (os error ") {
         Some(at) => s[..at].to_string(),

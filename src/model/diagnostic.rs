@@ -7,12 +7,16 @@ use std::ops::Range;
 /// One mistake in a model file, at a byte range of its text.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Diagnostic {
+    /// The byte range of the file's text the mistake is at (the caret runs under it).
     pub span: Range<usize>,
+    /// What is wrong.
     pub message: String,
+    /// What would be right, shown after the caret.
     pub help: Option<String>,
 }
 
 impl Diagnostic {
+    /// A diagnostic at `span` with `message` and no help.
     pub fn new(span: Range<usize>, message: impl Into<String>) -> Self {
         Diagnostic {
             span,
@@ -21,6 +25,7 @@ impl Diagnostic {
         }
     }
 
+    /// The same diagnostic with `help`.
     pub fn with_help(mut self, help: impl Into<String>) -> Self {
         self.help = Some(help.into());
         self
@@ -34,7 +39,50 @@ pub struct ModelError {
     pub origin: String,
     /// The file's text, to quote from.
     pub text: String,
+    /// The mistakes shown, in the order of the file: at most
+    /// [`MAX_DIAGNOSTICS`](super::limits::MAX_DIAGNOSTICS) of them.
     pub diagnostics: Vec<Diagnostic>,
+    /// How many more mistakes were found but not kept (past the first
+    /// [`MAX_DIAGNOSTICS`](super::limits::MAX_DIAGNOSTICS)).
+    pub omitted: usize,
+}
+
+/// Where each line of a text starts, to find the line and column of many offsets without
+/// rescanning the text for each.
+struct Lines<'t> {
+    text: &'t str,
+    starts: Vec<usize>,
+}
+
+impl<'t> Lines<'t> {
+    fn new(text: &'t str) -> Self {
+        let starts = std::iter::once(0)
+            .chain(text.match_indices('\n').map(|(i, _)| i + 1))
+            .collect();
+        Lines { text, starts }
+    }
+
+    /// 1-based line and column (in characters) of byte `offset`, as [`line_col`] gives them.
+    fn line_col(&self, offset: usize) -> (usize, usize) {
+        let offset = floor_char_boundary(self.text, offset.min(self.text.len()));
+        let line = self.starts.partition_point(|&s| s <= offset);
+        let col = self.text[self.starts[line - 1]..offset].chars().count() + 1;
+        (line, col)
+    }
+
+    /// The text of 1-based line `line`, without its line ending (as `str::lines` gives it).
+    fn line(&self, line: usize) -> &'t str {
+        let Some(&start) = self.starts.get(line - 1) else {
+            return "";
+        };
+        let end = self.starts.get(line).map_or(self.text.len(), |&e| e - 1);
+        let s = &self.text[start..end];
+        if end < self.text.len() {
+            s.strip_suffix('\r').unwrap_or(s)
+        } else {
+            s
+        }
+    }
 }
 
 /// 1-based line and column (in characters) of byte `offset` in `text`.
@@ -81,14 +129,15 @@ fn window(line: &str, col: usize, width: usize) -> (String, usize, usize) {
 
 impl fmt::Display for ModelError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let lines = Lines::new(&self.text);
         for (n, d) in self.diagnostics.iter().enumerate() {
             if n > 0 {
                 writeln!(f)?;
             }
-            let (line, col) = line_col(&self.text, d.span.start);
+            let (line, col) = lines.line_col(d.span.start);
             writeln!(f, "error: {}", d.message)?;
             writeln!(f, "  --> {}:{line}:{col}", self.origin)?;
-            let source_line = self.text.lines().nth(line - 1).unwrap_or("");
+            let source_line = lines.line(line);
             let gutter = line.to_string().len();
             // The caret runs to the end of the span or of the line, whichever comes first.
             let width = {
@@ -108,8 +157,17 @@ impl fmt::Display for ModelError {
                 None => writeln!(f)?,
             }
         }
-        if self.diagnostics.len() > 1 {
-            writeln!(f, "{} errors in {}", self.diagnostics.len(), self.origin)?;
+        if self.omitted > 0 {
+            writeln!(
+                f,
+                "\n… and {} more errors, not shown (the first {} are above)",
+                self.omitted,
+                self.diagnostics.len()
+            )?;
+        }
+        let total = self.diagnostics.len() + self.omitted;
+        if total > 1 {
+            writeln!(f, "{total} errors in {}", self.origin)?;
         }
         Ok(())
     }
@@ -126,6 +184,7 @@ mod tests {
             origin: "m.toml".into(),
             text: text.into(),
             diagnostics: vec![Diagnostic::new(28..29, "unknown surface `Q`").with_help("the surfaces are: A")],
+            omitted: 0,
         };
         let shown = e.to_string();
         let expected = "error: unknown surface `Q`\n  --> m.toml:2:21\n  |\n2 | phi = \"union_min(A, Q)\"\n  |                     ^ the surfaces are: A\n";
@@ -141,6 +200,7 @@ mod tests {
             origin: "m.toml".into(),
             text: text.clone(),
             diagnostics: vec![Diagnostic::new(at..at + 1, "unknown surface `Q`")],
+            omitted: 0,
         };
         let shown = e.to_string();
         assert!(shown.len() < 4 * WINDOW, "{} bytes:\n{shown}", shown.len());
@@ -150,5 +210,31 @@ mod tests {
         let caret = marks.find('^').unwrap();
         assert_eq!(quote.chars().nth(marks[..caret].chars().count()), Some('Q'), "{shown}");
         assert!(quote.contains('…'));
+    }
+
+    #[test]
+    fn the_line_index_agrees_with_line_col() {
+        let text = "ab\r\ncé\n\nxyz\r\n";
+        let lines = Lines::new(text);
+        for offset in 0..=text.len() + 2 {
+            assert_eq!(lines.line_col(offset), line_col(text, offset), "offset {offset}");
+        }
+        let all: Vec<&str> = text.lines().collect();
+        for (n, l) in all.iter().enumerate() {
+            assert_eq!(lines.line(n + 1), *l);
+        }
+    }
+
+    #[test]
+    fn omitted_errors_are_counted_in_a_last_line() {
+        let e = ModelError {
+            origin: "m.toml".into(),
+            text: "phi = \"Q\"\n".into(),
+            diagnostics: vec![Diagnostic::new(7..8, "unknown surface `Q`")],
+            omitted: 41,
+        };
+        let shown = e.to_string();
+        assert!(shown.contains("… and 41 more errors"), "{shown}");
+        assert!(shown.ends_with("42 errors in m.toml\n"), "{shown}");
     }
 }

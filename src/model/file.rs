@@ -24,7 +24,7 @@
 
 use super::diagnostic::{Diagnostic, ModelError};
 use super::expr::{Binary, Expr};
-use super::limits::MAX_FILE_BYTES;
+use super::limits::{MAX_DIAGNOSTICS, MAX_FILE_BYTES, MAX_FILE_NODES, MAX_NAMES_LISTED};
 use super::parse::{self, is_identifier, Scope, RESERVED};
 use super::presets;
 use super::surface::{PeriodicSurface, Term};
@@ -126,9 +126,9 @@ impl Model {
     pub fn load(path: &std::path::Path) -> Result<Self, LoadError> {
         use std::io::Read as _;
         let origin = path.display().to_string();
-        let io = |source| LoadError::Io {
+        let io = |io| LoadError::Io {
             path: origin.clone(),
-            source,
+            io,
         };
         let file = std::fs::File::open(path).map_err(io)?;
         let too_large = || LoadError::TooLarge {
@@ -155,10 +155,11 @@ impl Model {
     /// # Errors
     /// [`ModelError`] with every mistake found.
     pub fn from_toml(text: &str, origin: &str) -> Result<Self, ModelError> {
-        let fail = |diagnostics| ModelError {
+        let fail = |diagnostics, omitted| ModelError {
             origin: origin.to_string(),
             text: text.to_string(),
             diagnostics,
+            omitted,
         };
         let root = match DeTable::parse(text) {
             Ok(t) => t,
@@ -170,7 +171,7 @@ impl Model {
                     // The toml crate's own limit on nested arrays and inline tables.
                     d = d.with_help("model files nest arrays and tables a few levels deep (`H = [[1, 0, 0]]`); remove the extra brackets or braces");
                 }
-                return Err(fail(vec![d]));
+                return Err(fail(vec![d], 0));
             }
         };
         let mut l = Loader {
@@ -183,13 +184,16 @@ impl Model {
             rejected: Vec::new(),
             resolving: Vec::new(),
             limit_reported: false,
+            omitted: 0,
+            known: None,
+            file_nodes: 0,
         };
         let model = l.model(root.get_ref(), root.span());
         if l.diags.is_empty() {
             Ok(model)
         } else {
-            l.diags.sort_by_key(|d| d.span.start);
-            Err(fail(l.diags))
+            l.keep_first(MAX_DIAGNOSTICS);
+            Err(fail(l.diags, l.omitted))
         }
     }
 
@@ -220,14 +224,27 @@ impl Model {
 /// A model file that could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
-    #[error("cannot read model file `{path}`: {source}")]
-    Io { path: String, source: std::io::Error },
+    /// The file could not be opened or read. The message quotes the OS's words without
+    /// their "(os error N)", as [`crate::output::OutputError`] does.
+    #[error("cannot read model file `{path}`: {}", crate::output::os_message(.io))]
+    Io {
+        /// The file's name as the user gave it.
+        path: String,
+        /// The underlying failure.
+        io: std::io::Error,
+    },
     /// The file is larger than [`MAX_FILE_BYTES`] (or endless): refused before it is read whole.
     #[error(
         "model file `{path}` is larger than {} MiB, the most cand-gpu reads: model files are text of a few KiB; check that this is the model",
         limit >> 20
     )]
-    TooLarge { path: String, limit: u64 },
+    TooLarge {
+        /// The file's name as the user gave it.
+        path: String,
+        /// The most bytes read, [`MAX_FILE_BYTES`].
+        limit: u64,
+    },
+    /// The text has mistakes: each with its place.
     #[error("{0}")]
     Model(ModelError),
 }
@@ -245,6 +262,7 @@ fn not_utf8(bytes: &[u8], e: std::str::Utf8Error, origin: &str) -> ModelError {
             format!("the file is not UTF-8 text: byte {at} is 0x{bad:02X}"),
         )
         .with_help("model files are UTF-8 (TOML): save the file as UTF-8, or remove the byte")],
+        omitted: 0,
     }
 }
 
@@ -264,6 +282,12 @@ struct Loader<'t> {
     resolving: Vec<String>,
     /// Whether a limit (depth, size) was reported: one such error says it.
     limit_reported: bool,
+    /// Mistakes found past the first [`MAX_DIAGNOSTICS`] by place, counted but not kept.
+    omitted: usize,
+    /// The names of all surfaces, sorted, for "unknown surface" errors (made at the first).
+    known: Option<Vec<String>>,
+    /// The nodes of all the trees built so far, for [`MAX_FILE_NODES`].
+    file_nodes: usize,
 }
 
 #[derive(Clone)]
@@ -289,7 +313,25 @@ impl<'t> Loader<'t> {
     fn err(&mut self, span: Range<usize>, msg: impl Into<String>, help: impl Into<String>) {
         let help = help.into();
         let d = Diagnostic::new(span, msg);
-        self.diags.push(if help.is_empty() { d } else { d.with_help(help) });
+        self.push(if help.is_empty() { d } else { d.with_help(help) });
+    }
+
+    /// Keeps `d`, and memory bounded: past twice [`MAX_DIAGNOSTICS`], only the first ones by
+    /// place are kept and the rest counted.
+    fn push(&mut self, d: Diagnostic) {
+        self.diags.push(d);
+        if self.diags.len() >= 2 * MAX_DIAGNOSTICS {
+            self.keep_first(MAX_DIAGNOSTICS);
+        }
+    }
+
+    /// Sorts the diagnostics by place and keeps the first `n`, counting the others.
+    fn keep_first(&mut self, n: usize) {
+        self.diags.sort_by_key(|d| d.span.start);
+        if self.diags.len() > n {
+            self.omitted += self.diags.len() - n;
+            self.diags.truncate(n);
+        }
     }
 
     fn table<'a, 'i>(&mut self, v: &'a Val<'i>, what: &str) -> Option<&'a DeTable<'i>> {
@@ -623,10 +665,28 @@ impl<'t> Loader<'t> {
     /// Parses an expression held in the TOML string at `span`, at nesting level `depth`, with
     /// its errors placed in the file.
     fn expression(&mut self, src: &str, span: Range<usize>, depth: usize) -> Expr {
-        let offset = span.start + string_prefix_len(&self.text[span.clone()]);
+        if self.file_nodes > MAX_FILE_NODES {
+            // Reported where it was crossed; nothing more is built.
+            return Expr::Num(0.0);
+        }
+        let raw_offsets = value_offsets(&self.text[span.clone()], src);
         let result = parse::parse_in(src, self, depth);
         match result {
-            Ok(e) => e,
+            Ok(e) => {
+                self.file_nodes += e.size();
+                if self.file_nodes > MAX_FILE_NODES {
+                    self.err(
+                        span,
+                        format!(
+                            "the model file's expressions hold more than {MAX_FILE_NODES} nodes in all here \
+                             (cand_gpu::model::limits::MAX_FILE_NODES); the rest of the file is not checked"
+                        ),
+                        "each derived surface is a tree, copied into every expression that names it: \
+                         use fewer or smaller derived surfaces, or name a large one in fewer places",
+                    );
+                }
+                e
+            }
             Err(errors) => {
                 for e in errors {
                     let mut message = e.message;
@@ -638,8 +698,16 @@ impl<'t> Loader<'t> {
                             message = format!("{message} (through derived surfaces {})", path(&self.resolving));
                         }
                     }
-                    let d = Diagnostic::new(offset + e.span.start..offset + e.span.end, message);
-                    self.diags.push(match e.help {
+                    // Where the value's bytes are in the file; the whole string where unknown.
+                    let at = match &raw_offsets {
+                        Some(raw) => {
+                            let place = |i: usize| span.start + raw[i.min(raw.len() - 1)];
+                            place(e.span.start)..place(e.span.end)
+                        }
+                        None => span.clone(),
+                    };
+                    let d = Diagnostic::new(at, message);
+                    self.push(match e.help {
                         Some(h) => d.with_help(h),
                         None => d,
                     });
@@ -680,23 +748,28 @@ impl<'t> Loader<'t> {
                 self.derived.insert(name.to_string(), Derived::Done(e.clone()));
                 Ok(e)
             }
-            None => {
-                let mut known: Vec<&str> = self
-                    .index
-                    .keys()
-                    .chain(self.derived.keys())
-                    .chain(&self.rejected)
-                    .map(String::as_str)
-                    .collect();
-                known.sort_unstable();
-                let list = if known.is_empty() {
-                    "none are defined".to_string()
-                } else {
-                    known.join(", ")
-                };
-                Err((format!("unknown surface `{name}` (the surfaces are: {list})"), None))
-            }
+            None => Err((format!("unknown surface `{name}` ({})", self.known_list()), None)),
         }
+    }
+
+    /// The surfaces there are, for an "unknown surface" error: the first
+    /// [`MAX_NAMES_LISTED`] by name, and how many more.
+    fn known_list(&mut self) -> String {
+        let (index, derived, rejected) = (&self.index, &self.derived, &self.rejected);
+        let known = self.known.get_or_insert_with(|| {
+            let mut known: Vec<String> = index.keys().chain(derived.keys()).chain(rejected).cloned().collect();
+            known.sort_unstable();
+            known
+        });
+        if known.is_empty() {
+            return "none are defined".to_string();
+        }
+        let shown = known.len().min(MAX_NAMES_LISTED);
+        let mut list = format!("the surfaces are: {}", known[..shown].join(", "));
+        if known.len() > shown {
+            list.push_str(&format!(" and {} more", known.len() - shown));
+        }
+        list
     }
 
     /// `[[atoms]]` tables, each parsed as an `[atoms]` section; none may be missing.
@@ -900,7 +973,8 @@ fn path(names: &[String]) -> String {
 fn conv_operand_problem(e: &Expr, surfaces: &[PeriodicSurface], names: &[String]) -> Option<(String, String)> {
     let help = "conv(a, b) integrates over one cell: convolve surfaces whose terms repeat over it \
                 (each h/λ a whole vector), and operations on them, without x, y, z";
-    let shown = {
+    // Built only for a problem: most operands have none.
+    let shown = || {
         let text = e.to_source(names);
         match text.char_indices().nth(60) {
             Some((cut, _)) => format!("{}…", &text[..cut]),
@@ -911,7 +985,7 @@ fn conv_operand_problem(e: &Expr, surfaces: &[PeriodicSurface], names: &[String]
     if let Some(sum) = e.as_cosine_sum(surfaces) {
         return (!sum.is_cell_periodic()).then(|| {
             (
-                format!("the operand `{shown}` of conv(…) does not repeat over one cell"),
+                format!("the operand `{}` of conv(…) does not repeat over one cell", shown()),
                 with_fix(&sum),
             )
         });
@@ -923,7 +997,8 @@ fn conv_operand_problem(e: &Expr, surfaces: &[PeriodicSurface], names: &[String]
             Expr::Coord(_) => {
                 return Some((
                     format!(
-                        "the operand `{shown}` of conv(…) uses the coordinates, so it does not repeat over the cell"
+                        "the operand `{}` of conv(…) uses the coordinates, so it does not repeat over the cell",
+                        shown()
                     ),
                     help.to_string(),
                 ))
@@ -931,7 +1006,10 @@ fn conv_operand_problem(e: &Expr, surfaces: &[PeriodicSurface], names: &[String]
             Expr::Surface(i) if surfaces.get(*i).is_some_and(|s| !s.is_cell_periodic()) => {
                 let name = names.get(*i).map_or("?", String::as_str);
                 return Some((
-                    format!("the operand `{shown}` of conv(…) uses `{name}`, which does not repeat over one cell"),
+                    format!(
+                        "the operand `{}` of conv(…) uses `{name}`, which does not repeat over one cell",
+                        shown()
+                    ),
                     with_fix(&surfaces[*i]),
                 ));
             }
@@ -959,6 +1037,62 @@ fn string_prefix_len(literal: &str) -> usize {
     1
 }
 
+/// Where each byte of a TOML string's value is in its literal (the string as written, with
+/// its quotes): `value.len() + 1` offsets, the last one the end. Escapes (`\t`, `\u00e9`, a
+/// backslash at the end of a line and the whitespace after it, …) make the two differ; `None`
+/// where the literal cannot be matched to the value byte by byte.
+fn value_offsets(literal: &str, value: &str) -> Option<Vec<usize>> {
+    let start = string_prefix_len(literal);
+    let body = literal.get(start..)?;
+    let quote = &literal[..1];
+    if body.get(..value.len()) == Some(value) && body[value.len()..].starts_with(quote) {
+        return Some((start..=start + value.len()).collect());
+    }
+    let basic = quote == "\"";
+    let mut raw = Vec::with_capacity(value.len() + 1);
+    let (mut i, mut j) = (start, 0);
+    let bytes = literal.as_bytes();
+    while j < value.len() {
+        let rest = literal.get(i..)?;
+        let produced = |len: usize, raw: &mut Vec<usize>| raw.extend(std::iter::repeat(i).take(len));
+        if basic && rest.starts_with('\\') {
+            let width = match *bytes.get(i + 1)? {
+                b'b' | b't' | b'n' | b'f' | b'r' | b'e' | b'"' | b'\\' => 2,
+                b'x' => 4,
+                b'u' => 6,
+                b'U' => 10,
+                b' ' | b'\t' | b'\r' | b'\n' => {
+                    // A line-ending backslash: it and all the whitespace after it vanish.
+                    i += 1;
+                    while matches!(bytes.get(i), Some(b' ' | b'\t' | b'\r' | b'\n')) {
+                        i += 1;
+                    }
+                    continue;
+                }
+                _ => return None,
+            };
+            let len = value[j..].chars().next()?.len_utf8();
+            produced(len, &mut raw);
+            i += width;
+            j += len;
+        } else if rest.starts_with("\r\n") && value[j..].starts_with('\n') {
+            produced(1, &mut raw);
+            i += 2;
+            j += 1;
+        } else {
+            let c = rest.chars().next()?;
+            if !value[j..].starts_with(c) {
+                return None;
+            }
+            raw.extend(i..i + c.len_utf8());
+            i += c.len_utf8();
+            j += c.len_utf8();
+        }
+    }
+    raw.push(i);
+    Some(raw)
+}
+
 /// The chemical elements' symbols, H to Og.
 pub const ELEMENTS: &[&str] = &[
     "H", "He", "Li", "Be", "B", "C", "N", "O", "F", "Ne", "Na", "Mg", "Al", "Si", "P", "S", "Cl", "Ar", "K", "Ca",
@@ -973,4 +1107,56 @@ pub const ELEMENTS: &[&str] = &[
 /// Whether `s` is an element symbol.
 pub fn is_element(s: &str) -> bool {
     ELEMENTS.contains(&s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The help for deep TOML is chosen by the toml crate's wording ("recursion limit"): a
+    /// toml release that words it otherwise fails here rather than losing the help.
+    #[test]
+    fn deep_toml_is_named_by_the_toml_crate_as_recursion() {
+        let text = format!(
+            "[model]\nphi = \"1\"\nlevel = {}1{}\n",
+            "[".repeat(10_000),
+            "]".repeat(10_000)
+        );
+        let message = DeTable::parse(&text).unwrap_err().message().to_string();
+        assert!(message.contains("recurs"), "{message}");
+        let e = Model::from_toml(&text, "m.toml").unwrap_err();
+        assert!(e.diagnostics[0]
+            .help
+            .as_deref()
+            .unwrap_or("")
+            .contains("remove the extra brackets"));
+    }
+
+    /// The span of the first diagnostic of `text`, which must be refused.
+    fn first_span(text: &str) -> Range<usize> {
+        Model::from_toml(text, "m.toml").unwrap_err().diagnostics[0]
+            .span
+            .clone()
+    }
+
+    #[test]
+    fn carets_in_strings_with_escapes_point_at_the_name() {
+        let head = "[surfaces]\nA = { preset = \"P\" }\n[model]\n";
+        for phi in [
+            "phi = \"A +\\t\\u0041 + Q\"\n",
+            "phi = \"A + \\U00000041\\u0020+ Q\"\n",
+            "phi = \"\"\"\nA + \\\n    A + \\\n\n   Q\"\"\"\n",
+            "phi = \"\"\"\r\nA +\r\n Q\"\"\"\n",
+            "phi = '''\nA + Q'''\n",
+        ] {
+            let text = format!("{head}{phi}");
+            let q = text.rfind('Q').unwrap();
+            assert_eq!(first_span(&text), q..q + 1, "{phi:?}");
+        }
+        assert_eq!(value_offsets("\"AB\"", "AB"), Some(vec![1, 2, 3]));
+        assert_eq!(value_offsets("\"\\tB\"", "\tB"), Some(vec![1, 3, 4]));
+        assert_eq!(value_offsets("\"\\u00e9B\"", "éB"), Some(vec![1, 1, 7, 8]));
+        assert_eq!(value_offsets("\"\\\\\"", "\\"), Some(vec![1, 3]));
+        assert_eq!(value_offsets("\"xy\"", "zz"), None);
+    }
 }

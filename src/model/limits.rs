@@ -18,12 +18,32 @@ pub const MAX_DEPTH: usize = 256;
 /// each use of a derived surface as a copy of its tree.
 pub const MAX_NODES: usize = 1 << 16;
 
+/// The most nodes all the expressions of one model file may hold together: the trees of
+/// `[model] phi` and of every derived surface, used or not, each counting its copies of the
+/// derived surfaces it uses (a derived surface is stored as a tree, and copied into each
+/// expression that names it). [`MAX_NODES`] bounds one expression; this bounds the file, so
+/// that many derived surfaces that each copy a large one cannot fill memory. The loader
+/// refuses the file at the expression whose tree crosses it, and checks nothing after it.
+pub const MAX_FILE_NODES: usize = 1 << 20;
+
+/// The most errors reported for one model file, the first ones by place in the file; a last
+/// line says how many more were found. Beyond it, a file full of one mistake would only
+/// repeat it.
+pub const MAX_DIAGNOSTICS: usize = 20;
+
+/// The most names of surfaces an "unknown surface" error lists; it says how many more there
+/// are.
+pub const MAX_NAMES_LISTED: usize = 8;
+
 /// The levels and nodes the engine may add to a loaded tree (the model's level, an operation
 /// of its own around the field): [`crate::model::Expr::check_limits`] allows them on top.
 pub const ENGINE_MARGIN: usize = 16;
 
-/// The largest magnitude of an integer exponent `a^n`. The GPU stores exponents as f32, which
-/// holds integers exactly up to 2²⁴; both backends refuse the same exponents.
+/// The largest magnitude of an integer exponent `a^n`. Both backends refuse the same
+/// exponents, so a model runs on either or neither. The GPU kernel computes a power by
+/// repeated squaring, two operations per bit of the exponent: the limit keeps one power at
+/// most 50 operations of the kernel; and a power that high is 0 or infinite at almost every
+/// point anyway.
 pub const MAX_EXPONENT: u32 = 1 << 24;
 
 /// The largest model file read, in bytes (16 MiB). Larger inputs (or endless ones, such as

@@ -190,3 +190,89 @@ fn unreadable_input_is_placed_said_once_and_bounded() {
         nothing_left(dir.path());
     }
 }
+
+/// `check` and `eval` of `text` both refuse it with every one of `needles` in at most
+/// `bytes` bytes of message; nothing is left.
+#[track_caller]
+fn refused_within(text: &str, bytes: usize, needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "m.toml", text);
+    for args in [
+        &["check", "m.toml"][..],
+        &["eval", "m.toml", "--res", "4", "-o", "out.npy", "--backend", "cpu"][..],
+    ] {
+        let o = cand_in(dir.path(), args);
+        assert_refused(&o, needles);
+        assert!(text_len(&o) < bytes, "{args:?}: {} bytes of message", text_len(&o));
+    }
+    nothing_left(dir.path());
+}
+
+#[test]
+fn many_mistakes_are_a_bounded_message() {
+    // 60,000 unknown names once wrote 13.5 MB of errors.
+    let many = [
+        "m.toml:5:",
+        "unknown surface `Q`",
+        "… and 59980 more errors",
+        "60000 errors in m.toml",
+    ];
+    refused_within(&model(&format!("max({})", vec!["Q"; 60_000].join(", "))), 20_000, &many);
+    // Each error once listed all 5,000 names (68 MB for 2,000 errors).
+    let mut aliases = String::from("[surfaces]\nA = { preset = \"P\" }\n");
+    for i in 0..5_000 {
+        aliases.push_str(&format!("E{i} = \"A\"\n"));
+    }
+    aliases.push_str(&format!("[model]\nphi = \"max({})\"\n", vec!["Q"; 2_000].join(", ")));
+    refused_within(
+        &aliases,
+        20_000,
+        &[
+            "unknown surface `Q` (the surfaces are: A, E0, E1,",
+            "and 4993 more)",
+            "2000 errors in m.toml",
+        ],
+    );
+    // Twelve derived surfaces of 60,000 unknown names each, in 2.1 MB.
+    let mut derived = String::from("[surfaces]\nA = { preset = \"P\" }\n");
+    for i in 0..12 {
+        derived.push_str(&format!("D{i} = \"max({})\"\n", vec!["Q"; 60_000].join(", ")));
+    }
+    derived.push_str("[model]\nphi = \"A\"\n");
+    refused_within(
+        &derived,
+        20_000,
+        &["m.toml:3:", "unknown surface `Q`", "720000 errors in m.toml"],
+    );
+}
+
+#[test]
+fn copies_of_derived_surfaces_are_limited_in_all() {
+    // Each alias of a 60,000-node surface once cost 2.8 MB: 400 of them took 1.1 GB.
+    let mut text = format!(
+        "[surfaces]\nA = {{ preset = \"P\" }}\nD = \"max({})\"\n",
+        vec!["A"; 60_000].join(", ")
+    );
+    for i in 0..400 {
+        text.push_str(&format!("E{i} = \"D\"\n"));
+    }
+    text.push_str("[model]\nphi = \"A\"\n");
+    refused(
+        &text,
+        &[
+            "hold more than 1048576 nodes in all here",
+            "MAX_FILE_NODES",
+            "m.toml:",
+            "use fewer or smaller derived surfaces",
+        ],
+    );
+}
+
+#[test]
+fn a_directory_is_said_without_the_os_error_number() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("dd.toml")).unwrap();
+    let o = cand_in(dir.path(), &["check", "dd.toml"]);
+    assert_refused(&o, &["cannot read model file `dd.toml`"]);
+    assert!(!text(&o).contains("os error"), "{}", text(&o));
+}
