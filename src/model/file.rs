@@ -1054,7 +1054,7 @@ fn value_offsets(literal: &str, value: &str) -> Option<Vec<usize>> {
     let bytes = literal.as_bytes();
     while j < value.len() {
         let rest = literal.get(i..)?;
-        let produced = |len: usize, raw: &mut Vec<usize>| raw.extend(std::iter::repeat(i).take(len));
+        let produced = |len: usize, raw: &mut Vec<usize>| raw.extend(std::iter::repeat_n(i, len));
         if basic && rest.starts_with('\\') {
             let width = match *bytes.get(i + 1)? {
                 b'b' | b't' | b'n' | b'f' | b'r' | b'e' | b'"' | b'\\' => 2,
