@@ -60,12 +60,6 @@ pub enum OutputError {
         /// What writing it would do.
         why: &'static str,
     },
-    /// The run is being stopped by a signal; no new output is started.
-    #[error("cannot create `{}`: the run is being interrupted", .path.display())]
-    Interrupted {
-        /// The path asked for.
-        path: PathBuf,
-    },
     /// The finished file could not be renamed onto its path.
     #[error("cannot move the finished file into place at `{}`: {}", .path.display(), os_message(.io))]
     Commit {
@@ -107,21 +101,20 @@ fn write_hint(e: &io::Error) -> &'static str {
     }
 }
 
-/// The temporary files that exist, by the number in their names, with the paths they will
-/// take; and whether a signal is stopping the run. One lock guards both, so a file is never
-/// created, renamed or removed while the signal path cleans up.
+/// The temporary files and scratch directories that exist, by the number in their names, with
+/// the paths they will take. One lock guards them, so a file is never created, renamed or
+/// removed while the signal path cleans up; that path keeps the lock until the process exits,
+/// so a thread that asks for it afterwards waits for the exit.
 struct Registry {
     live: BTreeMap<u64, (PathBuf, PathBuf)>,
     dirs: BTreeMap<u64, PathBuf>,
     next: u64,
-    closing: bool,
 }
 
 static REGISTRY: Mutex<Registry> = Mutex::new(Registry {
     live: BTreeMap::new(),
     dirs: BTreeMap::new(),
     next: 0,
-    closing: false,
 });
 
 /// The registry, also after a panic elsewhere: its data stays consistent under the lock.
@@ -156,6 +149,12 @@ fn temp_name(name: &std::ffi::OsStr, n: u64) -> OsString {
 /// complete; dropped without [`commit`](Self::commit), it is removed, so a failed run leaves
 /// nothing half-written.
 ///
+/// An output that is a symlink is written through the link: the temporary file goes beside the
+/// link's target and replaces the target, so the link stays. An output that exists and is not
+/// a regular file (a device such as `/dev/null`, a FIFO) is written straight to, with no
+/// temporary file and no rename, so the device node is kept; what a failed run wrote there
+/// cannot be taken back.
+///
 /// It supports both sequential writes, through the buffered [`writer`](Self::writer), and
 /// positioned writes ([`write_at`](Self::write_at), or [`FileExt`] on [`file`](Self::file)),
 /// which let a writer fill a file in any order. Positioned writes bypass the buffer, so keep
@@ -164,15 +163,19 @@ fn temp_name(name: &std::ffi::OsStr, n: u64) -> OsString {
 #[derive(Debug)]
 pub struct AtomicFile {
     path: PathBuf,
-    tmp: PathBuf,
+    /// The temporary file, renamed onto `target` at commit; `None` for an output that is not a
+    /// regular file (a device, a FIFO), which is written in place.
+    tmp: Option<PathBuf>,
+    target: PathBuf,
     id: u64,
     writer: BufWriter<File>,
     committed: bool,
 }
 
 impl AtomicFile {
-    /// Creates the temporary file beside `path`. An existing file at `path` is left alone
-    /// until `commit` replaces it.
+    /// Creates the temporary file beside `path` (beside its target, when `path` is a symlink),
+    /// or opens `path` for writing in place when it is a device or a FIFO. An existing file at
+    /// `path` is left alone until `commit` replaces it.
     ///
     /// # Errors
     /// [`OutputError::Create`] naming `path`, e.g. when its directory is missing or not
@@ -185,7 +188,22 @@ impl AtomicFile {
         if path.is_dir() {
             return Err(fail(io::Error::new(ErrorKind::IsADirectory, "it is a directory")));
         }
-        let name = path.file_name().ok_or_else(|| {
+        let target = write_target(path);
+        if let Ok(m) = fs::metadata(&target) {
+            if !m.is_file() {
+                // Not under the registry's lock: opening a FIFO waits for its reader.
+                let file = OpenOptions::new().write(true).open(&target).map_err(fail)?;
+                return Ok(AtomicFile {
+                    path: path.to_path_buf(),
+                    tmp: None,
+                    target,
+                    id: u64::MAX,
+                    writer: BufWriter::new(file),
+                    committed: false,
+                });
+            }
+        }
+        let name = target.file_name().ok_or_else(|| {
             fail(io::Error::new(
                 ErrorKind::InvalidInput,
                 "the path has no file name (give the path of a file)",
@@ -195,14 +213,9 @@ impl AtomicFile {
         // and a counter keep their temporary names apart. The file is created under the
         // registry's lock, so the signal path either sees it or stops it from being made.
         let mut reg = registry();
-        if reg.closing {
-            return Err(OutputError::Interrupted {
-                path: path.to_path_buf(),
-            });
-        }
         let id = reg.next;
         reg.next += 1;
-        let tmp = path.with_file_name(temp_name(name, id));
+        let tmp = target.with_file_name(temp_name(name, id));
         let file = OpenOptions::new()
             .write(true)
             .create_new(true)
@@ -212,7 +225,8 @@ impl AtomicFile {
         drop(reg);
         Ok(AtomicFile {
             path: path.to_path_buf(),
-            tmp,
+            tmp: Some(tmp),
+            target,
             id,
             writer: BufWriter::new(file),
             committed: false,
@@ -263,13 +277,12 @@ impl AtomicFile {
     /// does; either way the temporary file is removed.
     pub fn commit(mut self) -> Result<(), OutputError> {
         self.writer.flush().map_err(|io| self.write_error(io))?;
+        let Some(tmp) = &self.tmp else {
+            self.committed = true;
+            return Ok(());
+        };
         let mut reg = registry();
-        if reg.closing {
-            return Err(OutputError::Interrupted {
-                path: self.path.clone(),
-            });
-        }
-        fs::rename(&self.tmp, &self.path).map_err(|io| OutputError::Commit {
+        fs::rename(tmp, &self.target).map_err(|io| OutputError::Commit {
             path: self.path.clone(),
             io,
         })?;
@@ -281,13 +294,34 @@ impl AtomicFile {
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        if !self.committed {
+        if let (false, Some(tmp)) = (self.committed, &self.tmp) {
             let mut reg = registry();
             // Best effort: a drop cannot report failure, and the name is hidden anyway.
-            let _ = fs::remove_file(&self.tmp);
+            let _ = fs::remove_file(tmp);
             reg.live.remove(&self.id);
         }
     }
+}
+
+/// The path an output at `path` is written to: `path` itself, or, where it is a symlink, the
+/// file the link leads to (also when that does not exist yet), so that the write goes through
+/// the link.
+fn write_target(path: &Path) -> PathBuf {
+    let mut target = path.to_path_buf();
+    // As the kernel does, give up on a chain of more than 40 links.
+    for _ in 0..40 {
+        match fs::symlink_metadata(&target) {
+            Ok(m) if m.file_type().is_symlink() => match fs::read_link(&target) {
+                Ok(to) => {
+                    let base = target.parent().unwrap_or(Path::new(""));
+                    target = base.join(to);
+                }
+                Err(_) => break,
+            },
+            _ => break,
+        }
+    }
+    target
 }
 
 /// The signals after which [`clean_up_on_signals`] removes the temporary files: Ctrl-C, `kill`
@@ -299,7 +333,8 @@ pub const CLEANUP_SIGNALS: [i32; 3] = [
 ];
 
 /// Removes every temporary file of the process when SIGINT, SIGTERM or SIGHUP arrives, says so
-/// on stderr, and exits with 128 + the signal's number: 130, 143 or 129.
+/// on stderr, and exits with 128 + the signal's number: 130, 143 or 129. A second signal during
+/// the cleanup ends the process at once, with 128 + its number, leaving what is not yet removed.
 ///
 /// The signals are taken by `signal-hook`, whose handler only wakes a thread started here;
 /// that thread does the cleanup in ordinary code. It holds the registry's lock from the
@@ -313,6 +348,12 @@ pub fn clean_up_on_signals() -> io::Result<()> {
     let mut signals = signal_hook::iterator::Signals::new(CLEANUP_SIGNALS)?;
     std::thread::Builder::new().name("cand-signals".into()).spawn(move || {
         if let Some(signal) = signals.forever().next() {
+            // A second signal ends the process at once, so a cleanup that hangs (a file system
+            // that does not answer) can still be interrupted.
+            let now = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+            for s in CLEANUP_SIGNALS {
+                let _ = signal_hook::flag::register_conditional_shutdown(s, 128 + s, now.clone());
+            }
             let removed = remove_all_temp_files();
             let name = match signal {
                 signal_hook::consts::SIGINT => "SIGINT",
@@ -341,11 +382,10 @@ pub fn clean_up_on_signals() -> io::Result<()> {
     Ok(())
 }
 
-/// Removes every temporary file and stops new ones from being made; returns the outputs
-/// they were for. The registry's lock is kept (leaked) until the process exits.
+/// Removes every temporary file and scratch directory; returns the outputs they were for.
+/// The registry's lock is kept (leaked) until the process exits, so no new one is made.
 fn remove_all_temp_files() -> Vec<PathBuf> {
     let mut reg = registry();
-    reg.closing = true;
     let mut outputs = Vec::new();
     for (tmp, path) in reg.live.values() {
         if fs::remove_file(tmp).is_ok() {
@@ -373,13 +413,9 @@ impl ScratchDir {
     /// Creates `PREFIX-PID-N` in the system's temporary directory.
     ///
     /// # Errors
-    /// The OS error when the directory cannot be created, or [`ErrorKind::Interrupted`] when
-    /// a signal is stopping the run.
+    /// The OS error when the directory cannot be created.
     pub fn new(prefix: &str) -> io::Result<Self> {
         let mut reg = registry();
-        if reg.closing {
-            return Err(io::Error::new(ErrorKind::Interrupted, "the run is being interrupted"));
-        }
         let id = reg.next;
         reg.next += 1;
         let path = std::env::temp_dir().join(format!("{prefix}-{}-{id}", std::process::id()));
@@ -403,43 +439,81 @@ impl Drop for ScratchDir {
     }
 }
 
-/// What a path names, for telling whether two paths are one file: the device and inode of an
-/// existing file (through symlinks and hard links), else the absolute path with `.`, `..` and
-/// symlinks of its existing directories resolved.
+/// What a path names, for telling whether writing one path destroys another: the device and
+/// inode of an existing file (through symlinks, `./a` and `a`), else the absolute path with
+/// `.`, `..` and symlinks of its existing directories resolved.
+///
+/// A file with several hard links also carries its canonical path, so that two of its links
+/// differ: an output is written to a temporary file and renamed onto its own name, which
+/// replaces that one link and leaves the file, and so the input read through another link,
+/// untouched.
 #[derive(Debug, PartialEq, Eq)]
 enum Identity {
-    Inode(u64, u64),
+    Inode(u64, u64, Option<PathBuf>),
     Path(PathBuf),
 }
 
-fn identity(path: &Path) -> Identity {
+/// `None` for an existing file that is neither a regular file nor a directory (a terminal, a
+/// device, a FIFO): such a file is not destroyed by being written, and `/dev/stdin` and
+/// `/dev/stdout` on one terminal are one inode.
+fn identity(path: &Path) -> Option<Identity> {
     if let Ok(m) = fs::metadata(path) {
-        return Identity::Inode(m.dev(), m.ino());
+        let link = (m.nlink() > 1).then(|| fs::canonicalize(path).ok()).flatten();
+        return (m.is_file() || m.is_dir()).then(|| Identity::Inode(m.dev(), m.ino(), link));
     }
+    Some(identity_of_new(path))
+}
+
+/// A file that does not exist yet: the longest prefix of its absolute path, as written, that
+/// exists, resolved by the OS (symlinks, then `..` after them, as the kernel walks a path),
+/// then the rest with `.` and `..` resolved as text, since nothing there exists to follow.
+fn identity_of_new(path: &Path) -> Identity {
     let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
-    let mut normal = PathBuf::new();
-    for c in absolute.components() {
+    let components: Vec<Component> = absolute.components().collect();
+    let (mut base, rest) = (1..=components.len())
+        .rev()
+        .find_map(|k| {
+            let prefix: PathBuf = components[..k].iter().collect();
+            fs::canonicalize(prefix).ok().map(|real| (real, &components[k..]))
+        })
+        .unwrap_or((PathBuf::new(), &components[..]));
+    for c in rest {
         match c {
             Component::CurDir => {}
             Component::ParentDir => {
-                normal.pop();
+                base.pop();
             }
-            other => normal.push(other),
+            other => base.push(other),
         }
     }
-    // The deepest existing ancestor, with its symlinks resolved, then the rest as written.
-    let mut rest = Vec::new();
-    let mut base = normal.as_path();
-    while let Some(parent) = base.parent() {
-        rest.push(base.file_name().unwrap_or_default().to_os_string());
-        base = parent;
-        if let Ok(real) = fs::canonicalize(base) {
-            let mut p = real;
-            p.extend(rest.iter().rev());
-            return Identity::Path(p);
-        }
+    Identity::Path(base)
+}
+
+/// Refuses, before any work, an output whose directory is missing, is not a directory or is
+/// not writable, with the message that [`AtomicFile::create`] would give after the work. An
+/// output that exists and is not a regular file (a device, a FIFO) is written in place and
+/// needs no writable directory.
+fn check_directory(path: &Path) -> Result<(), OutputError> {
+    let fail = |io| OutputError::Create {
+        path: path.to_path_buf(),
+        io,
+    };
+    let target = write_target(path);
+    if fs::metadata(&target).is_ok_and(|m| !m.is_file()) {
+        return Ok(());
     }
-    Identity::Path(normal)
+    let dir = match target.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    match fs::metadata(dir) {
+        Err(io) => return Err(fail(io)),
+        Ok(m) if !m.is_dir() => {
+            return Err(fail(io::Error::new(ErrorKind::NotADirectory, "Not a directory")));
+        }
+        Ok(_) => {}
+    }
+    rustix::fs::access(dir, rustix::fs::Access::WRITE_OK).map_err(|e| fail(e.into()))
 }
 
 /// Checks, before any work, that no output of a run is one of its inputs or another of its
@@ -447,15 +521,29 @@ fn identity(path: &Path) -> Identity {
 ///
 /// `inputs` pairs each input path with what it is ("the model file"); `outputs` pairs each
 /// output path with the option that names it (`-o`, `--curves`). Two paths are one file when
-/// they reach the same device and inode (through symlinks, hard links, `./a` and `a`); for
-/// files that do not exist yet, when their normalised absolute paths agree.
+/// they reach the same device and inode (through symlinks, `./a` and `a`), but not when they
+/// are two hard links of one file, since the output's rename only replaces its own link; for
+/// files that do not exist yet, when their normalised absolute paths agree. An output that is
+/// a symlink is compared as the file the write reaches through it. Files that are neither
+/// regular files nor directories (terminals, devices, FIFOs) are never a clash. It also checks
+/// that each output's directory exists and is writable.
 ///
 /// # Errors
-/// [`OutputError::Clash`] naming the output, its option, the other path and the fix.
+/// [`OutputError::Clash`] naming the output, its option, the other path and the fix;
+/// [`OutputError::Create`] with the fix when an output's directory is missing or not writable.
 pub fn check_paths(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Result<(), OutputError> {
+    for (_, path) in outputs {
+        check_directory(path)?;
+    }
     let inputs: Vec<_> = inputs.iter().map(|(what, p)| (*what, *p, identity(p))).collect();
-    let outputs: Vec<_> = outputs.iter().map(|(flag, p)| (*flag, *p, identity(p))).collect();
+    let outputs: Vec<_> = outputs
+        .iter()
+        .map(|(flag, p)| (*flag, *p, identity(&write_target(p))))
+        .collect();
     for (i, (flag, path, id)) in outputs.iter().enumerate() {
+        if id.is_none() {
+            continue;
+        }
         let clash = |other: &Path, what: String, why| OutputError::Clash {
             path: path.to_path_buf(),
             flag: flag.to_string(),
@@ -630,7 +718,6 @@ mod tests {
         for same in [
             model.clone(),
             d.join("link.toml"),
-            d.join("hard.toml"),
             d.join("sub/../m.toml"),
             d.join("./m.toml"),
         ] {
@@ -654,6 +741,12 @@ mod tests {
         assert!(e.contains("one output would replace the other"), "{e}");
         check_paths(&input, &[("--curves", &a), ("-o", &d.join("o.xyz"))]).unwrap();
         check_paths(&[], &[("-o", &d.join("sub/m.toml"))]).unwrap();
+        // A hard link is replaced by the output's rename; the input keeps its data.
+        check_paths(&input, &[("-o", &d.join("hard.toml"))]).unwrap();
+        let mut f = AtomicFile::create(&d.join("hard.toml")).unwrap();
+        f.writer().write_all(b"new").unwrap();
+        f.commit().unwrap();
+        assert_eq!(fs::read(&model).unwrap(), b"x");
     }
 
     #[test]
@@ -663,7 +756,97 @@ mod tests {
         let (a, b) = (PathBuf::from(&name), PathBuf::from(format!("./{name}")));
         assert_eq!(identity(&a), identity(&b));
         assert_eq!(identity(&a), identity(&cwd.join(&name)));
+        assert!(identity(&a).is_some());
         assert!(check_paths(&[("the field", &a)], &[("-o", &b)]).is_err());
+    }
+
+    #[test]
+    fn a_device_or_a_fifo_is_written_in_place_not_replaced() {
+        use std::os::unix::fs::FileTypeExt;
+        let mut f = AtomicFile::create(Path::new("/dev/null")).unwrap();
+        f.writer().write_all(b"gone").unwrap();
+        f.commit().unwrap();
+        assert!(fs::metadata("/dev/null").unwrap().file_type().is_char_device());
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("pipe");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status().unwrap();
+        assert!(made.success());
+        let reader = {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || fs::read(fifo).unwrap())
+        };
+        let mut f = AtomicFile::create(&fifo).unwrap();
+        f.writer().write_all(b"through the pipe").unwrap();
+        f.commit().unwrap();
+        assert_eq!(reader.join().unwrap(), b"through the pipe");
+        assert!(fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
+        assert_eq!(entries(dir.path()), ["pipe"]);
+        check_paths(&[], &[("-o", &fifo), ("--curves", Path::new("/dev/null"))]).unwrap();
+    }
+
+    #[test]
+    fn a_symlinked_output_is_written_through_the_link() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        fs::create_dir(d.join("real")).unwrap();
+        fs::write(d.join("real/a.txt"), "old").unwrap();
+        std::os::unix::fs::symlink("real/a.txt", d.join("link")).unwrap();
+        std::os::unix::fs::symlink("real/new.txt", d.join("dangling")).unwrap();
+        for (link, target) in [("link", "real/a.txt"), ("dangling", "real/new.txt")] {
+            let mut f = AtomicFile::create(&d.join(link)).unwrap();
+            f.writer().write_all(b"new").unwrap();
+            f.commit().unwrap();
+            assert!(fs::symlink_metadata(d.join(link)).unwrap().file_type().is_symlink());
+            assert_eq!(fs::read(d.join(target)).unwrap(), b"new");
+        }
+        assert_eq!(entries(d), ["dangling", "link", "real"]);
+        assert_eq!(entries(&d.join("real")), ["a.txt", "new.txt"]);
+        // What is compared is what is written: the link's target, existing or not.
+        fs::remove_file(d.join("real/new.txt")).unwrap();
+        let e = check_paths(
+            &[],
+            &[("--curves", &d.join("real/new.txt")), ("-o", &d.join("dangling"))],
+        );
+        assert!(matches!(e, Err(OutputError::Clash { .. })), "{e:?}");
+    }
+
+    #[test]
+    fn a_missing_or_unusable_directory_is_refused_before_work() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        fs::write(d.join("file"), "x").unwrap();
+        let missing = d.join("nod/x.png");
+        let e = check_paths(&[], &[("-o", &missing)]).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "cannot create `{}`: No such file or directory (create the directory first)",
+                missing.display()
+            )
+        );
+        let e = check_paths(&[], &[("-o", &d.join("file/x.png"))])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("a parent of the path is a file, not a directory"), "{e}");
+        check_paths(&[], &[("-o", &d.join("x.png"))]).unwrap();
+        assert_eq!(entries(d), ["file"]);
+    }
+
+    #[test]
+    fn dot_dot_after_a_symlink_is_resolved_as_the_os_does() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        fs::create_dir_all(d.join("real/deep")).unwrap();
+        std::os::unix::fs::symlink("real/deep", d.join("l")).unwrap();
+        // `l/..` is `real`, not `d`.
+        check_paths(&[], &[("--curves", &d.join("l/../o.obj")), ("-o", &d.join("o.obj"))]).unwrap();
+        let e = check_paths(
+            &[],
+            &[("--curves", &d.join("l/../x.obj")), ("-o", &d.join("real/x.obj"))],
+        );
+        assert!(matches!(e, Err(OutputError::Clash { .. })), "{e:?}");
+        // `..` past what exists is resolved as text.
+        assert_eq!(identity(&d.join("new/../x.obj")), identity(&d.join("x.obj")));
     }
 
     #[test]

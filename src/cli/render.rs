@@ -257,6 +257,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let inputs: Vec<(&str, &std::path::Path)> = args.file.iter().map(|f| ("the model file", f.as_path())).collect();
     check_paths(&inputs, &[("-o", &args.output)])?;
     let format = ImageFormat::from_path(&args.output)?;
+    format.check_size(&args.output, args.size.0, args.size.1)?;
     if !format.has_alpha() && matches!(args.background, Background::Transparent) {
         return Err(RenderError::NoAlpha {
             path: args.output.clone(),

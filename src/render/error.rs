@@ -88,7 +88,7 @@ pub enum RenderError {
     Gpu(#[from] GpuError),
 
     /// The image encoder failed.
-    #[error("cannot encode the {format} for `{path}`: {message}")]
+    #[error("cannot encode the {format} for `{path}`: {message} (write a .png, or give a smaller --size)")]
     Encode {
         /// The format: "PNG" or "JPEG".
         format: &'static str,
@@ -110,6 +110,24 @@ pub enum RenderError {
     NoAlpha {
         /// The output asked for.
         path: std::path::PathBuf,
+    },
+
+    /// An image too large for JPEG, whose sides are at most [`JPEG_MAX_SIDE`] pixels.
+    ///
+    /// [`JPEG_MAX_SIDE`]: crate::render::JPEG_MAX_SIDE
+    #[error(
+        "`{}` is a JPEG, whose sides are at most {} px, and --size {width}x{height} is larger: \
+         write a .png, or give a smaller --size",
+        .path.display(),
+        crate::render::JPEG_MAX_SIDE
+    )]
+    TooLargeForJpeg {
+        /// The output asked for.
+        path: std::path::PathBuf,
+        /// The image's width in pixels.
+        width: u32,
+        /// The image's height in pixels.
+        height: u32,
     },
 
     /// The file could not be written.

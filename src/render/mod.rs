@@ -66,7 +66,7 @@ pub use default::{
     DEFAULT_RADIUS_SCALE, DEFAULT_VIEW, FOCI_RES,
 };
 pub use error::RenderError;
-pub use output::{padded_row_bytes, Image, ImageFormat};
+pub use output::{padded_row_bytes, Image, ImageFormat, JPEG_MAX_SIDE};
 pub use renderer::{Antialias, RenderSettings, Renderer, AO_MAX_PIXELS, MAX_INSTANCES_PER_DRAW, MAX_QUERIES};
 pub use scene::{ClipBox, Lattice, MeshItem, Scene, SurfaceMesh, FRAME_MARGIN};
 pub use style::{

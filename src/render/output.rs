@@ -78,6 +78,7 @@ impl Image {
                 path: path.to_path_buf(),
             });
         }
+        format.check_size(path, self.width, self.height)?;
         self.save_as(path, format)
     }
 
@@ -92,13 +93,16 @@ impl Image {
             other => RenderError::Encode {
                 format: format.name(),
                 path: path.display().to_string(),
-                message: other.to_string(),
+                message: other.to_string().split_whitespace().collect::<Vec<_>>().join(" "),
             },
         })?;
         file.commit()?;
         Ok(())
     }
 }
+
+/// The longest side of a JPEG, in pixels: its header stores each side in 16 bits.
+pub const JPEG_MAX_SIDE: u32 = 65_535;
 
 /// The image formats a render is written in, each named by its extensions (case-insensitive).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -126,6 +130,23 @@ impl ImageFormat {
                 path: path.to_path_buf(),
             }),
         }
+    }
+
+    /// Refuses an image of `width` × `height` pixels that the format cannot hold: JPEG's
+    /// sides are at most [`JPEG_MAX_SIDE`] pixels. Called where the format is chosen, before
+    /// any work.
+    ///
+    /// # Errors
+    /// [`RenderError::TooLargeForJpeg`], naming the limit and suggesting a .png.
+    pub fn check_size(self, path: &Path, width: u32, height: u32) -> Result<(), RenderError> {
+        if self == ImageFormat::Jpeg && width.max(height) > JPEG_MAX_SIDE {
+            return Err(RenderError::TooLargeForJpeg {
+                path: path.to_path_buf(),
+                width,
+                height,
+            });
+        }
+        Ok(())
     }
 
     /// The format's name: "PNG" or "JPEG".

@@ -166,16 +166,18 @@ fn a_field_file_is_never_sized_ahead_of_its_data() {
                 output,
             ],
         );
-        if let Some(tmp) = temp_file(dir.path(), &mut child) {
-            let len = std::fs::metadata(&tmp).map_or(0, |m| m.len());
-            assert!(len < full / 100, "{output}: the temporary file is already {len} bytes");
-            kill(&child, "TERM");
-            let out = ended(child, output);
-            assert_eq!(out.status.code(), Some(143), "{}", text(&out));
-        } else {
+        let Some(tmp) = temp_file(dir.path(), &mut child) else {
             let out = child.wait_with_output().unwrap();
-            assert_refused(&out, &[output]);
-        }
+            panic!(
+                "{output}: the run ended before its temporary file appeared:\n{}",
+                text(&out)
+            );
+        };
+        let len = std::fs::metadata(&tmp).map_or(0, |m| m.len());
+        assert!(len < full / 100, "{output}: the temporary file is already {len} bytes");
+        kill(&child, "TERM");
+        let out = ended(child, output);
+        assert_eq!(out.status.code(), Some(143), "{}", text(&out));
         assert_eq!(listing(dir.path()), ["m.toml"], "{output}");
     }
 }
@@ -329,4 +331,86 @@ fn render_to_jpg_writes_a_real_jpeg() {
     );
     let image = image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg).expect("decodes as JPEG");
     assert_eq!((image.width(), image.height()), (48, 32));
+}
+
+#[test]
+fn a_device_or_a_fifo_output_is_written_to_not_replaced() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(d, "b.toml", BCC);
+    let o = cand_in(d, &["atoms", "b.toml", "--format", "extxyz", "-o", "/dev/null"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(std::fs::metadata("/dev/null").unwrap().file_type().is_char_device());
+    let fifo = d.join("pipe.xyz");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+    };
+    let o = cand_in(d, &["atoms", "b.toml", "-o", "pipe.xyz"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(reader.join().unwrap().contains("Lattice="));
+    assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
+    assert_eq!(listing(d), ["b.toml", "pipe.xyz"]);
+}
+
+#[test]
+fn a_symlinked_output_is_written_through_the_link() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(d, "m.toml", GYROID);
+    std::fs::create_dir(d.join("real")).unwrap();
+    std::os::unix::fs::symlink("real/x.npy", d.join("link.npy")).unwrap();
+    let o = cand_in(d, &["eval", "m.toml", "--res", "8", "-q", "-o", "link.npy"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(std::fs::symlink_metadata(d.join("link.npy"))
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    assert!(std::fs::read(d.join("real/x.npy")).unwrap().starts_with(b"\x93NUMPY"));
+    assert_eq!(listing(d), ["link.npy", "m.toml", "real"]);
+    assert_eq!(listing(&d.join("real")), ["x.npy"]);
+}
+
+#[test]
+fn a_missing_output_directory_or_a_too_large_jpeg_is_refused_before_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(d, "m.toml", GYROID);
+    write(d, "b.toml", BCC);
+    let before = listing(d);
+    let cases: [(&[&str], &[&str]); 4] = [
+        (
+            &["render", "m.toml", "--backend", "cpu", "-o", "nod/x.png"],
+            &["cannot create `nod/x.png`", "create the directory first"],
+        ),
+        (
+            &["eval", "m.toml", "--res", "8", "-o", "m.toml/x.npy"],
+            &["cannot create `m.toml/x.npy`", "a parent of the path is a file"],
+        ),
+        (
+            &["atoms", "b.toml", "-o", "x.xyz", "--curves", "nod/c.obj"],
+            &["cannot create `nod/c.obj`", "create the directory first"],
+        ),
+        (
+            &[
+                "render",
+                "m.toml",
+                "--backend",
+                "cpu",
+                "--size",
+                "70000x2",
+                "-o",
+                "a.jpg",
+            ],
+            &["`a.jpg` is a JPEG", "at most 65535 px", "70000x2", "write a .png"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let o = cand_in(d, args);
+        assert_refused(&o, needles);
+        assert_eq!(text(&o).trim().lines().count(), 1, "{args:?}: {}", text(&o));
+        assert_eq!(listing(d), before, "{args:?}");
+    }
 }
