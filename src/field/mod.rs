@@ -296,12 +296,35 @@ fn check_cell(path: &Path, meta: &FieldMeta) -> Result<(), FieldError> {
     })
 }
 
-/// Reads a whole file for the readers, which load fields that fit in memory.
+/// Reads a whole file for the readers, which load fields that fit in memory: no more than the
+/// size the file has when opened (what a run's plan counted), so a file that grows while it is
+/// read, or a pipe, which has no size, is refused instead of read without bound.
 fn read_all(path: &Path) -> Result<Vec<u8>, FieldError> {
-    std::fs::read(path).map_err(|io| FieldError::Read {
+    use std::io::Read;
+    let fail = |io| FieldError::Read {
         path: path.to_path_buf(),
         io,
-    })
+    };
+    // Asked of the path first: opening a FIFO would wait for a writer.
+    let not_regular = std::fs::metadata(path).is_ok_and(|m| !m.is_file());
+    let file = std::fs::File::open(path).map_err(fail)?;
+    let meta = file.metadata().map_err(fail)?;
+    if not_regular || !meta.is_file() {
+        return Err(fail(io::Error::other(
+            "it is not a regular file (a pipe or a device has no size to plan for): save the field to a file first",
+        )));
+    }
+    let planned = meta.len();
+    let mut bytes = Vec::new();
+    file.take(planned.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(fail)?;
+    if bytes.len() as u64 > planned {
+        return Err(fail(io::Error::other(format!(
+            "it grew past the {planned} bytes it had when opened: wait until whatever writes it is done"
+        ))));
+    }
+    Ok(bytes)
 }
 
 /// The binary formats (npy, raw, vti): a header, f32 samples in C order of either (x, y, z) or
