@@ -783,38 +783,40 @@ const MESH_SMALLER: &str = "lower --res or --tile-mib";
 /// size is not planned: it depends on the surface; a full disk fails the write and removes the
 /// temporary file.
 pub fn mesh(domain: &Domain, tile_samples: u64, caps: bool) -> Budget {
-    let (points, slab) = mesh_slab(domain, tile_samples);
+    let (_, slab) = mesh_slab(domain, tile_samples);
     let m = mesh_estimate(&slab, caps);
-    Budget::new("`mesh`", MESH_SMALLER)
-        .memory("lattice points per slab", points, MESH_BYTES_PER_SAMPLE)
-        .memory(
-            "vertices of 3 slab meshes (estimated; counted exactly after sampling)",
-            m.vertices.saturating_mul(3),
-            VERTEX_BYTES,
-        )
-        .memory(
-            "triangles of 3 slab meshes (estimated; counted exactly after sampling)",
-            m.triangles.saturating_mul(3),
-            TRIANGLE_BYTES,
-        )
+    let m = crate::mesh::MeshCount {
+        vertices: m.vertices,
+        triangles: m.triangles,
+    };
+    mesh_with(domain, tile_samples, m, "estimated; counted exactly after sampling")
 }
 
 /// `mesh`, once a slab is sampled and counted: [`mesh`] with the slab meshes at three times
 /// the largest slab's exact counts (the buffers passed between mesher and writer keep the
 /// capacity of the largest slab they held).
 pub fn mesh_counted(domain: &Domain, tile_samples: u64, counts: &crate::mesh::MeshCounts) -> Budget {
+    mesh_with(
+        domain,
+        tile_samples,
+        counts.largest,
+        "counted after sampling, largest slab",
+    )
+}
+
+/// The parts of [`mesh`], with one slab mesh's counts and how they were found.
+fn mesh_with(domain: &Domain, tile_samples: u64, slab_mesh: crate::mesh::MeshCount, how: &str) -> Budget {
     let (points, _) = mesh_slab(domain, tile_samples);
-    let m = counts.largest;
     Budget::new("`mesh`", MESH_SMALLER)
         .memory("lattice points per slab", points, MESH_BYTES_PER_SAMPLE)
         .memory(
-            "vertices of 3 slab meshes (counted after sampling, largest slab)",
-            m.vertices.saturating_mul(3),
+            format!("vertices of 3 slab meshes ({how})"),
+            slab_mesh.vertices.saturating_mul(3),
             VERTEX_BYTES,
         )
         .memory(
-            "triangles of 3 slab meshes (counted after sampling, largest slab)",
-            m.triangles.saturating_mul(3),
+            format!("triangles of 3 slab meshes ({how})"),
+            slab_mesh.triangles.saturating_mul(3),
             TRIANGLE_BYTES,
         )
 }
@@ -837,28 +839,20 @@ const ANALYZE_SMALLER: &str = "lower --cells or --res";
 /// the samples its bisection is bracketed from.
 pub fn analyze(domain: &Domain, volume_fraction: bool) -> Budget {
     let m = mesh_estimate(domain, true);
-    let sorted = if volume_fraction { lattice_points(domain) } else { 0 };
-    Budget::new("`analyze`", ANALYZE_SMALLER)
-        .memory(
-            "lattice points (samples and scratch)",
-            lattice_points(domain),
-            4 + MC_SCRATCH_BYTES_PER_SAMPLE,
-        )
-        .memory(
-            "vertices (estimated; counted exactly after sampling)",
-            m.vertices,
-            ANALYZE_VERTEX_BYTES,
-        )
-        .memory(
-            "triangles (estimated; counted exactly after sampling)",
-            m.triangles,
-            ANALYZE_TRIANGLE_BYTES,
-        )
-        .memory("lattice points sorted for --volume-fraction", sorted, 4)
+    let m = crate::mesh::MeshCount {
+        vertices: m.vertices,
+        triangles: m.triangles,
+    };
+    analyze_with(domain, volume_fraction, m, "estimated; counted exactly after sampling")
 }
 
 /// `analyze`, once the samples exist: [`analyze`] with the mesh's exact counts.
 pub fn analyze_counted(domain: &Domain, volume_fraction: bool, mesh: crate::mesh::MeshCount) -> Budget {
+    analyze_with(domain, volume_fraction, mesh, "counted after sampling")
+}
+
+/// The parts of [`analyze`], with the mesh's counts and how they were found.
+fn analyze_with(domain: &Domain, volume_fraction: bool, mesh: crate::mesh::MeshCount, how: &str) -> Budget {
     let sorted = if volume_fraction { lattice_points(domain) } else { 0 };
     Budget::new("`analyze`", ANALYZE_SMALLER)
         .memory(
@@ -866,12 +860,8 @@ pub fn analyze_counted(domain: &Domain, volume_fraction: bool, mesh: crate::mesh
             lattice_points(domain),
             4 + MC_SCRATCH_BYTES_PER_SAMPLE,
         )
-        .memory("vertices (counted after sampling)", mesh.vertices, ANALYZE_VERTEX_BYTES)
-        .memory(
-            "triangles (counted after sampling)",
-            mesh.triangles,
-            ANALYZE_TRIANGLE_BYTES,
-        )
+        .memory(format!("vertices ({how})"), mesh.vertices, ANALYZE_VERTEX_BYTES)
+        .memory(format!("triangles ({how})"), mesh.triangles, ANALYZE_TRIANGLE_BYTES)
         .memory("lattice points sorted for --volume-fraction", sorted, 4)
 }
 
