@@ -151,6 +151,21 @@ pub fn check_range(expr: &Expr, surfaces: &[PeriodicSurface], coord_bound: f64) 
                 f32::MAX
             )));
         }
+        // A nonzero number below f32's smallest normal becomes 0 (or loses its digits) on the
+        // device, where a quotient by it is then infinite and the CPU's is not.
+        let tiny = |c: f64| c != 0.0 && c.abs() < f32::MIN_POSITIVE as f64;
+        let tiny_number = match e {
+            Expr::Num(c) => tiny(*c).then_some(*c),
+            Expr::Surface(i) => surfaces[*i].terms.iter().map(|t| t.a).find(|&a| tiny(a)),
+            _ => None,
+        };
+        if let Some(c) = tiny_number {
+            return Err(GpuError::model(format!(
+                "the model holds the number {c:e}, below the {:e} that f32, in which the GPU computes, holds \
+                 in full (the CPU computes in f64): use the CPU backend (--backend cpu), or scale the model",
+                f32::MIN_POSITIVE
+            )));
+        }
         stack.extend(e.children());
     }
     Ok(())
@@ -597,6 +612,10 @@ mod tests {
         assert!(check_portable(&e, &unit).is_ok());
         assert!(check_portable(&Expr::Num(1e39), &unit).is_err());
         assert!(check_portable(&Expr::Num(1e38), &unit).is_ok());
+        // Numbers that f32 flushes to zero, too: a quotient by them is infinite on the device.
+        let e = Expr::Binary(Binary::Div, Box::new(Expr::Surface(0)), Box::new(Expr::Num(6e-300)));
+        assert!(check_portable(&e, &unit).is_err());
+        assert!(check_portable(&Expr::Num(0.0), &unit).is_ok());
     }
 
     #[test]
