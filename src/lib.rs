@@ -17,6 +17,7 @@ pub mod atoms;
 pub mod budget;
 pub mod cpu;
 pub mod error;
+pub mod exact;
 pub mod fft;
 pub mod field;
 pub mod gpu;
