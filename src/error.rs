@@ -19,6 +19,9 @@ pub enum Error {
     Gpu(#[from] crate::gpu::GpuError),
     #[error(transparent)]
     Mesh(#[from] crate::mesh::MeshError),
+    /// A surface whose curvature or precise area is not defined.
+    #[error(transparent)]
+    Curved(#[from] crate::mesh::curved::CurvedError),
     #[error(transparent)]
     Spectral(#[from] crate::spectral::SpectralError),
     #[error(transparent)]

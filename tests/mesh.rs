@@ -730,4 +730,29 @@ fn the_cli_meshes_and_analyzes() {
         "{text}"
     );
     assert!(text.contains("volume fraction φ ≤ level      0.300000"), "{text}");
+
+    // The smooth surface's numbers: curvature always, the precise area on request, and for a
+    // union a reason instead of numbers.
+    let o = cand(&["analyze", g, "--res", "24", "--precise"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let value = |key: &str| -> f64 {
+        let line = text
+            .lines()
+            .find(|l| l.contains(key))
+            .unwrap_or_else(|| panic!("{key}: {text}"));
+        line.split_whitespace().find_map(|w| w.parse().ok()).unwrap()
+    };
+    // examples/gyroid.toml has a 10 mm cell: areas scale by 100, curvatures by 1/10.
+    let area = value("surface area, smooth surface");
+    assert!((area / 100.0 - 3.0916).abs() < 1e-3, "{text}");
+    assert!(value("rms mean curvature") > 0.005 && value("max mean curvature") > value("rms mean curvature"));
+    assert!(text.contains("∫K dA / 2π = -8.0000"), "{text}");
+    let union = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fig07c_union_min.toml");
+    let o = cand(&["analyze", union.to_str().unwrap(), "--res", "16"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("curvature: not computed") && text.contains("creases"),
+        "{text}"
+    );
 }

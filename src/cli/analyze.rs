@@ -3,6 +3,7 @@
 use super::args::{triple, Common};
 use super::backend;
 use cand_gpu::gpu::GpuMarcher;
+use cand_gpu::mesh::curved::Rule;
 use cand_gpu::mesh::Sampled;
 use cand_gpu::{Domain, Model};
 use std::io::Write;
@@ -32,6 +33,12 @@ pub struct Args {
     /// it, and measure there.
     #[arg(long, value_name = "F")]
     pub volume_fraction: Option<f64>,
+    /// Also compute the smooth surface's area to about 1e-6 relative, with its estimated
+    /// error: each mesh triangle is mapped onto φ = level and integrated by a degree-5 rule
+    /// over its four halves (the error estimate is the whole triangle's rule against them).
+    /// Takes about five times as long as the curvature alone; --res 32 is usually enough.
+    #[arg(long)]
+    pub precise: bool,
     #[command(flatten)]
     pub common: Common,
 }
@@ -51,7 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(f) => {
             // Every step of the bisection meshes the solid; with --backend gpu (or a hardware
             // GPU) those meshes are made and measured on the device.
-            let level = match backend::compute_engine(&args.common, &model)? {
+            let level = match backend::compute_engine(&args.common, &model, domain.len())? {
                 Some(engine) => sampled.level_for_fraction_on(&GpuMarcher::new(&engine)?, f)?,
                 None => sampled.level_for_fraction(f)?,
             };
@@ -74,6 +81,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     writeln!(out, "  surface / volume of φ ≤ level  {:.6}", a.area_to_volume_below)?;
     writeln!(out, "  surface / volume of φ ≥ level  {:.6}", a.area_to_volume_above)?;
     writeln!(out, "  surface / volume of domain     {:.6}", a.specific_area)?;
+    let cells: u64 = domain.cells.iter().map(|&c| c as u64).product();
+    let rule = if args.precise { Rule::Subdivided } else { Rule::Single };
+    let smooth = sampled.smooth(level, rule);
+    match &smooth {
+        Ok(s) => {
+            if let Some(err) = s.area_error {
+                let per = cells as f64;
+                writeln!(
+                    out,
+                    "  surface area, smooth surface   {:.9} ± {:.1e} (relative {:.1e})",
+                    s.area / per,
+                    err / per,
+                    err / s.area
+                )?;
+            }
+            writeln!(out, "  rms mean curvature             {}", number(s.rms_mean_curvature))?;
+            writeln!(out, "  max mean curvature             {}", number(s.max_mean_curvature))?;
+        }
+        Err(e) => writeln!(out, "  curvature: not computed: {e}")?,
+    }
     match a.topology {
         Some(t) => {
             writeln!(out, "periodic surface (opposite faces of the domain identified):")?;
@@ -82,7 +109,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "  χ = V − E + F = {} − {} + {} = {}",
                 t.vertices, t.edges, t.faces, t.euler
             )?;
-            let cells: u64 = domain.cells.iter().map(|&c| c as u64).product();
             writeln!(
                 out,
                 "  {} component{}, genus {}; χ per cell {}{}",
@@ -99,5 +125,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => writeln!(out, "topology: not computed, the field is not periodic over the domain")?,
     }
+    if let Ok(s) = &smooth {
+        writeln!(
+            out,
+            "  Gauss–Bonnet: ∫K dA / 2π = {:.4} over the domain, {:.4} per cell",
+            s.gauss_bonnet_chi,
+            s.gauss_bonnet_chi / cells as f64
+        )?;
+    }
     Ok(())
+}
+
+/// Six decimals in the usual range, otherwise four significant digits with an exponent, so
+/// that the 1e-9 curvatures of exact surfaces still show.
+fn number(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e4).contains(&v.abs()) {
+        format!("{v:.6}")
+    } else {
+        format!("{v:.3e}")
+    }
 }

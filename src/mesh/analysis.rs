@@ -20,6 +20,7 @@
 //! The samples are taken once; [`Sampled::measure`] and [`level_for_fraction`] re-mesh them at
 //! other levels without sampling again.
 
+use super::curved;
 use super::mc::{self, MeshCount, Scratch, Slab, TileMesh};
 use super::{signed_volume, triangle_area, Key, MeshError, MeshKind, MeshOptions, Mesher, Side};
 use crate::gpu::{GpuMarcher, SlabField};
@@ -79,6 +80,7 @@ pub type CountCheck = Box<dyn Fn(MeshCount) -> Result<(), crate::budget::BudgetE
 /// A model sampled once over a domain, to be measured at any level.
 pub struct Sampled {
     mesher: Mesher,
+    model: Model,
     values: Vec<f32>,
     periodic: bool,
     check: Option<CountCheck>,
@@ -105,6 +107,7 @@ impl Sampled {
         }
         Ok(Sampled {
             mesher,
+            model: model.clone(),
             values,
             periodic: super::sample::is_periodic(model),
             check: None,
@@ -167,21 +170,10 @@ impl Sampled {
         if level.is_finite() && !(lowest <= level && level <= highest) {
             return Err(MeshError::NoCrossing { level, lowest, highest }.into());
         }
-        let mut tm = TileMesh::default();
-        self.extract(level, true, &mut tm)?;
-        let corner = |v: u32| Key(tm.keys[v as usize]).is_corner();
+        let (tm, walls) = self.walls(level)?;
         let at = |t: &[u32; 3]| t.map(|i| tm.positions[i as usize].map(f64::from));
-        let mut area = 0.0;
-        let mut volume = 0.0;
-        let mut walls = Vec::new();
-        for t in &tm.triangles {
-            volume += signed_volume(at(t));
-            // Every cap triangle has a cap corner; no wall triangle has one.
-            if !t.iter().any(|&v| corner(v)) {
-                area += triangle_area(at(t));
-                walls.push(*t);
-            }
-        }
+        let volume: f64 = tm.triangles.iter().map(|t| signed_volume(at(t))).sum();
+        let area: f64 = walls.iter().map(|t| triangle_area(at(t))).sum();
         let domain = self.mesher.domain();
         let cells: f64 = domain.cells.iter().map(|&c| c as f64).product();
         let total = self.box_volume();
@@ -199,6 +191,42 @@ impl Sampled {
             area_to_volume_above: area / (total - volume),
             topology,
         })
+    }
+
+    /// The solid's mesh at `level` and its wall triangles: the level surface.
+    fn walls(&self, level: f64) -> Result<(TileMesh, Vec<[u32; 3]>), Error> {
+        let mut tm = TileMesh::default();
+        self.extract(level, true, &mut tm)?;
+        // Every cap triangle has a cap corner; no wall triangle has one.
+        let corner = |v: u32| Key(tm.keys[v as usize]).is_corner();
+        let walls = tm
+            .triangles
+            .iter()
+            .filter(|t| !t.iter().any(|&v| corner(v)))
+            .copied()
+            .collect();
+        Ok((tm, walls))
+    }
+
+    /// Area, mean curvature and the Gauss–Bonnet integral of the smooth surface at `level`,
+    /// with the surface's mesh as the parameter domain of the quadrature ([`curved`]). Totals
+    /// over the domain, in the cell's units.
+    ///
+    /// # Errors
+    /// As [`measure`](Self::measure), and [`curved::CurvedError`] for a surface that is not
+    /// smooth.
+    pub fn smooth(&self, level: f64, rule: curved::Rule) -> Result<curved::SurfaceIntegrals, Error> {
+        let (lowest, highest) = self.range();
+        if level.is_finite() && !(lowest <= level && level <= highest) {
+            return Err(MeshError::NoCrossing { level, lowest, highest }.into());
+        }
+        let (tm, walls) = self.walls(level)?;
+        let triangles: Vec<[[f64; 3]; 3]> = walls
+            .iter()
+            .map(|t| t.map(|i| tm.positions[i as usize].map(f64::from)))
+            .collect();
+        let field = curved::SurfaceField::new(&self.model, level);
+        Ok(curved::integrate(&field, &triangles, rule)?)
     }
 
     /// The finite range of the samples.

@@ -30,6 +30,7 @@
 //! ```
 
 pub mod analysis;
+pub mod curved;
 pub mod mc;
 mod mesher;
 mod sample;
