@@ -76,10 +76,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let model = Model::load(&args.file)?;
     // The search's grid spans the functions' common period (up to 8 cells an axis), read from
     // the surfaces' terms before anything is sampled.
-    budget::atom_search(&budget::search_cost(&model, args.res)?, args.cells, format).check(&limits)?;
+    let search_cost = budget::search_cost(&model, args.res)?;
+    budget::atom_search(&search_cost, args.cells, format).check(&limits)?;
     // Convolutions become cosine sums, so the search sees only pointwise fields.
     let model = cand_gpu::spectral::lower(&model)?;
-    let engine = super::backend::compute_engine(&args.common, &model)?;
+    let engine = super::backend::compute_engine(&args.common, &model, search_cost.samples)?;
     let (mut crystal, report) = match &engine {
         Some(e) => {
             let search = GpuFoci::new(e)?;
@@ -141,6 +142,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.file.display(),
         args.cells.map(|c| c.to_string()).join(",")
     );
+    // The supercell is a job of its own: a large one may want the GPU that a small search
+    // did not start.
+    let engine = match engine {
+        Some(e) => Some(e),
+        None => super::backend::compute_engine(&args.common, &model, cell.len() as u64)?,
+    };
     let kernel = engine.as_ref().map(GpuSupercell::new).transpose()?;
     match kernel.as_ref().map(|k| k.stream(&cell, 0)) {
         Some(Ok(mut atoms)) => {

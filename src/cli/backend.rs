@@ -53,17 +53,39 @@ pub fn engine(common: &Common) -> anyhow::Result<Option<Engine>> {
     }
 }
 
-/// The engine that computes `model` (lowered), where `--backend` asks for the GPU: `auto` uses
-/// a hardware GPU when there is one; a software adapter such as lavapipe runs on the same
-/// cores as the CPU path and measures slower than it (BENCHMARKS.md), so `auto` stays on the
-/// CPU there (`gpu` forces it). Where the GPU would refuse the model (its kernel limits, f32's
-/// range: what `check` notes), `auto` computes on the CPU and says so; `gpu` lets the GPU's
-/// refusal stand.
-pub fn compute_engine(common: &Common, model: &Model) -> anyhow::Result<Option<Engine>> {
-    let engine = engine(common)?.filter(|e| {
-        common.backend == BackendArg::Gpu || e.adapter_info().device_type != cand_gpu::wgpu::DeviceType::Cpu
-    });
-    if engine.is_some() && common.backend == BackendArg::Auto {
+/// Work (samples of a grid, or atoms of a supercell) below which `--backend auto` computes on
+/// the CPU without looking for a GPU at all. Starting a device costs 0.1–0.7 s (lavapipe
+/// here; drivers of hardware GPUs are in the same range), while the CPU samples a 256³ grid,
+/// 2²⁴ samples, in about 0.02 s (BENCHMARKS.md): below this size no GPU can win the time
+/// its own start costs.
+pub const AUTO_GPU_MIN_WORK: u64 = 1 << 24;
+
+/// The engine that computes `model` (lowered) for a job of `work` samples or atoms, where
+/// `--backend` asks for the GPU. `gpu` always starts it. `auto` computes on the CPU, without
+/// starting a device, for a job under [`AUTO_GPU_MIN_WORK`], and where the adapter found is a
+/// software one such as lavapipe, which runs on the same cores as the CPU path and measures
+/// slower than it (BENCHMARKS.md); the adapters are enumerated for that, not opened. Where the
+/// GPU would refuse the model (its kernel limits, f32's range: what `check` notes), `auto`
+/// computes on the CPU and says so; `gpu` lets the GPU's refusal stand.
+pub fn compute_engine(common: &Common, model: &Model, work: u64) -> anyhow::Result<Option<Engine>> {
+    if common.backend == BackendArg::Auto {
+        if work < AUTO_GPU_MIN_WORK {
+            if common.verbose {
+                eprintln!("computing on the CPU: {work} samples or atoms are too few to repay starting a GPU (`--backend gpu` starts one anyway)");
+            }
+            return Ok(None);
+        }
+        match cand_gpu::gpu::probe(&engine_options(common)) {
+            Ok(info) if info.device_type == cand_gpu::wgpu::DeviceType::Cpu => return Ok(None),
+            Ok(_) => {}
+            Err(GpuError::NoAdapter) => {
+                if !common.quiet {
+                    eprintln!("no GPU adapter found: computing on the CPU (for Mesa's lavapipe on Debian: apt-get install mesa-vulkan-drivers)");
+                }
+                return Ok(None);
+            }
+            Err(e) => return Err(e.into()),
+        }
         if let Err(e) = cand_gpu::gpu::codegen::check_portable(&model.field(), &model.surfaces) {
             if !common.quiet {
                 eprintln!("computing on the CPU: {e}");
@@ -71,14 +93,14 @@ pub fn compute_engine(common: &Common, model: &Model) -> anyhow::Result<Option<E
             return Ok(None);
         }
     }
-    Ok(engine)
+    engine(common)
 }
 
 /// The evaluator `--backend` asks for (see [`compute_engine`]).
 pub fn evaluator(common: &Common, model: &Model, domain: Domain) -> anyhow::Result<Box<dyn Named>> {
     // Convolutions become cosine sums first, so that every backend samples cosine sums only.
     let model = &cand_gpu::spectral::lower(model)?;
-    match compute_engine(common, model)? {
+    match compute_engine(common, model, domain.len())? {
         Some(engine) => Ok(Box::new(engine.evaluator(&model.field(), &model.surfaces, domain)?)),
         None => Ok(Box::new(cpu::Evaluator::new(&model.field(), &model.surfaces, domain)?)),
     }

@@ -115,7 +115,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut mesher = Mesher::new(&model, domain, options)?.with_check(Box::new(move |counts| {
         budget::mesh_counted(&domain, tile_samples, counts).check(&limits)
     }));
-    if let Some(engine) = backend::compute_engine(&args.common, &model)? {
+    if let Some(engine) = backend::compute_engine(&args.common, &model, domain.len())? {
         mesher = mesher.on_gpu(&engine)?;
     }
     let ran_on = mesher.gpu_adapter().unwrap_or_else(|| "the CPU".to_string());

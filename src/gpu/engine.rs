@@ -143,6 +143,18 @@ fn enumerate() -> (wgpu::Instance, Vec<wgpu::Adapter>, Vec<(wgpu::AdapterInfo, b
     (instance, adapters, infos)
 }
 
+/// The adapter [`Engine::new`] would open for `options`, found without opening a device:
+/// enumerating adapters costs a fraction of a device's start, so a caller can decide
+/// whether the GPU is worth starting.
+///
+/// # Errors
+/// As [`Engine::new`]: [`GpuError::NoAdapter`], [`GpuError::AdapterNotFound`].
+pub fn probe(options: &EngineOptions) -> Result<wgpu::AdapterInfo, GpuError> {
+    let (_instance, _adapters, infos) = enumerate();
+    let chosen = choose(&infos, options.adapter.as_deref())?;
+    Ok(infos[chosen].0.clone())
+}
+
 impl Engine {
     /// Opens a device on the adapter `options` picks, with the adapter's real limits.
     ///

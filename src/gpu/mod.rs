@@ -53,7 +53,7 @@ pub mod shaders;
 pub mod supercell;
 mod tables;
 
-pub use engine::{adapters_report, quiet_loader, Engine, EngineOptions};
+pub use engine::{adapters_report, probe, quiet_loader, Engine, EngineOptions};
 pub use error::GpuError;
 pub use eval::{GpuEvaluator, GpuField};
 pub use foci::{GpuFoci, GpuFociError};
