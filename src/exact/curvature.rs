@@ -79,7 +79,11 @@ mod tests {
         let (x, y, z) = (TAU * r[0], TAU * r[1], TAU * r[2]);
         let g = [-TAU * x.sin(), -TAU * y.sin(), -TAU * z.sin()];
         let t2 = TAU * TAU;
-        let m = [[-t2 * x.cos(), 0.0, 0.0], [0.0, -t2 * y.cos(), 0.0], [0.0, 0.0, -t2 * z.cos()]];
+        let m = [
+            [-t2 * x.cos(), 0.0, 0.0],
+            [0.0, -t2 * y.cos(), 0.0],
+            [0.0, 0.0, -t2 * z.cos()],
+        ];
         assert!(mean(g, m).abs() < 1e-12);
         let k = gaussian(g, m);
         assert!((k + t2).abs() < 1e-9, "{k}");
