@@ -43,7 +43,7 @@ fn eval(c: &mut Criterion) {
         .unwrap_or_else(|| vec![128, 256, 384]);
     let mut group = c.benchmark_group("eval");
     group.sample_size(10);
-    for preset in ["G", "I-WP"] {
+    for preset in ["G", "P", "I-WP"] {
         let surfaces = [presets::find(preset).expect("a preset").0.surface(1)];
         let expr = Expr::Surface(0);
         for &n in &sizes {

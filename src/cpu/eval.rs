@@ -5,6 +5,12 @@
 //! Per row (i, j) the terms are summed into one complex coefficient per distinct |kz|, so
 //! a voxel costs two multiply-adds per distinct z frequency, not a cosine per term.
 //! Operations are applied row by row on the surfaces' row values.
+//!
+//! The z loop reads contiguous cos and sin tables and is compiled twice, for the baseline
+//! x86-64 and for AVX2, chosen at run time ([`ZRow`]); both do the same operations in the same
+//! order (no fused multiply-adds), so the output does not depend on the CPU. The AVX2 form's
+//! inner loop is `vmulpd`, `vmulpd`, `vsubpd`, `vaddpd` and `vcvtpd2ps` on four samples at a
+//! time (checked in the disassembly once).
 
 use crate::grid::{Domain, Tile};
 use crate::model::{Expr, Extremum, PeriodicSurface, Term};
@@ -90,11 +96,20 @@ impl Separable {
     }
 }
 
-/// Per-tile tables of one surface: e^{i kx x_i}, e^{i ky y_j} per term and e^{i kz z_k} per group.
+/// Per-tile tables of one surface: e^{i kx x_i}, e^{i ky y_j} per term and e^{i kz z_k} per
+/// group. The z tables are split into cosines and sines, each contiguous along the row, so
+/// that the inner loop reads two plain f64 streams and the compiler vectorises it.
 struct Tables {
+    /// A e^{ip} e^{i kx x_i} for term n at `i * terms + n`, conjugated for a term with kz < 0
+    /// (which joins its group conjugated): one row's terms are contiguous.
     ex: Vec<(f64, f64)>,
+    /// e^{i ky y_j} at `j * terms + n`, conjugated alike, so that the product of the two is
+    /// what the term adds to its group's coefficient.
     ey: Vec<(f64, f64)>,
-    ez: Vec<(f64, f64)>,
+    /// cos(kz z_k), group after group, `nz` values each.
+    ez_cos: Vec<f64>,
+    /// sin(kz z_k), laid out as `ez_cos`.
+    ez_sin: Vec<f64>,
 }
 
 fn cis(a: f64) -> (f64, f64) {
@@ -137,17 +152,26 @@ impl Evaluator {
     fn tables(&self, s: &Separable, tile: &Tile) -> Tables {
         let d = &self.domain;
         let axis = |a: usize| (tile.start[a]..tile.start[a] + tile.size[a]).map(move |n| d.coord(a, n));
-        let mut ex = Vec::with_capacity(s.terms.len() * tile.size[0] as usize);
-        let mut ey = Vec::with_capacity(s.terms.len() * tile.size[1] as usize);
-        for t in &s.terms {
-            ex.extend(axis(0).map(|x| cis(t.kx * x)));
-            ey.extend(axis(1).map(|y| cis(t.ky * y)));
-        }
-        let mut ez = Vec::with_capacity(s.kz.len() * tile.size[2] as usize);
+        let conj = |(re, im): (f64, f64), c: bool| if c { (re, -im) } else { (re, im) };
+        let ex = axis(0)
+            .flat_map(|x| {
+                s.terms.iter().map(move |t| {
+                    let (c, si) = cis(t.kx * x);
+                    conj((t.re * c - t.im * si, t.re * si + t.im * c), t.conj)
+                })
+            })
+            .collect();
+        let ey = axis(1)
+            .flat_map(|y| s.terms.iter().map(move |t| conj(cis(t.ky * y), t.conj)))
+            .collect();
+        let (mut ez_cos, mut ez_sin) = (Vec::new(), Vec::new());
         for &kz in &s.kz {
-            ez.extend(axis(2).map(|z| cis(kz * z)));
+            for (c, s) in axis(2).map(|z| cis(kz * z)) {
+                ez_cos.push(c);
+                ez_sin.push(s);
+            }
         }
-        Tables { ex, ey, ez }
+        Tables { ex, ey, ez_cos, ez_sin }
     }
 
     /// Evaluates the field over `tile` into `out` (C order within the tile).
@@ -166,28 +190,32 @@ impl Evaluator {
         }
         let tables: Vec<Tables> = self.separable.iter().map(|s| self.tables(s, tile)).collect();
         let (ny, nz) = (tile.size[1] as usize, tile.size[2] as usize);
-        let min_rows = (4096 / nz).max(1);
-        out.par_chunks_mut(nz).with_min_len(min_rows).enumerate().for_each_init(
+        // Tasks of whole rows, about 16 Ki samples each: large enough that rayon's per-task
+        // cost vanishes, small enough that both cores stay busy to the end of a tile.
+        let rows_per_task = (16384 / nz).max(1);
+        out.par_chunks_mut(nz * rows_per_task).enumerate().for_each_init(
             || Rows {
                 free: Vec::new(),
                 coeff: Vec::new(),
                 nz,
             },
-            |rows, (row, dst)| {
-                let (i, j) = (row / ny, row % ny);
-                let ctx = RowCtx {
-                    i,
-                    j,
-                    tile,
-                    tables: &tables,
-                };
-                if let Expr::Surface(s) = self.expr {
-                    // The common case: the sum goes straight into the output row.
-                    self.surface_row(s, &ctx, dst, &mut rows.coeff);
-                } else {
-                    let buf = self.row(&self.expr, &ctx, rows);
-                    dst.iter_mut().zip(&buf).for_each(|(d, &v)| *d = T::from_f64(v));
-                    rows.give(buf);
+            |rows, (task, block)| {
+                for (r, dst) in block.chunks_mut(nz).enumerate() {
+                    let row = task * rows_per_task + r;
+                    let ctx = RowCtx {
+                        i: row / ny,
+                        j: row % ny,
+                        tile,
+                        tables: &tables,
+                    };
+                    if let Expr::Surface(s) = self.expr {
+                        // The common case: the sum goes straight into the output row.
+                        self.surface_row(s, &ctx, dst, &mut rows.coeff);
+                    } else {
+                        let buf = self.row(&self.expr, &ctx, rows);
+                        dst.iter_mut().zip(&buf).for_each(|(d, &v)| *d = T::from_f64(v));
+                        rows.give(buf);
+                    }
                 }
             },
         );
@@ -205,20 +233,16 @@ impl Evaluator {
     /// One row of surface `s` written straight into `out`: the per-group sums are formed in
     /// short f64 chunks that stay in L1, then stored as `T`.
     fn surface_row<T: Sample>(&self, s: usize, ctx: &RowCtx, out: &mut [T], coeff: &mut Vec<(f64, f64)>) {
-        const CHUNK: usize = 64;
         let sep = &self.separable[s];
         let tab = &ctx.tables[s];
-        let (sx, sy, nz) = (ctx.tile.size[0] as usize, ctx.tile.size[1] as usize, out.len());
+        let nt = sep.terms.len();
         coeff.clear();
         coeff.resize(sep.kz.len(), (0.0, 0.0));
-        for (n, t) in sep.terms.iter().enumerate() {
-            let (xr, xi) = tab.ex[n * sx + ctx.i];
-            let (yr, yi) = tab.ey[n * sy + ctx.j];
-            let (pr, pi) = (xr * yr - xi * yi, xr * yi + xi * yr);
-            let (ur, ui) = (t.re * pr - t.im * pi, t.re * pi + t.im * pr);
+        let (xs, ys) = (&tab.ex[ctx.i * nt..][..nt], &tab.ey[ctx.j * nt..][..nt]);
+        for ((t, &(xr, xi)), &(yr, yi)) in sep.terms.iter().zip(xs).zip(ys) {
             let c = &mut coeff[t.group];
-            c.0 += ur;
-            c.1 += if t.conj { -ui } else { ui };
+            c.0 += xr * yr - xi * yi;
+            c.1 += xr * yi + xi * yr;
         }
         // The kz = 0 group is constant along the row.
         let base = coeff
@@ -228,24 +252,14 @@ impl Evaluator {
             .map(|(c, _)| c.0)
             .sum::<f64>()
             - sep.level;
-        let mut acc = [0.0f64; CHUNK];
-        for start in (0..nz).step_by(CHUNK) {
-            let len = CHUNK.min(nz - start);
-            let acc = &mut acc[..len];
-            acc.fill(base);
-            for (g, &(ur, ui)) in coeff.iter().enumerate() {
-                if sep.kz[g] == 0.0 {
-                    continue;
-                }
-                let ez = &tab.ez[g * nz + start..g * nz + start + len];
-                for (v, &(c, s)) in acc.iter_mut().zip(ez) {
-                    *v += ur * c - ui * s;
-                }
-            }
-            for (d, &v) in out[start..start + len].iter_mut().zip(acc.iter()) {
-                *d = T::from_f64(v);
-            }
-        }
+        let row = ZRow {
+            base,
+            coeff,
+            kz: &sep.kz,
+            ez_cos: &tab.ez_cos,
+            ez_sin: &tab.ez_sin,
+        };
+        row.sum_dispatch(out);
     }
 
     /// One row of `e`, in a buffer taken from `rows`.
@@ -324,6 +338,79 @@ impl Evaluator {
     /// The field at one point: the same semantics as a sample, for checking and refinement.
     pub fn eval_point(&self, r: [f64; 3]) -> f64 {
         self.expr.eval(&self.surfaces, r)
+    }
+}
+
+/// The z part of one surface row: `base` plus each varying |kz| group's coefficient times
+/// its cos/sin table, summed in group order and stored as `T`.
+struct ZRow<'a> {
+    base: f64,
+    coeff: &'a [(f64, f64)],
+    kz: &'a [f64],
+    ez_cos: &'a [f64],
+    ez_sin: &'a [f64],
+}
+
+impl ZRow<'_> {
+    /// [`sum`](Self::sum) compiled for the widest vectors the CPU has: the same operations in
+    /// the same order (no fused multiply-adds), so every form gives the same bits.
+    fn sum_dispatch<T: Sample>(&self, out: &mut [T]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, as just checked.
+            return unsafe { self.sum_avx2(out) };
+        }
+        self.sum(out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn sum_avx2<T: Sample>(&self, out: &mut [T]) {
+        self.sum(out)
+    }
+
+    /// Short f64 chunks that stay in L1; each loop reads contiguous streams, so it vectorises.
+    #[inline(always)]
+    fn sum<T: Sample>(&self, out: &mut [T]) {
+        const CHUNK: usize = 64;
+        // The groups that vary along z are added to `base` one after the other, in order (as
+        // the GPU kernel does); the last one goes straight into the output.
+        let varying = |g: &usize| self.kz[*g] != 0.0;
+        let last = (0..self.coeff.len()).rev().find(varying);
+        let first = (0..self.coeff.len()).find(varying).unwrap_or(0);
+        let mut acc = [0.0f64; CHUNK];
+        let (ec, es) = (self.ez_cos, self.ez_sin);
+        let (base, nz) = (self.base, out.len());
+        for start in (0..nz).step_by(CHUNK) {
+            let len = CHUNK.min(nz - start);
+            let dst = &mut out[start..start + len];
+            let Some(last) = last else {
+                dst.iter_mut().for_each(|d| *d = T::from_f64(base));
+                continue;
+            };
+            let (ur, ui) = self.coeff[last];
+            let at = last * nz + start;
+            let (c, s) = (&ec[at..at + len], &es[at..at + len]);
+            if first == last {
+                for ((d, &c), &s) in dst.iter_mut().zip(c).zip(s) {
+                    *d = T::from_f64(base + (ur * c - ui * s));
+                }
+                continue;
+            }
+            let acc = &mut acc[..len];
+            acc.fill(base);
+            for g in (first..last).filter(varying) {
+                let (ur, ui) = self.coeff[g];
+                let at = g * nz + start;
+                let (c, s) = (&ec[at..at + len], &es[at..at + len]);
+                for ((a, &c), &s) in acc.iter_mut().zip(c).zip(s) {
+                    *a += ur * c - ui * s;
+                }
+            }
+            for (((d, &a), &c), &s) in dst.iter_mut().zip(acc.iter()).zip(c).zip(s) {
+                *d = T::from_f64(a + (ur * c - ui * s));
+            }
+        }
     }
 }
 
@@ -423,5 +510,53 @@ mod tests {
         let e = Expr::Conv(Box::new(Expr::Num(1.0)), Box::new(Expr::Num(2.0)));
         let err = Evaluator::new(&e, &[], Domain::cube(1, 4).unwrap()).err().unwrap();
         assert!(err.to_string().contains("FFT"));
+    }
+
+    /// The vectorised form of the z sum is chosen by the CPU; every form must give the same
+    /// bits as the plain one, on fresh random rows of one to four groups, rows shorter and
+    /// longer than a chunk, and a constant group among them.
+    #[test]
+    fn every_form_of_the_z_sum_gives_the_same_bits() {
+        let mut seed = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as u64
+            | 1;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for groups in 1..=4 {
+            for nz in [1, 7, 64, 200] {
+                let kz: Vec<f64> = (0..groups).map(|g| if g == 1 { 0.0 } else { 1.0 + g as f64 }).collect();
+                let coeff: Vec<(f64, f64)> = (0..groups).map(|_| (next(), next())).collect();
+                let ez_cos: Vec<f64> = (0..groups * nz).map(|_| next()).collect();
+                let ez_sin: Vec<f64> = (0..groups * nz).map(|_| next()).collect();
+                let row = ZRow {
+                    base: next(),
+                    coeff: &coeff,
+                    kz: &kz,
+                    ez_cos: &ez_cos,
+                    ez_sin: &ez_sin,
+                };
+                let (mut plain, mut chosen) = (vec![0.0f64; nz], vec![0.0f64; nz]);
+                row.sum(&mut plain);
+                row.sum_dispatch(&mut chosen);
+                assert_eq!(
+                    plain.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    chosen.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+                );
+                // And the sum is the one written out: base, then each varying group in order.
+                for k in 0..nz {
+                    let mut v = row.base;
+                    for g in (0..groups).filter(|&g| kz[g] != 0.0) {
+                        v += coeff[g].0 * ez_cos[g * nz + k] - coeff[g].1 * ez_sin[g * nz + k];
+                    }
+                    assert_eq!(v.to_bits(), plain[k].to_bits(), "groups {groups}, nz {nz}, k {k}");
+                }
+            }
+        }
     }
 }
