@@ -1,7 +1,13 @@
 //! Exact triply periodic minimal surfaces: the differential geometry of a field's zero set
-//! ([`curvature`]), used to measure how far a periodic vector is from a minimal surface.
+//! ([`curvature`]), used to measure how far a periodic vector is from a minimal surface, and
+//! points of the exact Schwarz P, Schwarz D and Schoen gyroid ([`weierstrass`]) in the frame of
+//! the nodal presets, from their Enneper–Weierstrass representation, with the complex
+//! arithmetic ([`complex`]) and the elliptic integrals ([`elliptic`]) that it needs.
 //!
 //! The nodal forms of Table 1 only approximate the TPMS; this module holds what is needed to
 //! know by how much, and to do better.
 
+pub mod complex;
 pub mod curvature;
+pub mod elliptic;
+pub mod weierstrass;
