@@ -445,6 +445,62 @@ fn real_gcd(mut a: f64, mut b: f64, tol: f64) -> f64 {
     a
 }
 
+/// An affine symmetry r ↦ A r + b of a nodal form, with φ(A r + b) = side · φ(r).
+struct Symmetry {
+    a: [[f64; 3]; 3],
+    b: [f64; 3],
+    side: f64,
+}
+
+impl Symmetry {
+    /// The image of a point, reduced into [0, 1)³, its normal still pointing where φ grows.
+    fn apply(&self, p: SurfacePoint) -> SurfacePoint {
+        let r = matvec(&self.a, p.position);
+        SurfacePoint {
+            position: [0, 1, 2].map(|k| (r[k] + self.b[k]).rem_euclid(1.0)),
+            normal: matvec(&self.a, p.normal).map(|x| self.side * x),
+        }
+    }
+}
+
+/// The symmetries of the nodal preset of the surface modulo the unit cube: signed permutations
+/// with translations in eighths that map φ to ±φ at a few generic points.
+fn symmetries(surface: Tpms) -> Vec<Symmetry> {
+    let phi = crate::model::presets::find(surface.preset_name())
+        .expect("the TPMS presets exist")
+        .0
+        .surface(1);
+    let probes = [
+        [0.1234, 0.3456, 0.7891],
+        [0.6543, 0.2109, 0.0987],
+        [0.4321, 0.8765, 0.5555],
+    ];
+    let values = probes.map(|r| phi.eval(r));
+    let perms = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
+    let mut out = Vec::new();
+    for p in perms {
+        for signs in 0..8 {
+            let mut a = [[0.0; 3]; 3];
+            for r in 0..3 {
+                a[r][p[r]] = if signs >> r & 1 == 1 { -1.0 } else { 1.0 };
+            }
+            for t in 0..512 {
+                let b = [t % 8, t / 8 % 8, t / 64].map(|k| k as f64 / 8.0);
+                for side in [1.0, -1.0] {
+                    let fits = probes.iter().zip(&values).all(|(&r, &v)| {
+                        let q = matvec(&a, r);
+                        (phi.eval([0, 1, 2].map(|k| q[k] + b[k])) - side * v).abs() < 1e-12
+                    });
+                    if fits {
+                        out.push(Symmetry { a, b, side });
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
 impl Oracle {
     /// Compute the period lattice, the scale and the frame of one surface (about a millisecond).
     ///
@@ -657,6 +713,65 @@ impl Oracle {
         sum * self.scale * self.scale
     }
 
+    /// The patch copied over the cube [0, 1)³ by the symmetries of the surface: `n` points per
+    /// patch ([`Oracle::patch`]), each copy r ↦ A r + b reduced modulo 1, with the normal turned
+    /// by ±A so that it still points where the nodal φ grows. Points that two copies share (on
+    /// their common edges) are kept once.
+    ///
+    /// The symmetries are those of the nodal preset, φ(A r + b) = ±φ(r), with A a signed
+    /// permutation and b in eighths, found by trying them: the exact surface has the space group
+    /// of its nodal form (side-swapping operations included: Im-3m for P, Pn-3m of cell edge ½ for D,
+    /// Ia-3d for G). For the
+    /// gyroid every symmetry turns normals by a proper rotation (the side-swapping ones are
+    /// improper), so they reach only 24 of the 48 triangles of normals: the other half of the
+    /// surface is the image of the mirror patch τ ↦ τ̄, which is added for all three surfaces
+    /// (for P and D it only repeats copies). [`Oracle::cube_copies`] counts the copies.
+    pub fn cube_points(&self, n: usize) -> Vec<SurfacePoint> {
+        self.copies(n).1
+    }
+
+    /// The number of distinct copies of the patch that [`Oracle::cube_points`] lays over the cube;
+    /// it equals [`Oracle::patches_per_cube`].
+    pub fn cube_copies(&self) -> usize {
+        self.copies(3).0
+    }
+
+    fn copies(&self, n: usize) -> (usize, Vec<SurfacePoint>) {
+        let ops = symmetries(self.surface);
+        let mut m = 1;
+        while (m + 1) * (m + 2) / 2 < n {
+            m += 1;
+        }
+        let mut taus = Vec::new();
+        for i in 0..=m {
+            for j in 0..=i {
+                taus.push(Oracle::patch_tau(i as f64 / m as f64, j as f64 / m as f64));
+            }
+        }
+        let direct: Vec<SurfacePoint> = taus.iter().map(|&t| self.point(t)).collect();
+        let mirror: Vec<SurfacePoint> = taus.iter().map(|&t| self.point(t.conj())).collect();
+        // An interior point tells the copies apart.
+        let marks = [Oracle::patch_tau(0.6, 0.3), Oracle::patch_tau(0.6, 0.3).conj()].map(|t| self.point(t));
+        let key = |r: [f64; 3]| r.map(|x| ((x.rem_euclid(1.0) * 1e9).round() as i64).rem_euclid(1_000_000_000));
+        let mut copies = std::collections::HashSet::new();
+        let mut seen = std::collections::HashSet::new();
+        let mut out = Vec::new();
+        for (patch, mark) in [(&direct, marks[0]), (&mirror, marks[1])] {
+            for op in &ops {
+                if !copies.insert(key(op.apply(mark).position)) {
+                    continue;
+                }
+                for p in patch {
+                    let q = op.apply(*p);
+                    if seen.insert(key(q.position)) {
+                        out.push(q);
+                    }
+                }
+            }
+        }
+        (copies.len(), out)
+    }
+
     /// The holomorphic form e^{iθ}Φ(τ), rotated and scaled into the nodal frame: d(position) =
     /// Re(form(τ) dτ). Infinite at τ_c.
     pub fn form(&self, tau: Complex) -> [Complex; 3] {
@@ -773,6 +888,21 @@ mod tests {
             assert!((low / o.patch_area() - 1.0).abs() < 1e-12, "{s:?}");
         }
         assert_eq!([96, 384, 192], ALL.map(|s| Oracle::new(s).patches_per_cube()));
+    }
+
+    /// The symmetry copies tile the cube: as many as the count from the Gauss map, and all on
+    /// the nodal surface with matching normals.
+    #[test]
+    fn the_cube_copies_are_as_many_as_the_patches_per_cube() {
+        let want = [(Tpms::P, 1.2e-2), (Tpms::D, 7.5e-4), (Tpms::G, 1.3e-3)];
+        for (s, far_want) in want {
+            let o = Oracle::new(s);
+            assert_eq!(o.cube_copies(), o.patches_per_cube(), "{s:?}");
+            let points = o.cube_points(10);
+            let (far, worst) = against_nodal(&points, &nodal(s));
+            assert!(far < 1.2 * far_want && worst > 0.99, "{s:?}: {far:e}, {worst}");
+            assert!(points.iter().all(|p| p.position.iter().all(|x| (0.0..1.0).contains(x))));
+        }
     }
 
     /// Φ is isotropic, the metric is |Φ||dτ|/√2, the normal is X_u × X_v, and form() is the
