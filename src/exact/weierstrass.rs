@@ -727,16 +727,17 @@ impl Oracle {
     /// surface is the image of the mirror patch τ ↦ τ̄, which is added for all three surfaces
     /// (for P and D it only repeats copies). [`Oracle::cube_copies`] counts the copies.
     pub fn cube_points(&self, n: usize) -> Vec<SurfacePoint> {
-        self.copies(n).1
+        self.copies(n).2
     }
 
     /// The number of distinct copies of the patch that [`Oracle::cube_points`] lays over the cube;
     /// it equals [`Oracle::patches_per_cube`].
     pub fn cube_copies(&self) -> usize {
-        self.copies(3).0
+        self.copies(3).1
     }
 
-    fn copies(&self, n: usize) -> (usize, Vec<SurfacePoint>) {
+    /// (copies of the direct patch, copies of both, the points).
+    fn copies(&self, n: usize) -> (usize, usize, Vec<SurfacePoint>) {
         let ops = symmetries(self.surface);
         let mut m = 1;
         while (m + 1) * (m + 2) / 2 < n {
@@ -756,6 +757,7 @@ impl Oracle {
         let mut copies = std::collections::HashSet::new();
         let mut seen = std::collections::HashSet::new();
         let mut out = Vec::new();
+        let mut direct_copies = 0;
         for (patch, mark) in [(&direct, marks[0]), (&mirror, marks[1])] {
             for op in &ops {
                 if !copies.insert(key(op.apply(mark).position)) {
@@ -768,8 +770,11 @@ impl Oracle {
                     }
                 }
             }
+            if direct_copies == 0 {
+                direct_copies = copies.len();
+            }
         }
-        (copies.len(), out)
+        (direct_copies, copies.len(), out)
     }
 
     /// The holomorphic form e^{iθ}Φ(τ), rotated and scaled into the nodal frame: d(position) =
@@ -898,6 +903,9 @@ mod tests {
         for (s, far_want) in want {
             let o = Oracle::new(s);
             assert_eq!(o.cube_copies(), o.patches_per_cube(), "{s:?}");
+            // The gyroid's symmetries turn normals only by rotations: half the copies.
+            let (direct, both, _) = o.copies(3);
+            assert_eq!(direct, if s == Tpms::G { both / 2 } else { both }, "{s:?}");
             let points = o.cube_points(10);
             let (far, worst) = against_nodal(&points, &nodal(s));
             assert!(far < 1.2 * far_want && worst > 0.99, "{s:?}: {far:e}, {worst}");
