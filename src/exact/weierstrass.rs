@@ -24,8 +24,10 @@
 //! The roots of τ⁸ − 14τ⁴ + 1 are τ_c iᵏ and iᵏ/τ_c with τ_c = √(2 − √3) = (√6 − √2)/2: on the
 //! real and imaginary axes. Their normals are the ⟨111⟩ directions (the flat points, where the
 //! Gauss map branches), so in the τ-frame the cube axes are z and (1, ±1, 0)/√2: the τ-frame is
-//! the cube frame turned by 45° about z. (With τ⁸ + 14τ⁴ + 1 the roots lie on the diagonals,
-//! the frame is not turned, and θ_P and θ_D swap.)
+//! the cube frame turned by 45° about z. (Some sources write τ⁸ + 14τ⁴ + 1, which τ ↦ e^{iπ/4}τ
+//! turns into this one: there the roots lie on the diagonals and the frame is not turned, but Φ dτ
+//! picks up a factor i, so every Bonnet angle moves by 90°: P and D swap, and G is at
+//! 90° − θ_G = 51.985…° up to sign.)
 //!
 //! The period lattice is computed from the integrals, not imposed: every loop around two branch
 //! points a, b is a closed cycle, with period 2 Re e^{iθ} ∫_a^b Φ. After the 45° turn these
@@ -69,18 +71,27 @@
 //! A genus-3 unit has total curvature 2πχ = −8π, so its Gauss map covers the sphere twice, that
 //! is 2 × 48 = 96 images of the triangle. The primitive cell holds one genus-3 unit, so a cube of
 //! edge 1 holds 96 patches for P, 4 × 96 = 384 for D (fcc, four primitive cells per cube) and
-//! 2 × 96 = 192 for G (bcc, two).
+//! 2 × 96 = 192 for G (bcc, two). For the gyroid only half of these are images of the patch under
+//! its symmetries; the other half are images of the mirror patch over τ̄ ([`Oracle::cube_points`]).
+//!
+//! # How far the nodal forms are
+//!
+//! Over the patch (2016 points), the largest distance from the exact surface to the nodal form,
+//! by Newton projection onto φ = 0 (first order |φ|/|∇φ| in brackets), in cell units:
+//! P 1.191e-2 (1.175e-2), D 7.524e-4 (7.522e-4), G 1.345e-3 (1.345e-3); the normals agree with
+//! ∇φ/|∇φ| to a dot product of at least 0.9915 (P), 0.99984 (D) and 0.99984 (G).
 //!
 //! # Numerics
 //!
 //! R has a |τ − τ_c|^{−1/2} singularity at the flat point. Writing
 //! τ⁸ − 14τ⁴ + 1 = (τ_c − τ) · S(τ) · (7 + 4√3 − τ⁴), S = (τ_c + τ)(τ_c² + τ²), and integrating from
 //! τ_c along the straight segment with τ' = τ_c + (τ − τ_c)s², the integrand becomes
-//! −2√(τ_c − τ) · Φ_reg(τ_c + (τ − τ_c)s²), analytic on s ∈ [0, 1]: the other roots are at least
-//! 0.73 away from the patch, which puts the nearest singularity of the s-integrand outside a
-//! Bernstein ellipse of parameter ≈ 3. Gauss–Legendre with [`NODES`] nodes reaches rounding
-//! (about 1e-16 in cell units); the tests compare 24 and 64 nodes and a second path through
-//! τ = 0. The principal square roots of (τ_c − τ), S and 7 + 4√3 − τ⁴ give one continuous branch of
+//! −2√(τ_c − τ) · Φ_reg(τ_c + (τ − τ_c)s²), with Φ_reg = √(τ_c − τ) Φ, analytic on s ∈ [0, 1]. The
+//! other roots keep clear of these paths (the nearest, iτ_c, is 0.37 from the corner τ_b), which
+//! leaves the nearest singularity of the s-integrand outside a Bernstein ellipse of parameter
+//! about 3 for every τ of the patch, so Gauss–Legendre with [`NODES`] nodes reaches rounding:
+//! the tests hold 24 and 64 nodes within 1e-14 in cell units, and a second path, straight from
+//! τ = 0 with a composite rule, within 1e-12. The principal square roots of (τ_c − τ), S and 7 + 4√3 − τ⁴ give one continuous branch of
 //! R on the patch (with R(0) = 1): their arguments stay in (−π/2, 0], [0, π) and near 0.
 //!
 //! The period integrals between two branch points a, b use τ = a + (b − a)(1 − cos πv)/2, which
@@ -628,9 +639,10 @@ impl Oracle {
 
     /// The point with Gauss-map coordinate τ, for τ in the closed patch: the triangle with
     /// corners 0, [`tau_b`] and [`tau_c`] bounded by [0, τ_c], [0, τ_b] and the great-circle arc
-    /// from τ_b to τ_c (the image of [`Oracle::patch_tau`]). The integral runs from τ_c along a
-    /// straight segment, so it also continues analytically a little beyond the patch, but only
-    /// the patch is tested. Finite everywhere, the flat point τ_c included.
+    /// from τ_b to τ_c (the image of [`Oracle::patch_tau`]), or in its mirror image τ̄ (the
+    /// mirror patch, which [`Oracle::cube_points`] uses). The integral runs from τ_c along a
+    /// straight segment; elsewhere it continues analytically for a while, but only these two
+    /// triangles are tested. Finite everywhere, the flat point τ_c included.
     pub fn point(&self, tau: Complex) -> SurfacePoint {
         self.point_with(tau, &self.nodes, &self.weights)
     }
