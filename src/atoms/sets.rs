@@ -114,6 +114,25 @@ mod tests {
         assert!(report.classes.iter().any(|l| l.starts_with("set 2:")), "{report:?}");
     }
 
+    /// Every foci set is searched by the search the caller gives (the GPU's, with
+    /// `--backend gpu`), none by the CPU behind its back; the sites are the CPU search's.
+    #[test]
+    fn foci_sets_are_searched_by_the_given_search() {
+        use crate::atoms::build::crystal_with;
+        use crate::atoms::foci::foci;
+        let sets = "[[atoms]]\nmethod = \"foci\"\nspecies = { max = \"Na\" }\n[[atoms]]\nmethod = \"foci\"\nfield = \"phi\"\nspecies = { max = \"Cl\" }\n";
+        let m = model(sets);
+        let calls = std::sync::atomic::AtomicUsize::new(0);
+        let (c, _) = crystal_with(&m, 32, &|m, f, r| {
+            calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            Ok(foci(m, f, r)?)
+        })
+        .unwrap();
+        assert_eq!(calls.into_inner(), 2, "one search per foci set");
+        assert_eq!(c, crystal(&m, 32).unwrap().0);
+        assert_eq!(c.kinds.len(), 2, "{:?}", c.kinds);
+    }
+
     #[test]
     fn sets_that_share_a_site_are_refused() {
         let dup = "[[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"CX\", \"CY\"]\nspecies = \"K\"\n\
