@@ -3,27 +3,37 @@
 /// An error from any stage of the engine.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
+    /// A model file could not be read.
     #[error(transparent)]
     Load(#[from] crate::model::LoadError),
+    /// A model file has mistakes.
     #[error(transparent)]
     Model(#[from] crate::model::ModelError),
+    /// The domain cannot be sampled.
     #[error(transparent)]
     Domain(#[from] crate::grid::DomainError),
+    /// The CPU engine cannot evaluate the model.
     #[error(transparent)]
     Eval(#[from] crate::cpu::EvalError),
+    /// A field file could not be read or written.
     #[error(transparent)]
     Field(#[from] crate::field::FieldError),
+    /// An output file could not be created or committed.
     #[error(transparent)]
     Output(#[from] crate::output::OutputError),
+    /// The GPU engine failed or refused.
     #[error(transparent)]
     Gpu(#[from] crate::gpu::GpuError),
+    /// Meshing failed.
     #[error(transparent)]
     Mesh(#[from] crate::mesh::MeshError),
     /// A surface whose curvature or precise area is not defined.
     #[error(transparent)]
     Curved(#[from] crate::mesh::curved::CurvedError),
+    /// A convolution could not be lowered.
     #[error(transparent)]
     Spectral(#[from] crate::spectral::SpectralError),
+    /// Rendering failed.
     #[error(transparent)]
     Render(#[from] crate::render::RenderError),
     /// A job over its memory or disk limit.

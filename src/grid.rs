@@ -21,10 +21,18 @@ pub struct Domain {
 pub enum DomainError {
     /// A count of cells or samples is zero.
     #[error("{what} must be at least 1 along every axis (got {got:?})")]
-    Zero { what: &'static str, got: [u32; 3] },
+    Zero {
+        /// What is zero: cells or samples per cell.
+        what: &'static str,
+        /// The counts given.
+        got: [u32; 3],
+    },
     /// The sample count overflows what can be indexed.
     #[error("{samples} samples is too many to index: use fewer cells or a lower --res")]
-    TooLarge { samples: u128 },
+    TooLarge {
+        /// The samples asked for.
+        samples: u128,
+    },
 }
 
 impl Domain {
@@ -108,7 +116,9 @@ impl fmt::Display for Domain {
 /// order (k fastest), like the whole field.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Tile {
+    /// The global index of the tile's first sample along x, y, z.
     pub start: [u64; 3],
+    /// Samples along x, y, z.
     pub size: [u64; 3],
 }
 
@@ -138,7 +148,9 @@ impl Tile {
 /// in order gets it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct TilePlan {
+    /// The domain the tiles cover.
     pub domain: Domain,
+    /// The tiles, in order.
     pub tiles: Vec<Tile>,
 }
 

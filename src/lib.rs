@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! cand-gpu: the periodic surface model of computer-aided nano design, on the GPU.
 //!
 //! A [`Model`] (periodic surfaces and the operations of the paper's §3.2, usually read from

@@ -5,8 +5,11 @@ use super::crystal::Crystal;
 /// A bond from site `i` to site `j` in the cell shifted by `shift` lattice vectors.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Bond {
+    /// The site it starts from (an index into the crystal's sites).
     pub i: usize,
+    /// The site it ends at.
     pub j: usize,
+    /// The lattice translation of the cell that holds site `j`.
     pub shift: [i32; 3],
     /// Length, Å.
     pub length: f64,

@@ -12,25 +12,35 @@ use crate::model::{AtomsSpec, FociField, Model};
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum BuildError {
     #[error("the model file has no [atoms] section: add one with `method = \"foci\"` or `method = \"intersect\"`")]
+    /// The model has no `[atoms]` table.
     NoAtoms,
     #[error(transparent)]
+    /// The foci search failed.
     Foci(#[from] FociError),
     #[error(transparent)]
+    /// The loci search failed.
     Loci(#[from] LociError),
     #[error(transparent)]
+    /// The field could not be evaluated.
     Eval(#[from] crate::cpu::EvalError),
     #[error(transparent)]
+    /// The device search failed.
     Gpu(#[from] crate::gpu::GpuError),
     #[error("the search found no sites: raise --res, or check the levels and surfaces in [atoms]")]
+    /// The search found no sites.
     Empty,
     #[error(
         "[[atoms]] sets {first} and {second} both put a site at ({:.4}, {:.4}, {:.4}) of the cell: \
          change the surfaces or levels of one so their sites differ",
         frac[0], frac[1], frac[2]
     )]
+    /// Two `[[atoms]]` sets put a site at the same place.
     Overlap {
+        /// The first set, counted from 1.
         first: usize,
+        /// The second set.
         second: usize,
+        /// The shared site, in fractions of the cell.
         frac: [f64; 3],
     },
 }

@@ -15,7 +15,9 @@ pub struct Crystal {
 /// One site of a basis.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Site {
+    /// Index of its species in [`Crystal::kinds`].
     pub kind: usize,
+    /// Fractional position in the cell, in [0, 1).
     pub frac: [f64; 3],
 }
 
@@ -108,7 +110,9 @@ pub fn tidy(x: f64) -> f64 {
 /// format ranges of atoms in parallel and in order.
 #[derive(Clone, Debug)]
 pub struct Supercell<'a> {
+    /// The crystal replicated.
     pub crystal: &'a Crystal,
+    /// Copies of its cell along each lattice vector.
     pub reps: [u32; 3],
     /// Per kind: the sites of that kind, in basis order.
     by_kind: Vec<Vec<[f64; 3]>>,
@@ -119,6 +123,7 @@ pub struct Supercell<'a> {
 /// One atom of a supercell.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Atom {
+    /// Index of its species in [`Crystal::kinds`].
     pub kind: usize,
     /// Fractional position within the supercell, in [0, 1).
     pub frac: [f64; 3],

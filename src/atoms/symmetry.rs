@@ -8,7 +8,9 @@ use nalgebra::{Matrix3, Vector3};
 /// A space group: its international number and Hermann–Mauguin symbol.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct SpaceGroup {
+    /// International Tables number, 1–230.
     pub number: i32,
+    /// Hermann–Mauguin symbol.
     pub symbol: String,
 }
 

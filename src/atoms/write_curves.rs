@@ -12,9 +12,20 @@ use std::path::Path;
 #[derive(Debug, thiserror::Error)]
 pub enum CurveWriteError {
     #[error("cannot tell the curve format of `{path}`: use .obj (lines) or .glb (glTF lines)")]
-    UnknownFormat { path: String },
+    /// The file name names no curve format.
+    UnknownFormat {
+        /// The path given.
+        path: String,
+    },
     #[error("writing `{path}`: {source}")]
-    Io { path: String, source: std::io::Error },
+    /// Writing the file failed.
+    Io {
+        /// The file written.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The output file could not be created or committed.
     #[error(transparent)]
     Output(#[from] crate::output::OutputError),
 }

@@ -22,9 +22,16 @@ pub enum EvalError {
     #[error(
         "conv(…) has no pointwise value: lower the model first (cand_gpu::spectral::lower turns each convolution into a cosine sum, exactly or by FFT)"
     )]
+    /// The expression holds a convolution, which has no value at a point.
     ConvNotSupported,
     #[error("the output holds {got} values but the tile has {want} samples")]
-    OutputSize { want: u64, got: usize },
+    /// The output buffer does not match the tile.
+    OutputSize {
+        /// Samples in the tile.
+        want: u64,
+        /// Values the buffer holds.
+        got: usize,
+    },
     /// The tree crosses a limit of [`crate::model::limits`] (which model files are held to
     /// when they are loaded): evaluation recurses once per level.
     #[error("{0}: build a smaller tree (model files are checked for this when they are loaded)")]
@@ -440,6 +447,7 @@ struct RowCtx<'a> {
 
 /// A sample type a field can be written as.
 pub trait Sample: Copy + Send + Sync {
+    /// The f64 sample rounded to this type.
     fn from_f64(v: f64) -> Self;
 }
 

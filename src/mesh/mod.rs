@@ -103,16 +103,32 @@ pub enum MeshError {
     #[error(
         "the sheet thickness must be a positive length in the unit of the model's cell (got {got}); e.g. --sheet 0.1"
     )]
-    Thickness { got: f64 },
+    Thickness {
+        /// The thickness given.
+        got: f64,
+    },
     /// The level is NaN or infinite.
     #[error("the level must be a finite number (got {got})")]
-    Level { got: f64 },
+    Level {
+        /// The level given.
+        got: f64,
+    },
     /// A volume fraction outside (0, 1).
     #[error("a volume fraction must lie strictly between 0 and 1 (got {got})")]
-    Fraction { got: f64 },
+    Fraction {
+        /// The fraction given.
+        got: f64,
+    },
     /// No field level gives the asked volume fraction.
     #[error("no level gives a volume fraction of {want} (the field's samples give {lowest} to {highest}); choose a fraction in that range or raise --res")]
-    Unreachable { want: f64, lowest: f64, highest: f64 },
+    Unreachable {
+        /// The fraction asked for.
+        want: f64,
+        /// The fraction at the lowest sample.
+        lowest: f64,
+        /// The fraction at the highest sample.
+        highest: f64,
+    },
     /// The bisection closed in on a level where the volume fraction jumps past the target.
     #[error(
         "no level gives a volume fraction of {want}: the fraction jumps from {below:.6} to {above:.6} at level \
@@ -120,9 +136,13 @@ pub enum MeshError {
          outside that gap, or raise --res"
     )]
     FractionGap {
+        /// The fraction asked for.
         want: f64,
+        /// Where the bisection closed in.
         level: f64,
+        /// The fraction just below that level.
         below: f64,
+        /// The fraction just above it.
         above: f64,
     },
     /// The field never reaches the level over the domain: there is no surface.
@@ -132,15 +152,28 @@ pub enum MeshError {
          model's own level) or check `phi`. The range is the samples': a surface thinner than the grid \
          can fall between them, so a level just outside it may still be crossed at a higher --res"
     )]
-    NoCrossing { level: f64, lowest: f64, highest: f64 },
+    NoCrossing {
+        /// The level asked for.
+        level: f64,
+        /// The lowest sample.
+        lowest: f64,
+        /// The highest sample.
+        highest: f64,
+    },
     /// The output path's extension names no mesh format.
     #[error("cannot tell the mesh format of `{}`: use the extension .stl, .ply, .obj or .glb", .path.display())]
-    UnknownFormat { path: PathBuf },
+    UnknownFormat {
+        /// The path given.
+        path: PathBuf,
+    },
     /// More vertices than a format's indices can address.
     #[error("the mesh has {count} vertices, more than {format} indices can address ({limit}): use STL, fewer cells or a lower --res")]
     TooManyVertices {
+        /// The format's name.
         format: &'static str,
+        /// Vertices in the mesh.
         count: u64,
+        /// The most the format's indices address.
         limit: u64,
     },
     /// A mesh over the memory limit, refused when its exact size was counted (after sampling,
@@ -160,7 +193,12 @@ pub enum MeshError {
     },
     /// The field source does not cover the samples the mesh needs.
     #[error("the field source samples {got:?} but a mesh of this non-periodic field needs {want:?} (one extra sample per axis): build the source over Mesher::source_domain()")]
-    SourceDomain { want: [u64; 3], got: [u64; 3] },
+    SourceDomain {
+        /// The samples needed per axis.
+        want: [u64; 3],
+        /// The samples the source covers.
+        got: [u64; 3],
+    },
 }
 
 /// A vertex's owner key: the lattice point `(i, j, k)` in `[0, shape]³` whose cell owns it, and

@@ -5,9 +5,13 @@ use super::surface::PeriodicSurface;
 /// An operation on two fields.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Binary {
+    /// φ1 + φ2.
     Add,
+    /// φ1 − φ2.
     Sub,
+    /// φ1 · φ2 by a constant (and products in general).
     Mul,
+    /// φ1 / φ2, IEEE 754 at a zero denominator on both backends.
     Div,
     /// ∪⁻: min(φ1, φ2), merges the − labyrinths (§3.2.1).
     UnionMin,
@@ -90,7 +94,9 @@ impl Binary {
 /// min or max over two or more fields.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Extremum {
+    /// The least of the fields.
     Min,
+    /// The greatest.
     Max,
 }
 
@@ -110,10 +116,13 @@ pub enum Expr {
     Coord(usize),
     /// A periodic surface of the model.
     Surface(usize),
+    /// −a.
     Neg(Box<Expr>),
+    /// |a|.
     Abs(Box<Expr>),
     /// An integer power.
     Pow(Box<Expr>, i32),
+    /// An operation on two fields.
     Binary(Binary, Box<Expr>, Box<Expr>),
     /// min or max of two or more fields.
     Extremum(Extremum, Vec<Expr>),

@@ -19,7 +19,9 @@ use std::ops::Range;
 /// A mistake in an expression, with the byte range it covers in the expression's text.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ParseError {
+    /// The bytes of the expression's text the mistake covers.
     pub span: Range<usize>,
+    /// What is wrong.
     pub message: String,
     /// What would have been right there, when one thing would.
     pub help: Option<String>,

@@ -34,11 +34,28 @@ pub enum AtomFormat {
 #[derive(Debug, thiserror::Error)]
 pub enum AtomWriteError {
     #[error("cannot tell the atom format of `{path}` from its name: use .xyz/.extxyz, .lmp/.data, .cif, .vasp (or POSCAR), .pdb, or give --format")]
-    UnknownFormat { path: String },
+    /// The file name names no atom format.
+    UnknownFormat {
+        /// The path given.
+        path: String,
+    },
     #[error("{format} cannot hold this structure: {why}")]
-    Unrepresentable { format: &'static str, why: String },
+    /// The format cannot hold the structure (e.g. a cell it cannot express).
+    Unrepresentable {
+        /// The format's name.
+        format: &'static str,
+        /// What it cannot hold.
+        why: String,
+    },
     #[error("writing `{path}`: {source}")]
-    Io { path: String, source: std::io::Error },
+    /// Writing the file failed.
+    Io {
+        /// The file written.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The output file could not be created or committed.
     #[error(transparent)]
     Output(#[from] crate::output::OutputError),
 }
