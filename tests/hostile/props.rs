@@ -192,7 +192,11 @@ fn check_model(text: &str) -> Result<(), TestCaseError> {
     for (command, output) in commands {
         let mut codes = Vec::new();
         for backend in ["cpu", "gpu"] {
-            let args = [command, "m.toml", "--res", "6", "--backend", backend, "-o", output];
+            // 7 samples a cell put no lattice point where the presets' symmetry makes a sum of
+            // cosines exactly zero (at res 6, P = cos 60° + cos 60° + cos 180° at (⅙, ⅙, ½)):
+            // there f64 computes ±1e-16 and f32 computes 0, so a pole or a touching level on
+            // such a point is judged apart by the two backends (README, "Degenerate models").
+            let args = [command, "m.toml", "--res", "7", "--backend", backend, "-o", output];
             let r = run(text, &args)?;
             let what = format!("`cand-gpu {}`", args.join(" "));
             prop_assert!(
