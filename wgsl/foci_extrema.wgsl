@@ -6,7 +6,8 @@
 // counting past the buffer's capacity, so the host sees an overflow and searches again with a
 // bigger buffer instead of losing candidates.
 //
-// The host prepends WG (lanes per workgroup). Mirrors gpu::foci::{SearchParams, Candidate}.
+// The host (src/gpu/foci.rs) prepends WG (lanes per workgroup), KIND_MAX and KIND_MIN.
+// Mirrors gpu::foci::{SearchParams, RawCandidate}.
 
 struct SearchParams {
     // Samples per cell edge.
@@ -79,15 +80,11 @@ fn extrema(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
             }
         }
     }
-    var kind = 2u;
-    if (ge && gt) {
-        kind = 0u;
-    } else if (le && lt) {
-        kind = 1u;
-    }
-    if (kind == 2u) {
+    let is_max = ge && gt;
+    if (!is_max && !(le && lt)) {
         return;
     }
+    let kind = select(KIND_MIN, KIND_MAX, is_max);
     let slot = atomicAdd(&found.count, 1u);
     if (slot >= params.capacity) {
         return;

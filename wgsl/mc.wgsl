@@ -35,16 +35,13 @@ struct Mc {
     sign: f32,     // 1: inside is φ ≤ level; −1: φ ≥ level
 }
 
-// Offsets into `tables` (src/gpu/mc.rs writes them in this order).
-const TRI_COUNT: u32 = 0u;       // 256 counts
-const TRI_EDGES: u32 = 256u;     // 256 · 5 triangles, three edge items per u32 (8 bits each)
-const CAP_COUNT: u32 = 1536u;    // 6 faces · 16 square cases
-const CAP_TRIS: u32 = 1632u;     // 6 · 16 · 3 triangles, packed as TRI_EDGES
-const FACE_CORNERS: u32 = 1920u; // 6 faces, four corners per u32 (8 bits each)
-const EDGE_LOW: u32 = 1926u;     // 12 edges
-const CORNER_ITEM: u32 = 12u;    // a cap item at or above this is a corner
-const MARGIN: f32 = 1e-3;        // mesh::mc::EDGE_MARGIN
-const TABLE_VEC4: u32 = 485u;  // ⌈1938 / 4⌉
+// Prepended by src/gpu/mc.rs from src/mesh/tables.rs and src/mesh/mc.rs, so the two sides
+// cannot drift: WG (lanes per workgroup); the word offsets of the tables it uploads into
+// `tables`, in this order: TRI_COUNT (256 counts), TRI_EDGES (256 · 5 triangles, three edge
+// items per u32, 8 bits each), CAP_COUNT (6 faces · 16 square cases), CAP_TRIS (6 · 16 · 3
+// triangles, packed as TRI_EDGES), FACE_CORNERS (6 faces, four corners per u32, 8 bits each),
+// EDGE_LOW (12 edges); TABLE_VEC4 (the vec4s they fill); CORNER_ITEM (a cap item at or above
+// it is a corner); MARGIN (mesh::mc::EDGE_MARGIN).
 
 fn table(n: u32) -> u32 {
     return tables[n >> 2u][n & 3u];

@@ -11,9 +11,7 @@ struct Level {
     _pad1: u32,
 }
 
-const WG: u32 = 256u;
-const ITEMS: u32 = 4u;
-const BLOCK: u32 = 1024u;
+// WG (lanes per workgroup), ITEMS (values per lane) and BLOCK are prepended by src/gpu/scan.rs.
 
 @group(0) @binding(0) var<uniform> level: Level;
 @group(0) @binding(1) var<storage, read_write> data: array<u32>;

@@ -53,8 +53,8 @@ struct RawAtom {
 // RawAtom n at vec4s 2n (pos) and 2n + 1 (frac): two vector stores per atom.
 @group(0) @binding(3) var<storage, read_write> atoms: array<vec4<f32>>;
 
-// The largest f32 below 1: fractions stay in [0, 1) as on the CPU.
-const BELOW_ONE: f32 = 0.99999994;
+// BELOW_ONE, the largest f32 below 1, is prepended by src/gpu/supercell.rs with RUN, NKIND
+// and NSITE: fractions stay in [0, 1) as on the CPU.
 
 @compute @workgroup_size(WG)
 fn supercell(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {

@@ -28,6 +28,25 @@ pub const EXTREMA: &str = include_str!("../../wgsl/foci_extrema.wgsl");
 /// The periodic finite-difference Laplacian kernel.
 pub const LAPLACIAN: &str = include_str!("../../wgsl/foci_laplacian.wgsl");
 
+/// [`RawCandidate::kind`] of a maximum (the kernel's `KIND_MAX`).
+pub const KIND_MAX: u32 = 0;
+/// [`RawCandidate::kind`] of a minimum (the kernel's `KIND_MIN`).
+pub const KIND_MIN: u32 = 1;
+
+/// The extrema kernel's source for workgroups of `workgroup` lanes, after the constants it
+/// shares with Rust.
+pub(crate) fn extrema_source(workgroup: u32) -> String {
+    kernels::source(
+        &format!("const KIND_MAX: u32 = {KIND_MAX}u;\nconst KIND_MIN: u32 = {KIND_MIN}u;\n\n{EXTREMA}"),
+        workgroup,
+    )
+}
+
+/// The Laplacian kernel's source for workgroups of `workgroup` lanes.
+pub(crate) fn laplacian_source(workgroup: u32) -> String {
+    kernels::source(LAPLACIAN, workgroup)
+}
+
 /// The uniform of both kernels (WGSL `struct SearchParams`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
@@ -48,14 +67,14 @@ pub struct SearchParams {
 pub struct RawCandidate {
     /// Index of the sample in C order.
     pub index: u32,
-    /// 0: maximum, 1: minimum.
+    /// [`KIND_MAX`] or [`KIND_MIN`].
     pub kind: u32,
     /// The sample and its +x, −x, +y, −y, +z, −z neighbours.
     pub stencil: [f32; 7],
 }
 
 /// Bytes of the counters in front of the candidates: candidates, then non-finite samples.
-const COUNT_BYTES: u64 = 8;
+pub(crate) const COUNT_BYTES: u64 = 8;
 
 /// Why a device search failed: the model cannot be searched, or the device failed.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -91,8 +110,8 @@ impl GpuFoci {
     pub fn new(engine: &Engine) -> Result<GpuFoci, GpuError> {
         let inner = &engine.inner;
         let wg = inner.config.workgroup;
-        let extrema = kernels::compile(inner, "foci extrema", &kernels::source(EXTREMA, wg), "extrema")?;
-        let laplacian = kernels::compile(inner, "foci laplacian", &kernels::source(LAPLACIAN, wg), "laplacian")?;
+        let extrema = kernels::compile(inner, "foci extrema", &extrema_source(wg), "extrema")?;
+        let laplacian = kernels::compile(inner, "foci laplacian", &laplacian_source(wg), "laplacian")?;
         Ok(GpuFoci {
             engine: engine.clone(),
             extrema,
@@ -303,7 +322,7 @@ impl GpuFoci {
                     let c: RawCandidate = bytemuck::pod_read_unaligned(r);
                     Candidate {
                         index: c.index as usize,
-                        kind: if c.kind == 0 { Kind::Max } else { Kind::Min },
+                        kind: if c.kind == KIND_MAX { Kind::Max } else { Kind::Min },
                         stencil: c.stencil.map(f64::from),
                     }
                 })
@@ -331,59 +350,5 @@ impl GpuFoci {
             });
         }
         Ok(s[0] as u32)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use std::mem::{offset_of, size_of};
-
-    fn members(source: &str, name: &str) -> (u32, Vec<(String, u32)>) {
-        let module = crate::gpu::shaders::validate(name, source).expect("the kernel validates");
-        let (_, ty) = module
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some(name))
-            .unwrap_or_else(|| panic!("struct {name}"));
-        let naga::TypeInner::Struct { members, span } = &ty.inner else {
-            panic!("{name} is a struct")
-        };
-        (
-            *span,
-            members
-                .iter()
-                .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
-                .collect(),
-        )
-    }
-
-    #[test]
-    fn host_structs_match_the_wgsl_layout() {
-        for body in [EXTREMA, LAPLACIAN] {
-            let (span, m) = members(&kernels::source(body, 8), "SearchParams");
-            assert_eq!(span as usize, size_of::<SearchParams>());
-            let want = [
-                ("n", offset_of!(SearchParams, n)),
-                ("pitch", offset_of!(SearchParams, pitch)),
-                ("capacity", offset_of!(SearchParams, capacity)),
-            ];
-            for (name, off) in want {
-                assert!(m.contains(&(name.to_string(), off as u32)), "{name} in {m:?}");
-            }
-        }
-        let (span, m) = members(&kernels::source(EXTREMA, 8), "Candidate");
-        assert_eq!(span as usize, size_of::<RawCandidate>());
-        assert_eq!(
-            m,
-            vec![
-                ("index".to_string(), offset_of!(RawCandidate, index) as u32),
-                ("kind".to_string(), offset_of!(RawCandidate, kind) as u32),
-                ("stencil".to_string(), offset_of!(RawCandidate, stencil) as u32),
-            ]
-        );
-        let (_, found) = members(&kernels::source(EXTREMA, 8), "Found");
-        assert_eq!(found[1].1, 4, "the non-finite count follows the candidates' count");
-        assert_eq!(found[2].1 as u64, COUNT_BYTES, "candidates follow the counters");
     }
 }

@@ -1,5 +1,6 @@
 //! Structs shared by host and device, `#[repr(C)]` and [`bytemuck::Pod`], mirrored in
-//! `wgsl/eval.wgsl`. A test holds their sizes and offsets equal to naga's layout of the WGSL.
+//! `wgsl/eval.wgsl`. A test (`gpu::shader_tests`) holds their sizes and offsets equal to naga's
+//! layout of the WGSL.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -51,51 +52,5 @@ impl Dispatch {
             res: domain.res,
             _pad1: 0,
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use std::mem::{offset_of, size_of};
-
-    /// Sizes and offsets of `Dispatch` as naga lays out the WGSL struct.
-    #[test]
-    fn dispatch_matches_the_wgsl_layout() {
-        let source = crate::gpu::shaders::eval_template_for_layout();
-        let module = naga::front::wgsl::parse_str(&source).expect("the template parses");
-        let (_, ty) = module
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some("Dispatch"))
-            .expect("struct Dispatch");
-        let naga::TypeInner::Struct { members, span } = &ty.inner else {
-            panic!("Dispatch is a struct")
-        };
-        assert_eq!(*span as usize, size_of::<Dispatch>());
-        let want = [
-            ("row0", offset_of!(Dispatch, row0)),
-            ("row_end", offset_of!(Dispatch, row_end)),
-            ("rows_per_wg", offset_of!(Dispatch, rows_per_wg)),
-            ("k_blocks", offset_of!(Dispatch, k_blocks)),
-            ("wg_x", offset_of!(Dispatch, wg_x)),
-            ("pitch4", offset_of!(Dispatch, pitch4)),
-            ("ny", offset_of!(Dispatch, ny)),
-            ("ez_stride", offset_of!(Dispatch, ez_stride)),
-            ("start_x", offset_of!(Dispatch, start)),
-            ("start_y", offset_of!(Dispatch, start) + 4),
-            ("start_z", offset_of!(Dispatch, start) + 8),
-            ("res_x", offset_of!(Dispatch, res)),
-            ("res_y", offset_of!(Dispatch, res) + 4),
-            ("res_z", offset_of!(Dispatch, res) + 8),
-        ];
-        for (name, offset) in want {
-            let m = members
-                .iter()
-                .find(|m| m.name.as_deref() == Some(name))
-                .unwrap_or_else(|| panic!("member {name}"));
-            assert_eq!(m.offset as usize, offset, "offset of {name}");
-        }
-        assert!(size_of::<Dispatch>() as u64 <= super::super::plan::DISPATCH_STRIDE);
     }
 }

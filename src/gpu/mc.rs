@@ -26,7 +26,9 @@ use super::GpuEvaluator;
 use crate::budget::BudgetError;
 use crate::mesh::mc::MeshCount;
 use crate::mesh::mc::{corner_normal, edge_normal, Gradient, Params, TileMesh};
-use crate::mesh::tables::{CAP_COUNT, CAP_TRIS, EDGE_LOW, FACE_CORNERS, MAX_CAP_TRIS, MAX_TRIS, TRI_COUNT, TRI_EDGES};
+use crate::mesh::tables::{
+    CAP_COUNT, CAP_TRIS, CORNER, EDGE_LOW, FACE_CORNERS, MAX_CAP_TRIS, MAX_TRIS, TRI_COUNT, TRI_EDGES,
+};
 use crate::mesh::{Key, MeshError, Side};
 
 /// Reserves room for exactly `n` more items in `v`: a failure is an error, never an abort.
@@ -45,6 +47,36 @@ const SLOT_BYTES: u64 = 16;
 /// Invocations per workgroup (prepended to the kernel as `WG`).
 const WG: u32 = 64;
 
+/// Word offsets of the tables in the uniform [`table_words`] fills, in its order (prepended to
+/// the kernel under the same names).
+const TRI_COUNT_AT: usize = 0;
+const TRI_EDGES_AT: usize = TRI_COUNT_AT + 256;
+const CAP_COUNT_AT: usize = TRI_EDGES_AT + 256 * MAX_TRIS;
+const CAP_TRIS_AT: usize = CAP_COUNT_AT + 6 * 16;
+const FACE_CORNERS_AT: usize = CAP_TRIS_AT + 6 * 16 * MAX_CAP_TRIS;
+const EDGE_LOW_AT: usize = FACE_CORNERS_AT + 6;
+/// Words of tables.
+const TABLE_WORDS: usize = EDGE_LOW_AT + 12;
+/// The vec4s of the kernel's uniform array of tables.
+const TABLE_VEC4: usize = TABLE_WORDS.div_ceil(4);
+
+/// The kernels' source: `wgsl/mc.wgsl` after the constants it shares with Rust.
+pub(crate) fn shader_source() -> String {
+    let consts = format!(
+        "const TRI_COUNT: u32 = {TRI_COUNT_AT}u;\n\
+         const TRI_EDGES: u32 = {TRI_EDGES_AT}u;\n\
+         const CAP_COUNT: u32 = {CAP_COUNT_AT}u;\n\
+         const CAP_TRIS: u32 = {CAP_TRIS_AT}u;\n\
+         const FACE_CORNERS: u32 = {FACE_CORNERS_AT}u;\n\
+         const EDGE_LOW: u32 = {EDGE_LOW_AT}u;\n\
+         const TABLE_VEC4: u32 = {TABLE_VEC4}u;\n\
+         const CORNER_ITEM: u32 = {CORNER}u;\n\
+         const MARGIN: f32 = {:?};\n\n",
+        crate::mesh::mc::EDGE_MARGIN as f32
+    );
+    kernels::source(&(consts + SOURCE), WG)
+}
+
 /// Where a slab's samples come from.
 #[derive(Clone, Copy)]
 pub enum SlabField<'a> {
@@ -62,28 +94,30 @@ pub enum SlabField<'a> {
     },
 }
 
+/// The passes' uniform (WGSL `struct Mc`).
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Uniform {
-    planes: u32,
-    ny1: u32,
-    nz1: u32,
-    wg_x: u32,
-    sy: u32,
-    pitch4: u32,
-    wrap: u32,
-    caps: u32,
-    x0: u32,
-    shape0: u32,
-    n_v: u32,
-    items: u32,
-    words: u32,
-    volume: u32,
-    pad: [u32; 2],
-    res: [f32; 3],
-    level: f32,
-    cell: [f32; 3],
-    sign: f32,
+pub(crate) struct Mc {
+    pub(crate) planes: u32,
+    pub(crate) ny1: u32,
+    pub(crate) nz1: u32,
+    pub(crate) wg_x: u32,
+    pub(crate) sy: u32,
+    pub(crate) pitch4: u32,
+    pub(crate) wrap: u32,
+    pub(crate) caps: u32,
+    pub(crate) x0: u32,
+    pub(crate) shape0: u32,
+    pub(crate) n_v: u32,
+    pub(crate) items: u32,
+    pub(crate) words: u32,
+    pub(crate) volume: u32,
+    pub(crate) _pad1: u32,
+    pub(crate) _pad2: u32,
+    pub(crate) res: [f32; 3],
+    pub(crate) level: f32,
+    pub(crate) cell: [f32; 3],
+    pub(crate) sign: f32,
 }
 
 /// Grow-only device buffers, reused from slab to slab.
@@ -134,23 +168,25 @@ impl std::fmt::Debug for GpuMarcher {
 }
 
 /// The tables of [`crate::mesh::tables`] in the order `wgsl/mc.wgsl` reads them.
-fn table_words() -> Vec<u32> {
+pub(crate) fn table_words() -> Vec<u32> {
     let pack = |t: &[u8; 3]| t[0] as u32 | (t[1] as u32) << 8 | (t[2] as u32) << 16;
     let mut w: Vec<u32> = TRI_COUNT.iter().map(|&c| c as u32).collect();
+    debug_assert_eq!(w.len(), TRI_EDGES_AT);
     w.extend(TRI_EDGES.iter().flat_map(|ts| ts.iter().map(pack)));
-    debug_assert_eq!((w.len(), MAX_TRIS), (1536, 5));
+    debug_assert_eq!(w.len(), CAP_COUNT_AT);
     w.extend(CAP_COUNT.iter().flatten().map(|&c| c as u32));
+    debug_assert_eq!(w.len(), CAP_TRIS_AT);
     w.extend(CAP_TRIS.iter().flatten().flat_map(|ts| ts.iter().map(pack)));
-    debug_assert_eq!((w.len(), MAX_CAP_TRIS), (1920, 3));
+    debug_assert_eq!(w.len(), FACE_CORNERS_AT);
     w.extend(
         FACE_CORNERS
             .iter()
             .map(|c| c.iter().enumerate().map(|(m, &c)| (c as u32) << (8 * m)).sum::<u32>()),
     );
+    debug_assert_eq!(w.len(), EDGE_LOW_AT);
     w.extend(EDGE_LOW.iter().map(|&e| e as u32));
-    debug_assert_eq!(w.len(), 1938);
-    // A uniform array of 485 vec4s in the kernel.
-    w.resize(485 * 4, 0);
+    debug_assert_eq!(w.len(), TABLE_WORDS);
+    w.resize(TABLE_VEC4 * 4, 0);
     w
 }
 
@@ -172,7 +208,7 @@ impl GpuMarcher {
         let mut p = kernels::compile_shared(
             inner,
             "the marching-cubes kernels",
-            &kernels::source(SOURCE, WG),
+            &shader_source(),
             &bindings,
             &["classify", "count", "emit_vertices", "emit_triangles"],
         )?;
@@ -419,7 +455,7 @@ impl GpuMarcher {
         let words = nz1.div_ceil(32);
         let launch = |items: u64| kernels::grid(items, WG, max_dim);
         let uniform = |items: u64, g: [u32; 2], volume: bool| {
-            let u = Uniform {
+            let u = Mc {
                 planes: planes as u32,
                 ny1: ny1 as u32,
                 nz1: nz1 as u32,
@@ -434,7 +470,8 @@ impl GpuMarcher {
                 items: items as u32,
                 words: words as u32,
                 volume: volume as u32,
-                pad: [0; 2],
+                _pad1: 0,
+                _pad2: 0,
                 res: p.res.map(|r| r as f32),
                 level: p.level as f32,
                 cell: p.cell.map(|c| c as f32),

@@ -49,6 +49,8 @@ mod mc;
 pub mod plan;
 pub(crate) mod readback;
 mod scan;
+#[cfg(test)]
+mod shader_tests;
 pub mod shaders;
 pub mod supercell;
 mod tables;

@@ -13,10 +13,38 @@ use super::error::GpuError;
 use super::eval::Grow;
 use super::kernels;
 
-/// Values scanned by one workgroup (`WG · ITEMS` in the kernel).
-pub const BLOCK: u32 = 1024;
+/// Lanes per workgroup (the kernel's `WG`).
+pub const WG: u32 = 256;
+
+/// Values per lane (the kernel's `ITEMS`).
+pub const ITEMS: u32 = 4;
+
+/// Values scanned by one workgroup (`WG · ITEMS`, the kernel's `BLOCK`).
+pub const BLOCK: u32 = WG * ITEMS;
 
 const SOURCE: &str = include_str!("../../wgsl/scan.wgsl");
+
+/// The kernels' source: `wgsl/scan.wgsl` after the constants it shares with Rust.
+pub(crate) fn shader_source() -> String {
+    kernels::source(
+        &format!("const ITEMS: u32 = {ITEMS}u;\nconst BLOCK: u32 = {BLOCK}u;\n\n{SOURCE}"),
+        WG,
+    )
+}
+
+/// The uniform of one level (WGSL `struct Level`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct Level {
+    /// Values in the level.
+    pub(crate) n: u32,
+    /// Workgroups along x of the dispatch grid.
+    pub(crate) wg_x: u32,
+    /// Padding to 16 bytes.
+    pub(crate) _pad0: u32,
+    /// Padding to 16 bytes.
+    pub(crate) _pad1: u32,
+}
 
 /// The compiled scan and its grow-only level buffers.
 pub struct Scanner {
@@ -35,7 +63,7 @@ impl Scanner {
         let mut p = kernels::compile_shared(
             inner,
             "the prefix-sum kernels",
-            SOURCE,
+            &shader_source(),
             &[wgpu::BufferBindingType::Uniform, storage, storage],
             &["scan_blocks", "add_sums"],
         )?;
@@ -83,7 +111,11 @@ impl Scanner {
                 let uniform = kernels::uniform(
                     inner,
                     "cand-gpu scan level size",
-                    bytemuck::cast_slice(&[sizes[l], g[0], 0, 0]),
+                    bytemuck::bytes_of(&Level {
+                        n: sizes[l],
+                        wg_x: g[0],
+                        ..Level::default()
+                    }),
                 );
                 let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("cand-gpu scan bind group"),

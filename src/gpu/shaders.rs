@@ -81,12 +81,3 @@ pub fn validate(what: &str, source: &str) -> Result<naga::Module, GpuError> {
     .map_err(|e| fail(e.emit_to_string(source)))?;
     Ok(module)
 }
-
-/// The kernel for the constant 0, for tests that inspect the template's layout.
-#[cfg(test)]
-pub fn eval_template_for_layout() -> String {
-    let cfg = super::plan::KernelConfig::lavapipe();
-    super::codegen::generate(&crate::model::Expr::Num(0.0), &[], &cfg)
-        .expect("the constant kernel")
-        .source
-}

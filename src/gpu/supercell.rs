@@ -34,16 +34,19 @@ pub const DEFAULT_BATCH: u64 = 1 << 18;
 pub const RUN: u32 = 16;
 
 /// The kernel's source for bases of up to `nkind` kinds and `nsite` sites.
-fn kernel_source(workgroup: u32, nkind: u32, nsite: u32) -> String {
+pub(crate) fn kernel_source(workgroup: u32, nkind: u32, nsite: u32) -> String {
     kernels::source(
-        &format!("const RUN: u32 = {RUN}u;\nconst NKIND: u32 = {nkind}u;\nconst NSITE: u32 = {nsite}u;\n{SUPERCELL}"),
+        &format!(
+            "const RUN: u32 = {RUN}u;\nconst NKIND: u32 = {nkind}u;\nconst NSITE: u32 = {nsite}u;\n\
+             const BELOW_ONE: f32 = {BELOW_ONE:?};\n{SUPERCELL}"
+        ),
         workgroup,
     )
 }
 
 /// Room for `n` entries in a kernel's uniform arrays: a power of two, so that few variants
 /// are compiled.
-fn room(n: usize) -> u32 {
+pub(crate) fn room(n: usize) -> u32 {
     (n.max(4) as u32).next_power_of_two()
 }
 
@@ -280,8 +283,11 @@ impl GpuSupercell {
 
 /// `x` in [0, 1) as an f32 still below 1 (rounding to nearest could give 1).
 fn below_one(x: f64) -> f32 {
-    (x as f32).min(0.999_999_94)
+    (x as f32).min(BELOW_ONE)
 }
+
+/// The largest f32 below 1 (the kernel's `BELOW_ONE`): fractions stay in [0, 1).
+const BELOW_ONE: f32 = 1.0 - f32::EPSILON / 2.0;
 
 /// One of the two output buffers with its bind group.
 struct Slot {
@@ -402,51 +408,6 @@ impl AtomBatches for GpuAtoms<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::mem::{offset_of, size_of};
-
-    #[test]
-    fn host_structs_match_the_wgsl_layout() {
-        let module = crate::gpu::shaders::validate("supercell", &kernel_source(8, 4, 8)).expect("validates");
-        let layout = |name: &str| {
-            let (_, ty) = module
-                .types
-                .iter()
-                .find(|(_, t)| t.name.as_deref() == Some(name))
-                .unwrap_or_else(|| panic!("struct {name}"));
-            let naga::TypeInner::Struct { members, span } = &ty.inner else {
-                panic!("{name} is a struct")
-            };
-            let m: Vec<(String, usize)> = members
-                .iter()
-                .map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize))
-                .collect();
-            (*span as usize, m)
-        };
-        let (span, m) = layout("CellParams");
-        assert_eq!(span, size_of::<CellParams>());
-        for (name, off) in [
-            ("a", offset_of!(CellParams, a)),
-            ("b", offset_of!(CellParams, b)),
-            ("c", offset_of!(CellParams, c)),
-            ("reps", offset_of!(CellParams, reps)),
-            ("first", offset_of!(CellParams, first)),
-            ("count", offset_of!(CellParams, count)),
-        ] {
-            assert!(m.contains(&(name.to_string(), off)), "{name} in {m:?}");
-        }
-        let (span, m) = layout("KindRange");
-        assert_eq!(span, size_of::<KindRange>());
-        assert_eq!(
-            m[..3],
-            [("start".into(), 0), ("sites".into(), 4), ("first_site".into(), 8)]
-        );
-        assert_eq!(layout("BasisSite").0, size_of::<BasisSite>());
-        assert_eq!(room(0), 4);
-        assert_eq!(room(5), 8);
-        let (span, m) = layout("RawAtom");
-        assert_eq!(span, size_of::<RawAtom>());
-        assert_eq!(m, [("pos".into(), 0), ("frac".into(), 16)]);
-    }
 
     #[test]
     fn fractions_stay_below_one() {

@@ -1,0 +1,475 @@
+//! Every WGSL module the engine assembles, parsed and validated by naga in every variant the
+//! code can produce, and every struct it shares with Rust laid out by naga's layouter against
+//! the `#[repr(C)]` struct: size, and each member's name, offset and size. No device needed.
+//!
+//! Each module's uniform and storage bindings are walked, so a struct bound without a check
+//! here fails the test. The generated φ of every preset and operation is validated by
+//! `codegen`'s own tests; here the evaluation kernel is checked in both kernel forms.
+
+use std::collections::BTreeSet;
+use std::mem::{offset_of, size_of};
+
+use naga::proc::Layouter;
+use naga::valid::{Capabilities, ValidationFlags, Validator};
+
+use super::plan::KernelConfig;
+use crate::render::shaders::{self as render_shaders, Stage, Variant};
+use crate::render::uniforms as ru;
+
+/// The size of a field's type, through a projection (`field_size(|s: &T| &s.f)`).
+fn field_size<T, F>(_: fn(&T) -> &F) -> usize {
+    size_of::<F>()
+}
+
+/// `(offset, size)` of `$t.$f`.
+macro_rules! at {
+    ($t:ty, $f:ident) => {
+        (offset_of!($t, $f), field_size(|s: &$t| &s.$f))
+    };
+}
+
+/// A parsed, validated and laid-out module, and the structs checked against Rust so far.
+struct Checked {
+    what: String,
+    module: naga::Module,
+    layouter: Layouter,
+    structs: BTreeSet<String>,
+}
+
+impl Checked {
+    /// Parses and validates `source` with `caps`, and lays out its types.
+    fn new(what: &str, source: &str, caps: Capabilities) -> Checked {
+        let module =
+            naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{what}: {}", e.emit_to_string(source)));
+        Validator::new(ValidationFlags::all(), caps)
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{what}: {}", e.emit_to_string(source)));
+        let mut layouter = Layouter::default();
+        layouter
+            .update(module.to_ctx())
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        Checked {
+            what: what.to_string(),
+            module,
+            layouter,
+            structs: BTreeSet::new(),
+        }
+    }
+
+    /// Validates with the default capabilities.
+    fn default(what: &str, source: &str) -> Checked {
+        Checked::new(what, source, Capabilities::default())
+    }
+
+    /// Holds WGSL `struct name` to `size` bytes and exactly `members` (name, offset, size), in
+    /// order, as naga's layouter places them.
+    fn check(&mut self, name: &str, size: usize, members: &[(&str, (usize, usize))]) -> &mut Self {
+        let what = &self.what;
+        let (handle, ty) = self
+            .module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("{what}: no struct {name}"));
+        let naga::TypeInner::Struct { members: got, span } = &ty.inner else {
+            panic!("{what}: {name} is not a struct")
+        };
+        assert_eq!(self.layouter[handle].size as usize, size, "{what}: size of {name}");
+        assert_eq!(*span as usize, size, "{what}: span of {name}");
+        let names: Vec<_> = got.iter().map(|m| m.name.clone().unwrap_or_default()).collect();
+        let want: Vec<_> = members.iter().map(|m| m.0.to_string()).collect();
+        assert_eq!(names, want, "{what}: members of {name}");
+        for (m, (member, (offset, bytes))) in got.iter().zip(members) {
+            assert_eq!(m.offset as usize, *offset, "{what}: offset of {name}.{member}");
+            assert_eq!(
+                self.layouter[m.ty].size as usize, *bytes,
+                "{what}: size of {name}.{member}"
+            );
+        }
+        self.structs.insert(name.to_string());
+        self
+    }
+
+    /// Every struct bound as a uniform or storage buffer (or as the element of a bound array)
+    /// has been checked, besides `apart` (checked by hand).
+    fn all_bound_checked(&self, apart: &[&str]) {
+        for (_, var) in self.module.global_variables.iter() {
+            if !matches!(
+                var.space,
+                naga::AddressSpace::Uniform | naga::AddressSpace::Storage { .. }
+            ) {
+                continue;
+            }
+            let mut ty = &self.module.types[var.ty];
+            if let naga::TypeInner::Array { base, .. } = ty.inner {
+                ty = &self.module.types[base];
+            }
+            if let (naga::TypeInner::Struct { .. }, Some(name)) = (&ty.inner, &ty.name) {
+                assert!(
+                    self.structs.contains(name) || apart.contains(&name.as_str()),
+                    "{}: struct {name} (bound as {:?}) has no layout check",
+                    self.what,
+                    var.name
+                );
+            }
+        }
+    }
+
+    /// The layout of struct `name`'s members: (name, offset, size of its type).
+    fn members(&self, name: &str) -> Vec<(String, usize, usize)> {
+        let (_, ty) = self
+            .module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("{}: no struct {name}", self.what));
+        let naga::TypeInner::Struct { members, .. } = &ty.inner else {
+            panic!("{name} is not a struct")
+        };
+        members
+            .iter()
+            .map(|m| {
+                (
+                    m.name.clone().unwrap_or_default(),
+                    m.offset as usize,
+                    self.layouter[m.ty].size as usize,
+                )
+            })
+            .collect()
+    }
+}
+
+/// The two kernel forms: lavapipe's (serial rows, 4 blocks per lane) and a hardware GPU's.
+fn kernel_forms() -> [KernelConfig; 2] {
+    let cpu = KernelConfig::lavapipe();
+    let gpu = KernelConfig {
+        workgroup: 64,
+        blocks: 1,
+        uniform_align: 256,
+        storage_align: 256,
+        cpu_threads: 0,
+        ..cpu.clone()
+    };
+    [cpu, gpu]
+}
+
+#[test]
+fn the_evaluation_kernel_validates_and_matches_dispatch_in_both_forms() {
+    use super::layout::Dispatch as D;
+    let u32s = |o: usize| (o, 4);
+    for cfg in kernel_forms() {
+        let surfaces: Vec<_> = ["G", "P"]
+            .iter()
+            .map(|n| crate::model::presets::find(n).unwrap().0.surface(1))
+            .collect();
+        let expr = crate::model::Expr::binary(
+            crate::model::expr::Binary::Add,
+            crate::model::Expr::Surface(0),
+            crate::model::Expr::binary(
+                crate::model::expr::Binary::Mul,
+                crate::model::Expr::Coord(2),
+                crate::model::Expr::Surface(1),
+            ),
+        );
+        let src = super::codegen::generate(&expr, &surfaces, &cfg)
+            .expect("generates")
+            .source;
+        let mut m = Checked::default(&format!("eval kernel, workgroup {}", cfg.workgroup), &src);
+        m.check(
+            "Dispatch",
+            size_of::<D>(),
+            &[
+                ("row0", at!(D, row0)),
+                ("row_end", at!(D, row_end)),
+                ("rows_per_wg", at!(D, rows_per_wg)),
+                ("k_blocks", at!(D, k_blocks)),
+                ("wg_x", at!(D, wg_x)),
+                ("pitch4", at!(D, pitch4)),
+                ("ny", at!(D, ny)),
+                ("ez_stride", at!(D, ez_stride)),
+                ("start_x", u32s(offset_of!(D, start))),
+                ("start_y", u32s(offset_of!(D, start) + 4)),
+                ("start_z", u32s(offset_of!(D, start) + 8)),
+                ("_pad0", at!(D, _pad0)),
+                ("res_x", u32s(offset_of!(D, res))),
+                ("res_y", u32s(offset_of!(D, res) + 4)),
+                ("res_z", u32s(offset_of!(D, res) + 8)),
+                ("_pad1", at!(D, _pad1)),
+            ],
+        )
+        .all_bound_checked(&[]);
+        assert!(size_of::<D>() as u64 <= super::plan::DISPATCH_STRIDE);
+    }
+}
+
+#[test]
+fn the_foci_kernels_validate_and_match_their_structs() {
+    use super::foci::{RawCandidate as C, SearchParams as S, COUNT_BYTES};
+    for cfg in kernel_forms() {
+        let wg = cfg.workgroup;
+        let search = |m: &mut Checked| {
+            m.check(
+                "SearchParams",
+                size_of::<S>(),
+                &[
+                    ("n", at!(S, n)),
+                    ("pitch", at!(S, pitch)),
+                    ("capacity", at!(S, capacity)),
+                    ("_pad", at!(S, _pad)),
+                ],
+            );
+        };
+        let mut m = Checked::default("foci laplacian", &super::foci::laplacian_source(wg));
+        search(&mut m);
+        m.all_bound_checked(&[]);
+
+        let mut m = Checked::default("foci extrema", &super::foci::extrema_source(wg));
+        search(&mut m);
+        m.check(
+            "Candidate",
+            size_of::<C>(),
+            &[
+                ("index", at!(C, index)),
+                ("kind", at!(C, kind)),
+                ("stencil", at!(C, stencil)),
+            ],
+        );
+        // `Found` is two atomic counters, then the candidates.
+        let found = m.members("Found");
+        let names: Vec<_> = found.iter().map(|f| f.0.as_str()).collect();
+        assert_eq!(names, ["count", "non_finite", "items"]);
+        assert_eq!((found[0].1, found[1].1), (0, 4), "the counters");
+        assert_eq!(found[2].1 as u64, COUNT_BYTES, "candidates follow the counters");
+        assert_eq!(found[2].2, size_of::<C>(), "the stride of the candidates");
+        m.all_bound_checked(&["Found"]);
+    }
+}
+
+#[test]
+fn the_supercell_kernel_validates_and_matches_its_structs() {
+    use super::supercell::{kernel_source, room, BasisSite as B, CellParams as P, KindRange as K, RawAtom as A};
+    assert_eq!((room(0), room(5)), (4, 8));
+    for cfg in kernel_forms() {
+        for (kinds, sites) in [(4, 4), (4, 8), (8, 64), (64, 256)] {
+            let src = kernel_source(cfg.workgroup, kinds, sites);
+            let mut m = Checked::default(&format!("supercell, {kinds} kinds, {sites} sites"), &src);
+            m.check(
+                "CellParams",
+                size_of::<P>(),
+                &[
+                    ("a", at!(P, a)),
+                    ("b", at!(P, b)),
+                    ("c", at!(P, c)),
+                    ("reps", at!(P, reps)),
+                    ("first", at!(P, first)),
+                    ("count", at!(P, count)),
+                    ("_pad0", (offset_of!(P, _pad), 4)),
+                    ("_pad1", (offset_of!(P, _pad) + 4, 4)),
+                ],
+            )
+            .check(
+                "KindRange",
+                size_of::<K>(),
+                &[
+                    ("start", at!(K, start)),
+                    ("sites", at!(K, sites)),
+                    ("first_site", at!(K, first_site)),
+                    ("_pad", at!(K, _pad)),
+                ],
+            )
+            .check(
+                "BasisSite",
+                size_of::<B>(),
+                &[("cart", at!(B, cart)), ("frac", at!(B, frac))],
+            )
+            .check(
+                "RawAtom",
+                size_of::<A>(),
+                &[("pos", at!(A, pos)), ("frac", at!(A, frac))],
+            )
+            .all_bound_checked(&[]);
+        }
+    }
+}
+
+#[test]
+fn the_marching_cubes_kernels_validate_and_match_mc() {
+    use super::mc::Mc;
+    let mut m = Checked::default("marching cubes", &super::mc::shader_source());
+    m.check(
+        "Mc",
+        size_of::<Mc>(),
+        &[
+            ("planes", at!(Mc, planes)),
+            ("ny1", at!(Mc, ny1)),
+            ("nz1", at!(Mc, nz1)),
+            ("wg_x", at!(Mc, wg_x)),
+            ("sy", at!(Mc, sy)),
+            ("pitch4", at!(Mc, pitch4)),
+            ("wrap", at!(Mc, wrap)),
+            ("caps", at!(Mc, caps)),
+            ("x0", at!(Mc, x0)),
+            ("shape0", at!(Mc, shape0)),
+            ("n_v", at!(Mc, n_v)),
+            ("items", at!(Mc, items)),
+            ("words", at!(Mc, words)),
+            ("volume", at!(Mc, volume)),
+            ("_pad1", at!(Mc, _pad1)),
+            ("_pad2", at!(Mc, _pad2)),
+            ("res", at!(Mc, res)),
+            ("level", at!(Mc, level)),
+            ("cell", at!(Mc, cell)),
+            ("sign", at!(Mc, sign)),
+        ],
+    )
+    .all_bound_checked(&[]);
+    // The uniform array of tables is as long as the words the host uploads.
+    let tables = m
+        .module
+        .global_variables
+        .iter()
+        .find(|(_, v)| v.name.as_deref() == Some("tables"))
+        .expect("the tables binding")
+        .1;
+    assert_eq!(m.layouter[tables.ty].size as usize, super::mc::table_words().len() * 4);
+}
+
+#[test]
+fn the_scan_kernels_validate_and_match_level() {
+    use super::scan::Level as L;
+    Checked::default("prefix sum", &super::scan::shader_source())
+        .check(
+            "Level",
+            size_of::<L>(),
+            &[
+                ("n", at!(L, n)),
+                ("wg_x", at!(L, wg_x)),
+                ("_pad0", at!(L, _pad0)),
+                ("_pad1", at!(L, _pad1)),
+            ],
+        )
+        .all_bound_checked(&[]);
+}
+
+/// Every variant of the renderer's constants.
+fn render_variants() -> Vec<Variant> {
+    let mut v = Vec::new();
+    for samples in [1, 4] {
+        for ss in [1, 2] {
+            for conservative_depth in [false, true] {
+                v.push(Variant {
+                    samples,
+                    ss,
+                    conservative_depth,
+                });
+            }
+        }
+    }
+    v
+}
+
+#[test]
+fn every_render_stage_validates_in_every_variant_and_matches_the_uniforms() {
+    for v in render_variants() {
+        let caps = if v.conservative_depth {
+            Capabilities::default() | Capabilities::EARLY_DEPTH_TEST
+        } else {
+            Capabilities::default()
+        };
+        for stage in Stage::ALL {
+            let src = render_shaders::source(stage, &v);
+            if matches!(stage, Stage::Atoms | Stage::Bonds) {
+                assert_eq!(
+                    src.contains("@builtin(sample_mask)") && !src.contains("//@MASK"),
+                    v.samples > 1
+                );
+            }
+            let mut m = Checked::new(&format!("{stage:?} {v:?}"), &src, caps);
+            if stage == Stage::Post {
+                m.check(
+                    "Post",
+                    size_of::<ru::Post>(),
+                    &[
+                        ("viewport", at!(ru::Post, viewport)),
+                        ("lens", at!(ru::Post, lens)),
+                        ("depth", at!(ru::Post, depth)),
+                        ("cue", at!(ru::Post, cue)),
+                        ("background", at!(ru::Post, background)),
+                        ("flags", at!(ru::Post, flags)),
+                    ],
+                );
+            } else {
+                check_geometry(&mut m);
+            }
+            m.all_bound_checked(&[]);
+        }
+    }
+}
+
+/// The structs of `wgsl/render_common.wgsl`.
+fn check_geometry(m: &mut Checked) {
+    use ru::{Block, Bond, Frame, Mesh, Site};
+    m.check(
+        "Frame",
+        size_of::<Frame>(),
+        &[
+            ("view", at!(Frame, view)),
+            ("proj", at!(Frame, proj)),
+            ("viewport", at!(Frame, viewport)),
+            ("lens", at!(Frame, lens)),
+            ("depth", at!(Frame, depth)),
+            ("light", at!(Frame, light)),
+            ("material", at!(Frame, material)),
+            ("cell", at!(Frame, cell)),
+            ("origin", at!(Frame, origin)),
+            ("reps", at!(Frame, reps)),
+            ("counts", at!(Frame, counts)),
+        ],
+    )
+    .check(
+        "Block",
+        size_of::<Block>(),
+        &[
+            ("lo", at!(Block, lo)),
+            ("dims", at!(Block, dims)),
+            ("box_lo", at!(Block, box_lo)),
+            ("box_hi", at!(Block, box_hi)),
+        ],
+    )
+    .check(
+        "Site",
+        size_of::<Site>(),
+        &[
+            ("pos", at!(Site, pos)),
+            ("radius", at!(Site, radius)),
+            ("color", at!(Site, color)),
+        ],
+    )
+    .check(
+        "BondItem",
+        size_of::<Bond>(),
+        &[
+            ("a", at!(Bond, a)),
+            ("radius", at!(Bond, radius)),
+            ("b", at!(Bond, b)),
+            ("pad", at!(Bond, _pad)),
+            ("color_a", at!(Bond, color_a)),
+            ("color_b", at!(Bond, color_b)),
+            ("shift", at!(Bond, shift)),
+        ],
+    )
+    .check(
+        "MeshParams",
+        size_of::<Mesh>(),
+        &[
+            ("origin", at!(Mesh, origin)),
+            ("cell", at!(Mesh, cell)),
+            ("repeat", at!(Mesh, repeat)),
+            ("clip", at!(Mesh, clip)),
+            ("clip_origin", at!(Mesh, clip_origin)),
+            ("plus", at!(Mesh, plus)),
+            ("minus", at!(Mesh, minus)),
+            ("flags", at!(Mesh, flags)),
+        ],
+    );
+}
