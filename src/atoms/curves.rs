@@ -113,22 +113,8 @@ fn crossing(face: [usize; 3], fa: &[f64], fb: &[f64]) -> Option<[f64; 3]> {
     if !spans(a) || !spans(b) {
         return None;
     }
-    let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let m = [[1.0, 1.0, 1.0], a, b];
-    let d = det(m);
-    if d.abs() < 1e-300 {
-        return None;
-    }
-    let l = [0, 1, 2].map(|c| {
-        let mut mc = m;
-        mc[0][c] = 1.0;
-        mc[1][c] = 0.0;
-        mc[2][c] = 0.0;
-        det(mc) / d
-    });
+    // Σ l = 1, Σ lᵢ aᵢ = 0, Σ lᵢ bᵢ = 0.
+    let l = super::linalg::solve3([[1.0, 1.0, 1.0], a, b], [1.0, 0.0, 0.0], |d| d.abs() >= 1e-300)?;
     l.iter().all(|&x| (-1e-12..=1.0 + 1e-12).contains(&x)).then_some(l)
 }
 

@@ -600,24 +600,11 @@ pub fn candidates(g: &[f64], n: usize) -> Vec<Candidate> {
     out
 }
 
+/// The Newton step `m⁻¹ b`, or `None` for a Hessian whose determinant is not finite or at
+/// most 10⁻¹² of its largest entry cubed.
 fn solve3(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
-    let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(m);
     let scale = m.iter().flatten().map(|x| x.abs()).fold(0.0, f64::max).powi(3);
-    if d.abs() <= 1e-12 * scale || !d.is_finite() {
-        return None;
-    }
-    // Cramer's rule: fine for 3×3 and exact enough at a non-degenerate extremum.
-    Some([0, 1, 2].map(|c| {
-        let mut mc = m;
-        for r in 0..3 {
-            mc[r][c] = b[r];
-        }
-        det(mc) / d
-    }))
+    super::linalg::solve3(m, b, |d| d.abs() > 1e-12 * scale && d.is_finite())
 }
 
 /// Newton steps on ∇s = 0 from `x`, each step at most one voxel `h`; falls back to the seed

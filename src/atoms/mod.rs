@@ -9,6 +9,7 @@ pub mod elements;
 pub mod foci;
 pub mod format;
 pub mod isolation;
+mod linalg;
 pub mod loci;
 pub mod sets;
 pub mod symmetry;

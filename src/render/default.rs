@@ -25,7 +25,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use super::error::RenderError;
-use super::math::{frac_to_cart, V3};
+use super::geom::frac_to_cart;
 use super::renderer::{RenderSettings, Renderer};
 use super::scene::{ClipBox, Lattice, MeshItem, Scene, SurfaceMesh};
 use super::style::Style;
@@ -69,12 +69,12 @@ fn scene_of(model: &Model, cells: u32, p_mesh: Option<SurfaceMesh>, view: &View)
             // the surface centred on it: the surface's chamber round that Cl, half outside the
             // lattice where nothing hides it. Eight copies of the one-cell mesh cover the
             // window; the clip box cuts it out.
-            let corner: V3 = [0, 1, 2].map(|a| match view.uvw[a].partial_cmp(&0.0) {
+            let corner: [f64; 3] = [0, 1, 2].map(|a| match view.uvw[a].partial_cmp(&0.0) {
                 Some(std::cmp::Ordering::Greater) => cells.saturating_sub(1) as f64,
                 Some(std::cmp::Ordering::Less) => 0.0,
                 _ => (cells / 2) as f64,
             });
-            let at = |shift: f64| frac_to_cart(&cell, corner.map(|c| c + shift));
+            let at = |shift: f64| frac_to_cart(&cell, corner.map(|c| c + shift)).to_array();
             vec![MeshItem {
                 mesh,
                 cell,

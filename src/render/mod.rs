@@ -47,7 +47,7 @@
 pub mod bonds;
 mod default;
 mod error;
-mod math;
+mod geom;
 mod output;
 mod pipelines;
 pub mod plan;

@@ -3,7 +3,9 @@
 //! The depth cue is left out, so compare it with a GPU render whose style has
 //! [`DepthCue::None`](super::DepthCue::None).
 
-use super::math::{add, cross, dot, frac_to_cart, norm, normalize, reciprocal, scale, sub, V3};
+use glam::DVec3;
+
+use super::geom::{frac_to_cart, normalize, reciprocal, v};
 use super::output::Image;
 use super::renderer::{Antialias, RenderSettings};
 use super::scene::{MeshItem, Scene};
@@ -13,31 +15,31 @@ use super::view::Camera;
 /// Something a ray can hit, in view space.
 enum Prim {
     Sphere {
-        c: V3,
+        c: DVec3,
         r: f64,
-        color: V3,
+        color: DVec3,
     },
     Cylinder {
-        a: V3,
-        b: V3,
+        a: DVec3,
+        b: DVec3,
         r: f64,
-        color_a: V3,
-        color_b: V3,
+        color_a: DVec3,
+        color_b: DVec3,
     },
     Triangle {
-        p: [V3; 3],
-        n: [V3; 3],
+        p: [DVec3; 3],
+        n: [DVec3; 3],
         mesh: usize,
     },
 }
 
 /// What a mesh needs at a hit.
 struct MeshInfo {
-    plus: V3,
-    minus: V3,
+    plus: DVec3,
+    minus: DVec3,
     opacity: f64,
     /// View → clip-box fractional coordinates, when clipped: (rows, the box origin in view space).
-    clip: Option<([V3; 3], V3)>,
+    clip: Option<([DVec3; 3], DVec3)>,
 }
 
 /// Renders `scene` as the GPU renderer would, without the depth cue: `settings` gives the
@@ -56,7 +58,7 @@ pub fn ray_cast(scene: &Scene, camera: &Camera, settings: &RenderSettings) -> Im
         camera,
         aspect: w as f64 / h as f64,
         lighting: scene.style.lighting,
-        light: normalize(scene.style.lighting.direction.map(f64::from)).unwrap_or([0.0, 0.0, 1.0]),
+        light: normalize(v(scene.style.lighting.direction.map(f64::from))).unwrap_or(DVec3::Z),
         background: match settings.background {
             Background::Color(Color([r, g, b])) => [r as f64, g as f64, b as f64, 1.0],
             Background::Transparent => [0.0; 4],
@@ -113,14 +115,14 @@ struct Context<'a> {
     camera: &'a Camera,
     aspect: f64,
     lighting: Lighting,
-    light: V3,
+    light: DVec3,
     background: [f64; 4],
 }
 
 /// A primitive's fragment at one sample: view depth, sRGB-encoded colour, opacity.
 struct Frag {
     depth: f64,
-    color: V3,
+    color: DVec3,
     alpha: f64,
 }
 
@@ -128,8 +130,12 @@ impl Context<'_> {
     /// The resolved linear RGBA of a pixel whose samples lie at `samples` and whose
     /// fragments are shaded at `centre` (normalised device coordinates).
     fn pixel(&self, candidates: &[usize], samples: &[[f64; 2]], centre: [f64; 2]) -> [f64; 4] {
-        let rays: Vec<(V3, V3)> = samples.iter().map(|&s| self.camera.view_ray(s, self.aspect)).collect();
-        let centre_ray = self.camera.view_ray(centre, self.aspect);
+        let ray = |s: [f64; 2]| {
+            let (o, d) = self.camera.view_ray(s, self.aspect);
+            (v(o), v(d))
+        };
+        let rays: Vec<(DVec3, DVec3)> = samples.iter().map(|&s| ray(s)).collect();
+        let centre_ray = ray(centre);
         let mut per_sample: Vec<Vec<Frag>> = (0..samples.len()).map(|_| Vec::new()).collect();
         for &i in candidates {
             let prim = &self.prims[i];
@@ -194,13 +200,13 @@ impl Context<'_> {
 
     /// The colour of `prim` for the ray (o, d): (t, linear colour, opacity), or `None` where
     /// the GPU would discard the fragment (a miss for impostors, the clip box for meshes).
-    fn shade(&self, prim: &Prim, o: V3, d: V3) -> Option<(f64, V3, f64)> {
+    fn shade(&self, prim: &Prim, o: DVec3, d: DVec3) -> Option<(f64, DVec3, f64)> {
         let (l, light) = (&self.lighting, self.light);
-        let to_eye = scale(d, -1.0);
+        let to_eye = -d;
         match prim {
             Prim::Sphere { c, r, color } => {
                 let t = coverage(prim, o, d)?;
-                let n = scale(sub(add(o, scale(d, t)), *c), 1.0 / r);
+                let n = (o + d * t - *c) * (1.0 / r);
                 Some((t, shade(*color, n, to_eye, l, light), 1.0))
             }
             Prim::Cylinder {
@@ -217,30 +223,26 @@ impl Context<'_> {
             Prim::Triangle { p, n, mesh } => {
                 let (t, u, v) = hit_plane(o, d, p)?;
                 let info = &self.meshes[*mesh];
-                let hit = add(o, scale(d, t));
+                let hit = o + d * t;
                 if let Some((rows, origin)) = &info.clip {
-                    let rel = sub(hit, *origin);
-                    if rows.iter().any(|g| !(0.0..=1.0).contains(&dot(*g, rel))) {
+                    let rel = hit - *origin;
+                    if rows.iter().any(|g| !(0.0..=1.0).contains(&(*g).dot(rel))) {
                         return None;
                     }
                 }
                 let eye = if self.camera.is_perspective() {
-                    normalize(scale(hit, -1.0)).unwrap_or([0.0, 0.0, 1.0])
+                    normalize(-hit).unwrap_or(DVec3::Z)
                 } else {
-                    [0.0, 0.0, 1.0]
+                    DVec3::Z
                 };
-                let mut face = normalize(cross(sub(p[1], p[0]), sub(p[2], p[0])))?;
-                if dot(face, eye) < 0.0 {
-                    face = scale(face, -1.0);
+                let mut face = normalize((p[1] - p[0]).cross(p[2] - p[0]))?;
+                if face.dot(eye) < 0.0 {
+                    face = -face;
                 }
-                let interp = add(add(scale(n[0], 1.0 - u - v), scale(n[1], u)), scale(n[2], v));
+                let interp = n[0] * (1.0 - u - v) + n[1] * u + n[2] * v;
                 let nn = normalize(interp).unwrap_or(face);
-                let plus = dot(nn, face) >= 0.0;
-                let (base, sn) = if plus {
-                    (info.plus, nn)
-                } else {
-                    (info.minus, scale(nn, -1.0))
-                };
+                let plus = nn.dot(face) >= 0.0;
+                let (base, sn) = if plus { (info.plus, nn) } else { (info.minus, -nn) };
                 Some((t, shade(base, sn, eye, l, light), info.opacity))
             }
         }
@@ -258,17 +260,17 @@ fn srgb_encode(c: f64) -> f64 {
 }
 
 /// The view depth (distance along −z) of the point at `t` on the ray.
-fn depth_along(o: V3, d: V3, t: f64) -> f64 {
+fn depth_along(o: DVec3, d: DVec3, t: f64) -> f64 {
     -(o[2] + t * d[2])
 }
 
 /// Whether the ray (o, d) covers `prim`: the distance to the hit.
-fn coverage(prim: &Prim, o: V3, d: V3) -> Option<f64> {
+fn coverage(prim: &Prim, o: DVec3, d: DVec3) -> Option<f64> {
     match prim {
         Prim::Sphere { c, r, .. } => {
-            let oc = sub(o, *c);
-            let b = dot(oc, d);
-            let disc = b * b - (dot(oc, oc) - r * r);
+            let oc = o - *c;
+            let b = oc.dot(d);
+            let disc = b * b - (oc.dot(oc) - r * r);
             let t = -b - disc.max(0.0).sqrt();
             (disc >= 0.0 && t > 0.0).then_some(t)
         }
@@ -277,25 +279,27 @@ fn coverage(prim: &Prim, o: V3, d: V3) -> Option<f64> {
     }
 }
 
-fn linear(c: super::style::Color) -> V3 {
-    c.linear().map(f64::from)
+fn linear(c: super::style::Color) -> DVec3 {
+    v(c.linear().map(f64::from))
 }
 
 /// Every atom, bond and triangle of `scene` in view space.
 fn primitives(scene: &Scene, camera: &Camera) -> (Vec<Prim>, Vec<MeshInfo>) {
     let style = &scene.style;
     let mut prims = Vec::new();
-    let view_dir = |v: V3| [dot(v, camera.right()), dot(v, camera.up), -dot(v, camera.forward)];
+    let (right, up, forward) = (v(camera.right()), v(camera.up), v(camera.forward));
+    let view_dir = |n: DVec3| DVec3::new(n.dot(right), n.dot(up), -n.dot(forward));
+    let to_view = |p: DVec3| v(camera.to_view(p.to_array()));
     if let Some(l) = &scene.lattice {
         let c = &l.crystal;
         for i in 0..l.reps[0] {
             for j in 0..l.reps[1] {
                 for k in 0..l.reps[2] {
-                    let base = add(l.origin, frac_to_cart(&c.cell, [i as f64, j as f64, k as f64]));
+                    let base = v(l.origin) + frac_to_cart(&c.cell, [i as f64, j as f64, k as f64]);
                     for s in &c.sites {
                         let kind = &c.kinds[s.kind];
                         prims.push(Prim::Sphere {
-                            c: camera.to_view(add(base, frac_to_cart(&c.cell, s.frac))),
+                            c: to_view(base + frac_to_cart(&c.cell, s.frac)),
                             r: style.radius(kind),
                             color: linear(style.color(kind)),
                         });
@@ -314,8 +318,8 @@ fn primitives(scene: &Scene, camera: &Camera) -> (Vec<Prim>, Vec<MeshInfo>) {
                         let color =
                             |kind: usize| linear(style.bond_color.unwrap_or_else(|| style.color(&c.kinds[kind])));
                         prims.push(Prim::Cylinder {
-                            a: camera.to_view(add(base, frac_to_cart(&c.cell, si.frac))),
-                            b: camera.to_view(add(base, frac_to_cart(&c.cell, fj))),
+                            a: to_view(base + frac_to_cart(&c.cell, si.frac)),
+                            b: to_view(base + frac_to_cart(&c.cell, fj)),
                             r: style.bond_radius,
                             color_a: color(si.kind),
                             color_b: color(sj.kind),
@@ -332,11 +336,10 @@ fn primitives(scene: &Scene, camera: &Camera) -> (Vec<Prim>, Vec<MeshInfo>) {
         for i in 0..item.repeat[0] {
             for j in 0..item.repeat[1] {
                 for k in 0..item.repeat[2] {
-                    let shift = add(item.origin, frac_to_cart(&item.cell, [i as f64, j as f64, k as f64]));
+                    let shift = v(item.origin) + frac_to_cart(&item.cell, [i as f64, j as f64, k as f64]);
                     for t in m.indices.chunks_exact(3) {
-                        let p =
-                            [0, 1, 2].map(|v| camera.to_view(add(m.positions[t[v] as usize].map(f64::from), shift)));
-                        let n = [0, 1, 2].map(|v| view_dir(m.normals[t[v] as usize].map(f64::from)));
+                        let p = [0, 1, 2].map(|q| to_view(v(m.positions[t[q] as usize].map(f64::from)) + shift));
+                        let n = [0, 1, 2].map(|q| view_dir(v(m.normals[t[q] as usize].map(f64::from))));
                         prims.push(Prim::Triangle { p, n, mesh: index });
                     }
                 }
@@ -350,10 +353,10 @@ fn mesh_info(item: &MeshItem, scene: &Scene, camera: &Camera) -> MeshInfo {
     // World → view is a rotation R plus a shift, so g·(world − origin) = (R g)·(view − R origin).
     let clip = item.clip.and_then(|b| {
         let rows = reciprocal(&b.edges)?;
-        let (r, u, f) = (camera.right(), camera.up, camera.forward);
+        let (r, u, f) = (v(camera.right()), v(camera.up), v(camera.forward));
         Some((
-            rows.map(|g| [dot(g, r), dot(g, u), -dot(g, f)]),
-            camera.to_view(b.origin),
+            rows.map(|g| DVec3::new(g.dot(r), g.dot(u), -g.dot(f))),
+            v(camera.to_view(b.origin)),
         ))
     });
     MeshInfo {
@@ -364,11 +367,11 @@ fn mesh_info(item: &MeshItem, scene: &Scene, camera: &Camera) -> MeshInfo {
     }
 }
 
-fn shade(base: V3, n: V3, to_eye: V3, l: &Lighting, light: V3) -> V3 {
-    let diffuse = dot(n, light).max(0.0);
-    let h = normalize(add(light, to_eye)).unwrap_or(light);
+fn shade(base: DVec3, n: DVec3, to_eye: DVec3, l: &Lighting, light: DVec3) -> DVec3 {
+    let diffuse = n.dot(light).max(0.0);
+    let h = normalize(light + to_eye).unwrap_or(light);
     let specular = if diffuse > 0.0 {
-        dot(n, h).max(0.0).powf(l.shininess as f64)
+        n.dot(h).max(0.0).powf(l.shininess as f64)
     } else {
         0.0
     };
@@ -378,30 +381,30 @@ fn shade(base: V3, n: V3, to_eye: V3, l: &Lighting, light: V3) -> V3 {
 
 /// The cylinder from a to b of radius r with flat caps, as `hit_cylinder` in
 /// `wgsl/render_bonds.wgsl`: (t, normal, fraction along the axis).
-fn hit_cylinder(o: V3, d: V3, a: V3, b: V3, r: f64) -> Option<(f64, V3, f64)> {
-    let axis = sub(b, a);
-    let len = norm(axis);
-    let e = scale(axis, 1.0 / len);
-    let oc = sub(o, a);
-    let (de, oe) = (dot(d, e), dot(oc, e));
-    let dp = sub(d, scale(e, de));
-    let op = sub(oc, scale(e, oe));
-    let (qa, qb, qc) = (dot(dp, dp), dot(op, dp), dot(op, op) - r * r);
+fn hit_cylinder(o: DVec3, d: DVec3, a: DVec3, b: DVec3, r: f64) -> Option<(f64, DVec3, f64)> {
+    let axis = b - a;
+    let len = axis.length();
+    let e = axis * (1.0 / len);
+    let oc = o - a;
+    let (de, oe) = (d.dot(e), oc.dot(e));
+    let dp = d - e * de;
+    let op = oc - e * oe;
+    let (qa, qb, qc) = (dp.dot(dp), op.dot(dp), op.dot(op) - r * r);
     let disc = qb * qb - qa * qc;
-    let mut best: Option<(f64, V3, f64)> = None;
+    let mut best: Option<(f64, DVec3, f64)> = None;
     if qa > 1e-12 && disc >= 0.0 {
         let t = (-qb - disc.sqrt()) / qa;
         let s = oe + t * de;
         if t > 0.0 && (0.0..=len).contains(&s) {
-            best = Some((t, scale(add(op, scale(dp, t)), 1.0 / r), s / len));
+            best = Some((t, (op + dp * t) * (1.0 / r), s / len));
         }
     }
     if de.abs() > 1e-12 {
         for (end, at) in [(0.0, 0.0), (1.0, len)] {
             let t = (at - oe) / de;
-            let q = sub(add(oc, scale(d, t)), scale(e, at));
-            if t > 0.0 && dot(q, q) <= r * r && best.is_none_or(|b| t < b.0) {
-                best = Some((t, if end == 1.0 { e } else { scale(e, -1.0) }, end));
+            let q = oc + d * t - e * at;
+            if t > 0.0 && q.dot(q) <= r * r && best.is_none_or(|b| t < b.0) {
+                best = Some((t, if end == 1.0 { e } else { -e }, end));
             }
         }
     }
@@ -411,38 +414,38 @@ fn hit_cylinder(o: V3, d: V3, a: V3, b: V3, r: f64) -> Option<(f64, V3, f64)> {
 /// Where the ray meets the triangle's plane: (t, u, v) with the point at
 /// (1 − u − v)·p0 + u·p1 + v·p2, inside the triangle or not (as a GPU interpolates at a pixel
 /// centre the triangle only partly covers).
-fn hit_plane(o: V3, d: V3, p: &[V3; 3]) -> Option<(f64, f64, f64)> {
-    let (e1, e2) = (sub(p[1], p[0]), sub(p[2], p[0]));
-    let pv = cross(d, e2);
-    let det = dot(e1, pv);
+fn hit_plane(o: DVec3, d: DVec3, p: &[DVec3; 3]) -> Option<(f64, f64, f64)> {
+    let (e1, e2) = (p[1] - p[0], p[2] - p[0]);
+    let pv = d.cross(e2);
+    let det = e1.dot(pv);
     if det.abs() < 1e-14 {
         return None;
     }
-    let tv = sub(o, p[0]);
-    let qv = cross(tv, e1);
-    let t = dot(e2, qv) / det;
-    (t > 0.0).then_some((t, dot(tv, pv) / det, dot(d, qv) / det))
+    let tv = o - p[0];
+    let qv = tv.cross(e1);
+    let t = e2.dot(qv) / det;
+    (t > 0.0).then_some((t, tv.dot(pv) / det, d.dot(qv) / det))
 }
 
 /// Möller–Trumbore: (t, u, v) with the hit at (1 − u − v)·p0 + u·p1 + v·p2.
-fn hit_triangle(o: V3, d: V3, p: &[V3; 3]) -> Option<(f64, f64, f64)> {
-    let (e1, e2) = (sub(p[1], p[0]), sub(p[2], p[0]));
-    let pv = cross(d, e2);
-    let det = dot(e1, pv);
+fn hit_triangle(o: DVec3, d: DVec3, p: &[DVec3; 3]) -> Option<(f64, f64, f64)> {
+    let (e1, e2) = (p[1] - p[0], p[2] - p[0]);
+    let pv = d.cross(e2);
+    let det = e1.dot(pv);
     if det.abs() < 1e-14 {
         return None;
     }
-    let tv = sub(o, p[0]);
-    let u = dot(tv, pv) / det;
+    let tv = o - p[0];
+    let u = tv.dot(pv) / det;
     if !(0.0..=1.0).contains(&u) {
         return None;
     }
-    let qv = cross(tv, e1);
-    let v = dot(d, qv) / det;
+    let qv = tv.cross(e1);
+    let v = d.dot(qv) / det;
     if v < 0.0 || u + v > 1.0 {
         return None;
     }
-    let t = dot(e2, qv) / det;
+    let t = e2.dot(qv) / det;
     (t > 0.0).then_some((t, u, v))
 }
 
@@ -463,15 +466,9 @@ impl Bins {
         for (i, p) in prims.iter().enumerate() {
             // A bounding box in view space, projected corner by corner.
             let (lo, hi) = match p {
-                Prim::Sphere { c, r, .. } => (sub(*c, [*r; 3]), add(*c, [*r; 3])),
-                Prim::Cylinder { a, b, r, .. } => (
-                    [0, 1, 2].map(|k| a[k].min(b[k]) - r),
-                    [0, 1, 2].map(|k| a[k].max(b[k]) + r),
-                ),
-                Prim::Triangle { p, .. } => (
-                    [0, 1, 2].map(|k| p[0][k].min(p[1][k]).min(p[2][k])),
-                    [0, 1, 2].map(|k| p[0][k].max(p[1][k]).max(p[2][k])),
-                ),
+                Prim::Sphere { c, r, .. } => (*c - *r, *c + *r),
+                Prim::Cylinder { a, b, r, .. } => (a.min(*b) - *r, a.max(*b) + *r),
+                Prim::Triangle { p, .. } => (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2])),
             };
             let mut rect = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
             let mut everywhere = false;

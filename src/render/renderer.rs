@@ -3,7 +3,9 @@
 use std::time::Instant;
 
 use super::error::RenderError;
-use super::math::{self, dot, frac_to_cart, mul, reciprocal, sub, V3};
+use glam::{DMat4, DVec3};
+
+use super::geom::{frac_to_cart, normalize, reciprocal, v};
 use super::output::{padded_row_bytes, unpad_into, Image};
 use super::pipelines::{Layouts, Pipelines, COLOR_FORMAT, DEPTH_FORMAT, OUTPUT_FORMAT};
 use super::plan::{self, Block, Face, Tile};
@@ -853,10 +855,10 @@ fn write_mesh_uniforms(queue: &wgpu::Queue, scene: &GpuScene, camera: &Camera, t
     let mut bytes = vec![0u8; stride * scene.mesh_uniforms.len()];
     for (i, u) in scene.mesh_uniforms.iter().enumerate() {
         let mut u = *u;
-        let cell = u.cell.map(|c| [c[0] as f64, c[1] as f64, c[2] as f64]);
+        let cell = u.cell.map(|c| glam::Vec4::from_array(c).truncate().as_dvec3());
         // Copies along +cell[a] come nearer the camera when the camera looks against it.
         u.repeat[3] = (0..3)
-            .filter(|&a| (dot(cell[a], camera.forward) < 0.0) != transparent)
+            .filter(|&a| (cell[a].dot(v(camera.forward)) < 0.0) != transparent)
             .map(|a| 1 << a)
             .sum();
         bytes[i * stride..i * stride + std::mem::size_of::<uniforms::Mesh>()].copy_from_slice(bytemuck::bytes_of(&u));
@@ -867,13 +869,13 @@ fn write_mesh_uniforms(queue: &wgpu::Queue, scene: &GpuScene, camera: &Camera, t
 /// The triangles of `item` sorted by depth, farthest first, for blending.
 fn sorted_indices(item: &super::scene::MeshItem, camera: &Camera) -> Vec<u32> {
     let m = &item.mesh;
-    let f = camera.forward;
+    let f = v(camera.forward);
     let mut keyed: Vec<(f64, [u32; 3])> = m
         .indices
         .chunks_exact(3)
         .map(|t| {
             let c = [0, 1, 2].map(|a| t.iter().map(|&i| m.positions[i as usize][a] as f64).sum::<f64>() / 3.0);
-            (-dot(math::add(c, item.origin), f), [t[0], t[1], t[2]])
+            (-(v(c) + v(item.origin)).dot(f), [t[0], t[1], t[2]])
         })
         .collect();
     keyed.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -896,29 +898,31 @@ fn frame_uniform(
     let (ny0, ny1) = (1.0 - 2.0 * y0 / h, 1.0 - 2.0 * y1 / h);
     let (sx, sy) = (2.0 / (nx1 - nx0), 2.0 / (ny0 - ny1));
     let (cx, cy) = ((nx0 + nx1) / 2.0, (ny0 + ny1) / 2.0);
-    let window = [
+    let window = DMat4::from_cols_array_2d(&[
         [sx, 0.0, 0.0, 0.0],
         [0.0, sy, 0.0, 0.0],
         [0.0, 0.0, 1.0, 0.0],
         [-sx * cx, -sy * cy, 0.0, 1.0],
-    ];
-    let proj = mul(&window, &camera.projection_matrix(aspect));
+    ]);
+    let proj = window * DMat4::from_cols_array_2d(&camera.projection_matrix(aspect));
     let [hx, hy] = camera.half_extent(aspect);
     let l = &scene.lighting;
-    let light = math::normalize(l.direction.map(f64::from)).unwrap_or([0.0, 0.0, 1.0]);
+    let light = normalize(v(l.direction.map(f64::from))).unwrap_or(DVec3::Z);
     let (cell, origin, reps, bonds) = match &scene.lattice {
         Some(lat) => (
-            lat.cell,
-            sub(lat.origin, scene.centre),
+            lat.cell.map(v),
+            lat.origin - scene.centre,
             [lat.reps[0], lat.reps[1], lat.reps[2], lat.sites],
             lat.bonds,
         ),
-        None => ([[0.0; 3]; 3], [0.0; 3], [0; 4], 0),
+        None => ([DVec3::ZERO; 3], DVec3::ZERO, [0; 4], 0),
     };
-    let v4 = |v: V3| [v[0] as f32, v[1] as f32, v[2] as f32, 0.0];
+    let v4 = |v: DVec3| v.as_vec3().extend(0.0).to_array();
     uniforms::Frame {
-        view: math::to_f32(&camera.view_matrix(scene.centre)),
-        proj: math::to_f32(&proj),
+        view: DMat4::from_cols_array_2d(&camera.view_matrix(scene.centre.to_array()))
+            .as_mat4()
+            .to_cols_array_2d(),
+        proj: proj.as_mat4().to_cols_array_2d(),
         viewport: [
             (w * ss as f64) as f32,
             (h * ss as f64) as f32,
@@ -949,11 +953,11 @@ struct Culling {
     schedule: Vec<u32>,
     sites: u32,
     bonds: u32,
-    cell: [V3; 3],
-    origin: V3,
-    recip: [V3; 3],
-    extent_lo: V3,
-    extent_hi: V3,
+    cell: [[f64; 3]; 3],
+    origin: DVec3,
+    recip: [DVec3; 3],
+    extent_lo: DVec3,
+    extent_hi: DVec3,
     camera: Camera,
     edge: u32,
     max_cells: u64,
@@ -969,16 +973,16 @@ impl Culling {
                 sites: 0,
                 bonds: 0,
                 cell: [[0.0; 3]; 3],
-                origin: [0.0; 3],
-                recip: [[0.0; 3]; 3],
-                extent_lo: [0.0; 3],
-                extent_hi: [0.0; 3],
+                origin: DVec3::ZERO,
+                recip: [DVec3::ZERO; 3],
+                extent_lo: DVec3::ZERO,
+                extent_hi: DVec3::ZERO,
                 camera: *camera,
                 edge: 1,
                 max_cells: 1,
             };
         };
-        let recip = reciprocal(&l.cell).unwrap_or([[0.0; 3]; 3]);
+        let recip = reciprocal(&l.cell).unwrap_or([DVec3::ZERO; 3]);
         let faces = [0, 1, 2].map(|a| faces_seen(camera, &recip[a], l.origin, l.reps[a]));
         let cull = enabled && faces.iter().any(|&f| f != Face::Neither);
         let per_cell = l.sites.max(l.bonds).max(1) as u64;
@@ -1043,10 +1047,7 @@ impl Culling {
     fn order(&self, mut blocks: Vec<Block>) -> Vec<Block> {
         let key = |b: &Block| {
             let c = [0, 1, 2].map(|a| (b.lo[a] + b.hi[a]) as f64 / 2.0);
-            dot(
-                sub(math::add(self.origin, frac_to_cart(&self.cell, c)), self.camera.eye),
-                self.camera.forward,
-            )
+            (self.origin + frac_to_cart(&self.cell, c) - v(self.camera.eye)).dot(v(self.camera.forward))
         };
         blocks.sort_by(|a, b| key(a).total_cmp(&key(b)));
         blocks
@@ -1058,10 +1059,10 @@ impl Culling {
         let mut flip = 0;
         for a in 0..3 {
             let high = if self.camera.is_perspective() {
-                let eye = dot(self.recip[a], sub(self.camera.eye, self.origin));
+                let eye = self.recip[a].dot(v(self.camera.eye) - self.origin);
                 eye > (b.lo[a] + b.hi[a]) as f64 / 2.0
             } else {
-                dot(self.recip[a], self.camera.forward) < 0.0
+                self.recip[a].dot(v(self.camera.forward)) < 0.0
             };
             if high {
                 flip |= 1 << a;
@@ -1080,9 +1081,9 @@ impl Culling {
 }
 
 /// The face of lattice axis `a` (reciprocal row `g`, `n` cells) that `camera` sees.
-fn faces_seen(camera: &Camera, g: &V3, origin: V3, n: u32) -> Face {
+fn faces_seen(camera: &Camera, g: &DVec3, origin: DVec3, n: u32) -> Face {
     if camera.is_perspective() {
-        let f = dot(*g, sub(camera.eye, origin));
+        let f = g.dot(v(camera.eye) - origin);
         if f < 0.0 {
             Face::Min
         } else if f > n as f64 {
@@ -1091,8 +1092,8 @@ fn faces_seen(camera: &Camera, g: &V3, origin: V3, n: u32) -> Face {
             Face::Neither
         }
     } else {
-        let s = -dot(*g, camera.forward);
-        let scale = super::math::norm(*g);
+        let s = -g.dot(v(camera.forward));
+        let scale = g.length();
         if s > 1e-9 * scale {
             Face::Max
         } else if s < -1e-9 * scale {

@@ -2,7 +2,11 @@
 //! meshes, and the [`Style`] they are drawn in.
 
 use super::error::RenderError;
-use super::math::{add, frac_to_cart, normalize, scale, V3};
+use glam::DVec3;
+
+use super::geom::{frac_to_cart, normalize, reciprocal, v};
+
+type V3 = [f64; 3];
 use super::style::Style;
 use super::view::{Camera, Projection, View};
 use crate::atoms::bonds::Bond;
@@ -86,7 +90,7 @@ impl SurfaceMesh {
                 let phi = 2.0 * std::f64::consts::PI * s as f64 / segments as f64;
                 let n = [theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos()];
                 m.normals.push(n.map(|x| x as f32));
-                m.positions.push(add(centre, scale(n, radius)).map(|x| x as f32));
+                m.positions.push((v(centre) + v(n) * radius).as_vec3().to_array());
             }
         }
         let row = segments + 1;
@@ -142,7 +146,7 @@ impl Lattice {
 
     /// The supercell's edge vectors.
     pub fn extent(&self) -> [V3; 3] {
-        [0, 1, 2].map(|i| scale(self.crystal.cell[i], self.reps[i] as f64))
+        [0, 1, 2].map(|i| (v(self.crystal.cell[i]) * self.reps[i] as f64).to_array())
     }
 
     /// The eight corners of the supercell.
@@ -150,10 +154,7 @@ impl Lattice {
         let e = self.extent();
         (0..8)
             .map(|i| {
-                add(
-                    self.origin,
-                    frac_to_cart(&e, [(i & 1) as f64, (i >> 1 & 1) as f64, (i >> 2) as f64]),
-                )
+                (v(self.origin) + frac_to_cart(&e, [(i & 1) as f64, (i >> 1 & 1) as f64, (i >> 2) as f64])).to_array()
             })
             .collect()
     }
@@ -172,9 +173,9 @@ impl ClipBox {
     /// The fractional coordinates of `p` in the box ([0, 1]³ inside), `None` when the edges
     /// are degenerate.
     pub fn fractional(&self, p: V3) -> Option<V3> {
-        let rows = super::math::reciprocal(&self.edges)?;
-        let d = super::math::sub(p, self.origin);
-        Some(rows.map(|g| super::math::dot(g, d)))
+        let rows = reciprocal(&self.edges)?;
+        let d = v(p) - v(self.origin);
+        Some(rows.map(|g| g.dot(d)))
     }
 }
 
@@ -236,20 +237,25 @@ impl MeshItem {
         };
         let box_corners = |o: V3, e: &[V3; 3]| -> Vec<V3> {
             (0..8)
-                .map(|i| add(o, frac_to_cart(e, [0, 1, 2].map(|a| (i >> a & 1) as f64))))
+                .map(|i| (v(o) + frac_to_cart(e, [0, 1, 2].map(|a| (i >> a & 1) as f64))).to_array())
                 .collect()
         };
         if let Some(c) = &self.clip {
             return box_corners(c.origin, &c.edges);
         }
-        let shifts: Vec<V3> = (0..self.repeat[0])
+        let shifts: Vec<DVec3> = (0..self.repeat[0])
             .flat_map(|i| (0..self.repeat[1]).flat_map(move |j| (0..self.repeat[2]).map(move |k| [i, j, k])))
-            .map(|c| add(self.origin, frac_to_cart(&self.cell, c.map(f64::from))))
+            .map(|c| v(self.origin) + frac_to_cart(&self.cell, c.map(f64::from)))
             .collect();
         if self.mesh.positions.len() as u64 * shifts.len() as u64 <= HULL_VERTICES {
             return shifts
                 .iter()
-                .flat_map(|s| self.mesh.positions.iter().map(move |p| add(p.map(f64::from), *s)))
+                .flat_map(|s| {
+                    self.mesh
+                        .positions
+                        .iter()
+                        .map(move |p| (v(p.map(f64::from)) + *s).to_array())
+                })
                 .collect();
         }
         let r = self.repeat.map(|n| n.saturating_sub(1) as f64);
@@ -258,7 +264,7 @@ impl MeshItem {
             let corner = [0, 1, 2].map(|a| if i >> a & 1 == 0 { lo[a] } else { hi[a] });
             for j in 0..8 {
                 let shift = frac_to_cart(&self.cell, [0, 1, 2].map(|a| if j >> a & 1 == 0 { 0.0 } else { r[a] }));
-                out.push(add(add(corner, shift), self.origin));
+                out.push((v(corner) + shift + v(self.origin)).to_array());
             }
         }
         out
@@ -332,7 +338,7 @@ impl Scene {
         let back = view
             .towards_camera(&cell)
             .ok_or_else(|| RenderError::Camera(format!("the view {view} has no length in this cell")))?;
-        let forward = normalize(scale(back, -1.0)).unwrap_or([0.0, 0.0, -1.0]);
+        let forward = normalize(-v(back)).map_or([0.0, 0.0, -1.0], |u| u.to_array());
         let aspect = width.max(1) as f64 / height.max(1) as f64;
         Camera::frame(
             &self.hull(),
@@ -360,7 +366,7 @@ impl Scene {
             }
         }
         if let Some(l) = &self.lattice {
-            if super::math::reciprocal(&l.crystal.cell).is_none() {
+            if reciprocal(&l.crystal.cell).is_none() {
                 return Err(RenderError::Lattice(
                     "its cell vectors are degenerate (zero volume)".to_string(),
                 ));

@@ -2,7 +2,9 @@
 //! uploaded once and drawn from any camera. Nothing grows with the number of atoms.
 
 use super::error::RenderError;
-use super::math::{frac_to_cart, norm, reciprocal, sub, V3};
+use glam::DVec3;
+
+use super::geom::{frac_to_cart, reciprocal, v};
 use super::scene::{MeshItem, Scene};
 use super::style::{DepthCue, Lighting};
 use super::uniforms;
@@ -12,14 +14,14 @@ use crate::gpu::Engine;
 #[derive(Clone, Debug)]
 pub(crate) struct LatticeInfo {
     pub reps: [u32; 3],
-    pub cell: [V3; 3],
-    pub origin: V3,
+    pub cell: [[f64; 3]; 3],
+    pub origin: DVec3,
     pub sites: u32,
     pub bonds: u32,
     /// The fractional box (relative to a cell's corner) that holds everything one cell
     /// draws: its atoms with their radii and its bonds.
-    pub extent_lo: V3,
-    pub extent_hi: V3,
+    pub extent_lo: DVec3,
+    pub extent_hi: DVec3,
 }
 
 impl LatticeInfo {
@@ -49,7 +51,7 @@ pub struct GpuScene {
     pub(crate) meshes: Vec<GpuMesh>,
     pub(crate) lattice: Option<LatticeInfo>,
     /// Positions go to the device relative to this point, where f32 is most precise.
-    pub(crate) centre: V3,
+    pub(crate) centre: DVec3,
     pub(crate) lighting: Lighting,
     pub(crate) depth_cue: DepthCue,
     pub(crate) mesh_stride: u64,
@@ -67,11 +69,11 @@ impl GpuScene {
         let style = &scene.style;
         let hull = scene.hull();
         let centre = if hull.is_empty() {
-            [0.0; 3]
+            DVec3::ZERO
         } else {
-            let lo = [0, 1, 2].map(|a| hull.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min));
-            let hi = [0, 1, 2].map(|a| hull.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max));
-            [0, 1, 2].map(|a| (lo[a] + hi[a]) / 2.0)
+            let lo = hull.iter().fold(DVec3::INFINITY, |m, &p| m.min(v(p)));
+            let hi = hull.iter().fold(DVec3::NEG_INFINITY, |m, &p| m.max(v(p)));
+            (lo + hi) / 2.0
         };
         let mut site_data = Vec::new();
         let mut bond_data = Vec::new();
@@ -79,20 +81,18 @@ impl GpuScene {
             Some(l) if l.atoms() > 0 => {
                 let c = &l.crystal;
                 let recip = reciprocal(&c.cell).ok_or_else(|| RenderError::Lattice("degenerate cell".into()))?;
-                let reach = recip.map(norm);
-                let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-                let mut grow = |f: V3, r: f64| {
-                    for a in 0..3 {
-                        lo[a] = lo[a].min(f[a] - r * reach[a]);
-                        hi[a] = hi[a].max(f[a] + r * reach[a]);
-                    }
+                let reach = DVec3::from_array(recip.map(|g| g.length()));
+                let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+                let mut grow = |f: [f64; 3], r: f64| {
+                    lo = lo.min(v(f) - r * reach);
+                    hi = hi.max(v(f) + r * reach);
                 };
                 for s in &c.sites {
                     let kind = &c.kinds[s.kind];
                     let r = style.radius(kind);
                     grow(s.frac, r);
                     site_data.push(uniforms::Site {
-                        pos: frac_to_cart(&c.cell, s.frac).map(|x| x as f32),
+                        pos: frac_to_cart(&c.cell, s.frac).as_vec3().to_array(),
                         radius: r as f32,
                         color: linear4(style.color(kind).linear()),
                     });
@@ -105,9 +105,9 @@ impl GpuScene {
                     let color =
                         |kind: usize| linear4(style.bond_color.unwrap_or_else(|| style.color(&c.kinds[kind])).linear());
                     bond_data.push(uniforms::Bond {
-                        a: frac_to_cart(&c.cell, si.frac).map(|x| x as f32),
+                        a: frac_to_cart(&c.cell, si.frac).as_vec3().to_array(),
                         radius: style.bond_radius as f32,
-                        b: frac_to_cart(&c.cell, fj).map(|x| x as f32),
+                        b: frac_to_cart(&c.cell, fj).as_vec3().to_array(),
                         _pad: 0.0,
                         color_a: color(si.kind),
                         color_b: color(sj.kind),
@@ -117,7 +117,7 @@ impl GpuScene {
                 Some(LatticeInfo {
                     reps: l.reps,
                     cell: c.cell,
-                    origin: l.origin,
+                    origin: v(l.origin),
                     sites: c.sites.len() as u32,
                     bonds: l.bonds.len() as u32,
                     extent_lo: lo,
@@ -232,20 +232,20 @@ fn linear4(c: [f32; 3]) -> [f32; 4] {
     [c[0], c[1], c[2], 1.0]
 }
 
-fn mesh_uniform(item: &MeshItem, centre: V3, style: &super::style::Style) -> uniforms::Mesh {
+fn mesh_uniform(item: &MeshItem, centre: DVec3, style: &super::style::Style) -> uniforms::Mesh {
     let clip = item
         .clip
-        .and_then(|b| Some((reciprocal(&b.edges)?, sub(b.origin, item.origin))));
-    let o = sub(item.origin, centre);
+        .and_then(|b| Some((reciprocal(&b.edges)?, v(b.origin) - v(item.origin))));
+    let o = (v(item.origin) - centre).as_vec3();
     let plus = style.plus_side.linear();
     uniforms::Mesh {
-        origin: [o[0] as f32, o[1] as f32, o[2] as f32, 0.0],
+        origin: o.extend(0.0).to_array(),
         cell: item.cell.map(|v| [v[0] as f32, v[1] as f32, v[2] as f32, 0.0]),
         repeat: [item.repeat[0], item.repeat[1], item.repeat[2], 0],
         clip: clip
-            .map_or([[0.0; 3]; 3], |c| c.0)
-            .map(|v| [v[0] as f32, v[1] as f32, v[2] as f32, 0.0]),
-        clip_origin: clip.map_or([0.0; 4], |c| [c.1[0] as f32, c.1[1] as f32, c.1[2] as f32, 0.0]),
+            .map_or([DVec3::ZERO; 3], |c| c.0)
+            .map(|g| g.as_vec3().extend(0.0).to_array()),
+        clip_origin: clip.map_or([0.0; 4], |c| c.1.as_vec3().extend(0.0).to_array()),
         plus: [plus[0], plus[1], plus[2], item.opacity],
         minus: linear4(style.minus_side.linear()),
         flags: [u32::from(clip.is_some()), 0, 0, 0],

@@ -2,7 +2,13 @@
 //! a scene.
 
 use super::error::RenderError;
-use super::math::{add, cross, dot, frac_to_cart, normalize, scale, sub, M4, V3};
+use glam::{DMat4, DVec4};
+
+use super::geom::{frac_to_cart, normalize, v};
+
+type V3 = [f64; 3];
+/// A 4×4 matrix, column-major as WGSL's `mat4x4<f32>` (m[column][row]).
+type M4 = [[f64; 4]; 4];
 
 /// A direction of view \[uvw\] in the basis of a cell's vectors a, b, c: the camera sits on
 /// the side `u·a + v·b + w·c` points to and looks back along it. "001" looks down the c axis
@@ -68,18 +74,18 @@ impl View {
 
     /// The unit vector from the scene towards the camera, in Cartesian coordinates.
     pub fn towards_camera(&self, cell: &[V3; 3]) -> Option<V3> {
-        normalize(frac_to_cart(cell, self.uvw))
+        normalize(frac_to_cart(cell, self.uvw)).map(|u| u.to_array())
     }
 
     /// The up direction for this view: the c axis as seen from the camera, or b when looking
     /// along c.
     pub fn up(&self, cell: &[V3; 3]) -> V3 {
-        let back = self.towards_camera(cell).unwrap_or([0.0, 0.0, 1.0]);
+        let back = v(self.towards_camera(cell).unwrap_or([0.0, 0.0, 1.0]));
         for axis in [cell[2], cell[1], cell[0]] {
-            let Some(a) = normalize(axis) else { continue };
-            if let Some(u) = normalize(sub(a, scale(back, dot(a, back)))) {
-                if dot(a, back).abs() < 0.999 {
-                    return u;
+            let Some(a) = normalize(v(axis)) else { continue };
+            if let Some(u) = normalize(a - back * a.dot(back)) {
+                if a.dot(back).abs() < 0.999 {
+                    return u.to_array();
                 }
             }
         }
@@ -160,16 +166,16 @@ impl Camera {
             return Err(RenderError::EmptyScene);
         }
         let bad = |why: &str| RenderError::Camera(why.to_string());
-        let forward = normalize(forward).ok_or_else(|| bad("the view direction has no length"))?;
-        let up = normalize(sub(up, scale(forward, dot(up, forward))))
+        let forward = normalize(v(forward)).ok_or_else(|| bad("the view direction has no length"))?;
+        let up = normalize(v(up) - forward * v(up).dot(forward))
             .ok_or_else(|| bad("the up direction is parallel to the view direction"))?;
-        let right = cross(forward, up);
+        let right = forward.cross(up);
         let pad = pad.max(0.0);
         let shrink = 1.0 / (1.0 + 2.0 * margin.max(0.0));
         // Scene coordinates in the camera's frame: x right, y up, z forward.
         let local: Vec<V3> = points
             .iter()
-            .map(|&p| [dot(p, right), dot(p, up), dot(p, forward)])
+            .map(|&p| [v(p).dot(right), v(p).dot(up), v(p).dot(forward)])
             .collect();
         let zmin = local.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min) - pad;
         let zmax = local.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max) + pad;
@@ -211,8 +217,8 @@ impl Camera {
                 ([ex, ey, ezx.min(ezy)], 0.0)
             }
         };
-        let to_world = |l: V3| add(add(scale(right, l[0]), scale(up, l[1])), scale(forward, l[2]));
-        let eye = to_world(eye_local);
+        let to_world = |l: V3| right * l[0] + up * l[1] + forward * l[2];
+        let eye = to_world(eye_local).to_array();
         let nearest = zmin - eye_local[2];
         let farthest = zmax - eye_local[2];
         // Perspective: sphere impostors are drawn on planes in front of their spheres, so keep
@@ -224,8 +230,8 @@ impl Camera {
         let camera = Camera {
             projection,
             eye,
-            forward,
-            up,
+            forward: forward.to_array(),
+            up: up.to_array(),
             ortho_half_height: half_height,
             near,
             far: farthest * 1.01 + 1e-3,
@@ -244,27 +250,28 @@ impl Camera {
 
     /// The unit right direction, `forward × up`.
     pub fn right(&self) -> V3 {
-        cross(self.forward, self.up)
+        v(self.forward).cross(v(self.up)).to_array()
     }
 
     /// `p` in view space (x right, y up, −z forward).
     pub fn to_view(&self, p: V3) -> V3 {
-        let d = sub(p, self.eye);
-        [dot(d, self.right()), dot(d, self.up), -dot(d, self.forward)]
+        let d = v(p) - v(self.eye);
+        [d.dot(v(self.right())), d.dot(v(self.up)), -d.dot(v(self.forward))]
     }
 
     /// The world → view matrix for positions given relative to `origin` (the renderer sends
     /// positions relative to the scene's centre, where f32 is most precise).
     pub fn view_matrix(&self, origin: V3) -> M4 {
-        let r = self.right();
-        let (u, f) = (self.up, self.forward);
-        let e = sub(self.eye, origin);
-        [
-            [r[0], u[0], -f[0], 0.0],
-            [r[1], u[1], -f[1], 0.0],
-            [r[2], u[2], -f[2], 0.0],
-            [-dot(r, e), -dot(u, e), dot(f, e), 1.0],
-        ]
+        let r = v(self.right());
+        let (u, f) = (v(self.up), v(self.forward));
+        let e = v(self.eye) - v(origin);
+        DMat4::from_cols(
+            DVec4::new(r.x, u.x, -f.x, 0.0),
+            DVec4::new(r.y, u.y, -f.y, 0.0),
+            DVec4::new(r.z, u.z, -f.z, 0.0),
+            DVec4::new(-r.dot(e), -u.dot(e), f.dot(e), 1.0),
+        )
+        .to_cols_array_2d()
     }
 
     /// Half-extents of the view at unit distance (perspective) or at any distance
@@ -331,7 +338,7 @@ impl Camera {
         let [hx, hy] = self.half_extent(aspect);
         if self.is_perspective() {
             let d = [ndc[0] * hx, ndc[1] * hy, -1.0];
-            ([0.0; 3], normalize(d).unwrap_or([0.0, 0.0, -1.0]))
+            ([0.0; 3], normalize(v(d)).map_or([0.0, 0.0, -1.0], |u| u.to_array()))
         } else {
             ([ndc[0] * hx, ndc[1] * hy, 0.0], [0.0, 0.0, -1.0])
         }
@@ -371,7 +378,7 @@ mod tests {
         let cam = Camera::frame(
             &[[0.0; 3], [2.0, 3.0, 4.0]],
             0.0,
-            scale(back, -1.0),
+            back.map(|x| -x),
             up,
             Projection::Orthographic,
             1.0,
@@ -413,10 +420,9 @@ mod tests {
         for projection in [Projection::Orthographic, Projection::Perspective { fov_y: 40.0 }] {
             let cam = Camera::frame(&pts, 0.0, [-1.0, -0.5, -0.2], [0.0, 0.0, 1.0], projection, 1.5, 0.05).unwrap();
             let p = [1.0, 2.0, 3.0];
-            let clip = super::super::math::transform(
-                &super::super::math::mul(&cam.projection_matrix(1.5), &cam.view_matrix([0.0; 3])),
-                [p[0], p[1], p[2], 1.0],
-            );
+            let m = DMat4::from_cols_array_2d(&cam.projection_matrix(1.5))
+                * DMat4::from_cols_array_2d(&cam.view_matrix([0.0; 3]));
+            let clip = m * DVec4::new(p[0], p[1], p[2], 1.0);
             let ndc = [clip[0] / clip[3], clip[1] / clip[3], clip[2] / clip[3]];
             let q = cam.project(p, 1.5);
             for a in 0..3 {
