@@ -22,6 +22,8 @@
 //! into one crystal: e.g. two classes of loci on one surface, each its own element (and so its
 //! own size when rendered).
 
+pub use super::elements::is_element;
+
 use super::diagnostic::{Diagnostic, ModelError};
 use super::expr::{Binary, Expr};
 use super::limits::{MAX_DIAGNOSTICS, MAX_FILE_BYTES, MAX_FILE_NODES, MAX_NAMES_LISTED};
@@ -1093,21 +1095,8 @@ fn value_offsets(literal: &str, value: &str) -> Option<Vec<usize>> {
     Some(raw)
 }
 
-/// The chemical elements' symbols, H to Og.
-pub const ELEMENTS: &[&str] = &[
-    "H", "He", "Li", "Be", "B", "C", "N", "O", "F", "Ne", "Na", "Mg", "Al", "Si", "P", "S", "Cl", "Ar", "K", "Ca",
-    "Sc", "Ti", "V", "Cr", "Mn", "Fe", "Co", "Ni", "Cu", "Zn", "Ga", "Ge", "As", "Se", "Br", "Kr", "Rb", "Sr", "Y",
-    "Zr", "Nb", "Mo", "Tc", "Ru", "Rh", "Pd", "Ag", "Cd", "In", "Sn", "Sb", "Te", "I", "Xe", "Cs", "Ba", "La", "Ce",
-    "Pr", "Nd", "Pm", "Sm", "Eu", "Gd", "Tb", "Dy", "Ho", "Er", "Tm", "Yb", "Lu", "Hf", "Ta", "W", "Re", "Os", "Ir",
-    "Pt", "Au", "Hg", "Tl", "Pb", "Bi", "Po", "At", "Rn", "Fr", "Ra", "Ac", "Th", "Pa", "U", "Np", "Pu", "Am", "Cm",
-    "Bk", "Cf", "Es", "Fm", "Md", "No", "Lr", "Rf", "Db", "Sg", "Bh", "Hs", "Mt", "Ds", "Rg", "Cn", "Nh", "Fl", "Mc",
-    "Lv", "Ts", "Og",
-];
-
-/// Whether `s` is an element symbol.
-pub fn is_element(s: &str) -> bool {
-    ELEMENTS.contains(&s)
-}
+/// The chemical elements' symbols, H to Og ([`super::elements::SYMBOLS`]).
+pub const ELEMENTS: &[&str] = &super::elements::SYMBOLS;
 
 #[cfg(test)]
 mod tests {
