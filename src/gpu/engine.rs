@@ -8,9 +8,10 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use super::error::GpuError;
-use super::eval::{GpuEvaluator, Scratch};
+use super::eval::GpuEvaluator;
 use super::layout::Dispatch;
 use super::plan::KernelConfig;
+use super::pool::Scratch;
 use crate::grid::Domain;
 use crate::model::{Expr, PeriodicSurface};
 

@@ -16,7 +16,7 @@ use bytemuck::{Pod, Zeroable};
 
 use super::engine::Engine;
 use super::error::GpuError;
-use super::eval::GpuField;
+use super::field::GpuField;
 use super::kernels::{self, Kernel};
 use super::readback::read_mapped;
 use crate::atoms::foci::{self, Candidate, FociError, Focus, Kind, Search};

@@ -18,8 +18,8 @@ use wgpu::util::DeviceExt;
 
 use super::engine::{lock, Engine, Inner};
 use super::error::GpuError;
-use super::eval::Grow;
 use super::kernels;
+use super::pool::Grow;
 use super::readback::read_mapped;
 use super::scan::Scanner;
 use super::GpuEvaluator;

@@ -42,11 +42,13 @@ pub mod codegen;
 mod engine;
 mod error;
 mod eval;
+mod field;
 pub mod foci;
 mod kernels;
 mod layout;
 mod mc;
 pub mod plan;
+mod pool;
 pub(crate) mod readback;
 mod scan;
 #[cfg(test)]
@@ -57,7 +59,8 @@ mod tables;
 
 pub use engine::{adapters_report, quiet_loader, Engine, EngineOptions};
 pub use error::GpuError;
-pub use eval::{GpuEvaluator, GpuField};
+pub use eval::GpuEvaluator;
+pub use field::GpuField;
 pub use foci::{GpuFoci, GpuFociError};
 pub use mc::{GpuMarcher, SlabField};
 pub use supercell::{GpuAtoms, GpuSupercell};

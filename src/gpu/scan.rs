@@ -10,8 +10,8 @@ use std::sync::Mutex;
 
 use super::engine::{lock, Inner};
 use super::error::GpuError;
-use super::eval::Grow;
 use super::kernels;
+use super::pool::Grow;
 
 /// Lanes per workgroup (the kernel's `WG`).
 pub const WG: u32 = 256;
