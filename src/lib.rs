@@ -18,7 +18,7 @@ pub mod budget;
 pub mod cpu;
 pub mod error;
 pub mod exact;
-pub mod fft;
+pub use spectral::fft;
 pub mod field;
 pub mod gpu;
 pub mod grid;

@@ -1,7 +1,7 @@
 //! Cosine sums as Fourier series: recognising them in expressions, merging their frequencies
 //! and convolving them exactly.
 
-use crate::fft::Complex;
+use super::fft::Complex;
 use crate::model::{Expr, PeriodicSurface, Term};
 use std::collections::BTreeMap;
 

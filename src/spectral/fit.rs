@@ -1,7 +1,7 @@
 //! The inverse of sampling: the dominant Fourier terms of a sampled periodic field, as a
 //! periodic surface.
 
-use crate::fft::{Complex, Fft3Planner, FftError};
+use super::fft::{Complex, Fft3Planner, FftError};
 use crate::model::{PeriodicSurface, Term};
 
 /// A field's K dominant Fourier terms.

@@ -35,9 +35,9 @@
 //!   tiles stay independent (design principle 1), and `--res` is free of the FFT grid's size.
 
 use super::algebra::{as_cosine_sum, is_canonical, Spectrum};
+use super::fft::{Complex, Fft3, Fft3Planner, FftError};
 use super::SpectralError;
 use crate::cpu::Evaluator;
-use crate::fft::{Complex, Fft3, Fft3Planner, FftError};
 use crate::model::{Expr, Model, PeriodicSurface};
 use crate::Domain;
 use std::sync::Arc;

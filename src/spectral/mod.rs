@@ -16,6 +16,7 @@
 //! - [`fit()`] finds the K dominant Fourier terms of a sampled periodic field.
 
 mod algebra;
+pub mod fft;
 mod fit;
 mod lower;
 
@@ -23,8 +24,8 @@ pub use algebra::{as_cosine_sum, Spectrum, PERIODIC_TOLERANCE};
 pub use fit::{fit, Fit, FitError};
 pub use lower::{lower, lower_with, sampling_resolution, LowerOptions};
 
+use super::fft::FftError;
 use crate::cpu::EvalError;
-use crate::fft::FftError;
 
 /// Why a convolution cannot be lowered to a cosine sum.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
