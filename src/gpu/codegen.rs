@@ -40,17 +40,18 @@ pub struct Program {
 use crate::model::limits::MAX_EXPONENT;
 
 /// The most numbers one kernel reads. They are loaded into registers once per lane, and
-/// shader compilers take time superlinear in their count: on lavapipe 200 numbers compile in
-/// a second and 1,300 in ten.
+/// shader compilers take time superlinear in their count (BENCHMARKS.md, "Kernel
+/// compilation").
 pub const MAX_PARAMS: usize = 1024;
 
 /// The most operations one kernel evaluates ([`kernel_size`]). The kernel is one `let` per
-/// operation, and shader compilers take time superlinear in that: on lavapipe 750 compile
-/// in about a second and 6,000 in half a minute, so larger models run on the CPU.
+/// operation, and shader compilers take time superlinear in that (BENCHMARKS.md, "Kernel
+/// compilation"), so larger models run on the CPU.
 pub const MAX_KERNEL_NODES: usize = 4096;
 
 /// The most distinct surfaces one kernel samples: the kernel unrolls each over its vec4
-/// blocks and |kz| groups, and on lavapipe 20 surfaces compile in 3 s, 40 in 9.
+/// blocks and |kz| groups, and its compile time grows with them (BENCHMARKS.md, "Kernel
+/// compilation").
 pub const MAX_KERNEL_SURFACES: usize = 32;
 
 /// The operations of the kernel for `expr`: one per node, and a power `a^n` unrolled into
@@ -388,7 +389,7 @@ impl Gen<'_> {
     /// x^n unrolled for this n: binary powering, the products of compiler-rt's __powidf2
     /// (which f64::powi uses on the CPU) in the same order, as straight-line code, so both
     /// backends round the same sequence of products. A loop per power made shader compilers
-    /// slow: on lavapipe 40 powers took 30 s to compile. A negative power divides by
+    /// slow (BENCHMARKS.md, "Kernel compilation"). A negative power divides by
     /// `div_ieee`, so x⁻ⁿ at x = 0 is ∞ on the device as on the CPU.
     fn powi(&mut self, x: String, n: i32) -> String {
         let mut e = n.unsigned_abs();

@@ -20,12 +20,11 @@
 //! # Performance
 //! The kernel reads per-row numbers from uniform buffers and writes four samples per store
 //! (`phi` works on a `vec4<f32>` of consecutive z samples). On Mesa's lavapipe, storage-buffer
-//! accesses run one lane at a time: a kernel that only stores reaches about 2.5–3 GB/s per
-//! core against memset's 8 GB/s, and that store cost is most of a sample's cost, so there the
-//! CPU path ([`crate::cpu`]) is faster than this engine. Domains whose z size is a multiple of
-//! 128 (lavapipe) or 256 (GPUs) use every lane; others leave the last lanes of each row idle.
-//! Planning (code generation, naga validation, pipeline compilation) takes a few milliseconds
-//! once per model structure.
+//! accesses run one lane at a time, and that store cost is most of a sample's cost, so there
+//! the CPU path ([`crate::cpu`]) is faster than this engine (BENCHMARKS.md, "What the module
+//! docs rest on"). Domains whose z size is a multiple of 128 (lavapipe) or 256 (GPUs) use
+//! every lane; others leave the last lanes of each row idle. Planning (code generation, naga
+//! validation, pipeline compilation) happens once per model structure.
 //!
 //! ```no_run
 //! use cand_gpu::gpu::{Engine, EngineOptions};

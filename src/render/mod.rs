@@ -32,8 +32,8 @@
 //! depth cueing (the far side of the scene fades), which together make a million-atom
 //! lattice read as 3D. Antialiasing is 4× MSAA; impostors write per-sample coverage, so
 //! sphere outlines are smoothed like triangle edges ([`Antialias`]). The geometry targets
-//! hold sRGB-encoded 8-bit values (one encode per fragment, not per sample, which on
-//! lavapipe is a quarter of the draw), so MSAA and blending average encoded values.
+//! hold sRGB-encoded 8-bit values (one encode per fragment, not per sample: a software
+//! rasteriser pays for each; BENCHMARKS.md), so MSAA and blending average encoded values.
 //!
 //! A software rasteriser pays for every fragment, so an opaque lattice seen from outside is
 //! drawn in layers from its visible faces, and deeper blocks only where occlusion queries

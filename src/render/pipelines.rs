@@ -9,8 +9,8 @@ use crate::gpu::{Engine, GpuError};
 
 /// Colour format of the geometry targets: 8-bit, holding sRGB-encoded values the shaders
 /// encode once per fragment. An sRGB target would encode every sample in the rasteriser,
-/// which on lavapipe costs a quarter of the draw; MSAA then averages encoded values, as
-/// most renderers do.
+/// which a software rasteriser pays for (BENCHMARKS.md); MSAA then averages encoded values,
+/// as most renderers do.
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 /// Colour format of the post pass's output: 8-bit sRGB, the bytes a PNG holds.
 pub const OUTPUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
