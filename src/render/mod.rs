@@ -45,10 +45,12 @@
 //! within 8 levels (edges differ by antialiasing: the GPU shades once per pixel).
 
 pub mod bonds;
+mod culling;
 mod default;
 mod error;
 mod geom;
 mod output;
+mod passes;
 mod pipelines;
 pub mod plan;
 pub mod reference;

@@ -1,22 +1,22 @@
 //! [`Renderer`]: pipelines made once, scenes uploaded once, images rendered from any camera.
+//!
+//! This module holds the renderer, its settings, targets and tiling; the passes of a tile are
+//! in [`super::passes`], the culling of a lattice in [`super::culling`], and the per-view
+//! uniforms in [`super::uniforms`].
 
 use std::time::Instant;
 
 use super::error::RenderError;
-use glam::{DMat4, DVec3};
-
-use super::geom::{frac_to_cart, normalize, reciprocal, v};
-use super::output::{padded_row_bytes, unpad_into, Image};
+use super::output::{padded_row_bytes, Image};
 use super::pipelines::{Layouts, Pipelines, COLOR_FORMAT, DEPTH_FORMAT, OUTPUT_FORMAT};
-use super::plan::{self, Block, Face, Tile};
+use super::plan::{self, Block};
 use super::scene::Scene;
 use super::shaders::Variant;
 use super::style::{Background, Color, DepthCue};
 use super::timings::{ProgressFn, Reporter, Timings};
 use super::uniforms;
-use super::upload::{GpuScene, LatticeInfo};
+use super::upload::GpuScene;
 use super::view::Camera;
-use crate::gpu::readback::read_mapped;
 use crate::gpu::{Engine, GpuError};
 
 /// How edges are antialiased.
@@ -96,39 +96,39 @@ pub const MAX_QUERIES: u32 = 4096;
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub struct Renderer {
-    engine: Engine,
-    layouts: Layouts,
-    pipelines: Vec<Pipelines>,
-    conservative_depth: bool,
-    targets: Option<Targets>,
-    blocks: Option<wgpu::Buffer>,
-    block_stride: u64,
-    queries: Queries,
-    post: wgpu::Buffer,
-    progress: Option<ProgressFn>,
+    pub(super) engine: Engine,
+    pub(super) layouts: Layouts,
+    pub(super) pipelines: Vec<Pipelines>,
+    pub(super) conservative_depth: bool,
+    pub(super) targets: Option<Targets>,
+    pub(super) blocks: Option<wgpu::Buffer>,
+    pub(super) block_stride: u64,
+    pub(super) queries: Queries,
+    pub(super) post: wgpu::Buffer,
+    pub(super) progress: Option<ProgressFn>,
 }
 
 /// Render targets for one tile size.
-struct Targets {
-    key: (u32, u32, Variant),
-    msaa: Option<wgpu::TextureView>,
-    color: wgpu::TextureView,
-    depth: wgpu::TextureView,
-    output: wgpu::Texture,
-    output_view: wgpu::TextureView,
-    readback: wgpu::Buffer,
+pub(super) struct Targets {
+    pub(super) key: (u32, u32, Variant),
+    pub(super) msaa: Option<wgpu::TextureView>,
+    pub(super) color: wgpu::TextureView,
+    pub(super) depth: wgpu::TextureView,
+    pub(super) output: wgpu::Texture,
+    pub(super) output_view: wgpu::TextureView,
+    pub(super) readback: wgpu::Buffer,
 }
 
-struct Queries {
-    set: wgpu::QuerySet,
-    resolve: wgpu::Buffer,
-    staging: wgpu::Buffer,
+pub(super) struct Queries {
+    pub(super) set: wgpu::QuerySet,
+    pub(super) resolve: wgpu::Buffer,
+    pub(super) staging: wgpu::Buffer,
 }
 
 /// One draw (or query) in a pass: the block of cells and its uniform.
-struct Item {
-    block: Block,
-    uniform: uniforms::Block,
+pub(super) struct Item {
+    pub(super) block: Block,
+    pub(super) uniform: uniforms::Block,
 }
 
 impl Renderer {
@@ -218,7 +218,7 @@ impl Renderer {
         }
     }
 
-    fn variant(&self, aa: Antialias) -> Variant {
+    pub(super) fn variant(&self, aa: Antialias) -> Variant {
         // Impostor outlines need the fragment's sample mask, which wgpu's GL backend
         // mistranslates (naga 30 writes a uint to gl_SampleMask); there MSAA becomes
         // supersampling.
@@ -235,7 +235,7 @@ impl Renderer {
         }
     }
 
-    fn pipelines_for(&mut self, variant: Variant) -> Result<usize, RenderError> {
+    pub(super) fn pipelines_for(&mut self, variant: Variant) -> Result<usize, RenderError> {
         if let Some(i) = self.pipelines.iter().position(|p| p.variant == variant) {
             return Ok(i);
         }
@@ -296,7 +296,7 @@ impl Renderer {
         Ok((image, t))
     }
 
-    fn targets(&mut self, w: u32, h: u32, variant: Variant) -> Result<(), GpuError> {
+    pub(super) fn targets(&mut self, w: u32, h: u32, variant: Variant) -> Result<(), GpuError> {
         if self.targets.as_ref().is_some_and(|t| t.key == (w, h, variant)) {
             return Ok(());
         }
@@ -368,7 +368,7 @@ impl Renderer {
     }
 
     /// The block uniform buffer, grown to hold `n` entries.
-    fn block_buffer(&mut self, n: usize) -> Result<wgpu::Buffer, GpuError> {
+    pub(super) fn block_buffer(&mut self, n: usize) -> Result<wgpu::Buffer, GpuError> {
         let need = self.block_stride * n.max(1) as u64;
         if let Some(b) = self.blocks.as_ref().filter(|b| b.size() >= need) {
             return Ok(b.clone());
@@ -387,7 +387,7 @@ impl Renderer {
         Ok(b)
     }
 
-    fn bind_group(&self, scene: &GpuScene, blocks: &wgpu::Buffer) -> wgpu::BindGroup {
+    pub(super) fn bind_group(&self, scene: &GpuScene, blocks: &wgpu::Buffer) -> wgpu::BindGroup {
         fn whole(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
             wgpu::BindGroupEntry {
                 binding,
@@ -415,691 +415,5 @@ impl Renderer {
                 sized(4, &scene.mesh_params, std::mem::size_of::<uniforms::Mesh>()),
             ],
         })
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn render_tile(
-        &mut self,
-        p: usize,
-        scene: &GpuScene,
-        camera: &Camera,
-        settings: &RenderSettings,
-        tile: &Tile,
-        image: &mut Image,
-        t: &mut Timings,
-    ) -> Result<(), RenderError> {
-        let start = Instant::now();
-        let variant = self.pipelines[p].variant;
-        self.targets(tile.rw, tile.rh, variant)?;
-        let ss = variant.ss;
-        let frame = frame_uniform(scene, camera, settings, tile, ss);
-        let queue = self.engine.queue();
-        queue.write_buffer(&scene.frame, 0, bytemuck::bytes_of(&frame));
-        write_mesh_uniforms(queue, scene, camera, false);
-        // The geometry targets hold sRGB-encoded values (see COLOR_FORMAT).
-        let background = match settings.background {
-            Background::Color(Color([r, g, b])) => wgpu::Color {
-                r: r as f64,
-                g: g as f64,
-                b: b as f64,
-                a: 1.0,
-            },
-            Background::Transparent => wgpu::Color::TRANSPARENT,
-        };
-        let cull = Culling::new(scene.lattice.as_ref(), camera, settings.cull);
-        t.add("plan", start.elapsed());
-
-        // Geometry passes: the outer layer, then every deeper layer's visible blocks, until
-        // the box of what is left is hidden.
-        let start = Instant::now();
-        let mut draws = cull.first_layer();
-        let mut pass = 0;
-        let mut first = true;
-        let mut sink = self.progress.take();
-        let mut report = Reporter::new(sink.as_mut(), "draw layers");
-        let layers = cull.layers() as u64;
-        let outcome = loop {
-            let (queries, untested) = cull.queries_after(pass);
-            t.atoms_drawn += draws.iter().map(|b| b.cells() * cull.sites as u64).sum::<u64>();
-            let results = match self.geometry_pass(p, scene, &cull, &draws, &queries, first, background) {
-                Ok(r) => r,
-                Err(e) => break Err(e),
-            };
-            first = false;
-            report.tick(pass as u64 + 1, layers);
-            if queries.is_empty() {
-                break Ok(());
-            }
-            t.cull_rounds += 1;
-            // Query 0 is the box of every cell not yet drawn.
-            if results[0] == 0 {
-                break Ok(());
-            }
-            draws = queries[1..]
-                .iter()
-                .zip(&results[1..])
-                .filter(|(_, &r)| r > 0)
-                .map(|(b, _)| *b)
-                .collect();
-            draws.extend(untested);
-            pass += 1;
-        };
-        report.finish(layers);
-        self.progress = sink;
-        outcome?;
-        self.final_pass(p, scene, camera)?;
-        // Waiting here keeps the draw's time in "draw" when there was no final pass to wait for.
-        self.engine.inner.wait("drawing", None)?;
-        t.add("draw", start.elapsed());
-
-        let start = Instant::now();
-        self.post_pass(p, scene, camera, settings, tile, ss)?;
-        t.add("post", start.elapsed());
-
-        let start = Instant::now();
-        self.read_tile(tile, image)?;
-        t.add("readback", start.elapsed());
-        Ok(())
-    }
-
-    /// One geometry pass: opaque meshes (first pass only), the atoms and bonds of `draws`,
-    /// then occlusion boxes for `queries`; returns the samples that passed per query.
-    #[allow(clippy::too_many_arguments)]
-    fn geometry_pass(
-        &mut self,
-        p: usize,
-        scene: &GpuScene,
-        cull: &Culling,
-        draws: &[Block],
-        queries: &[Block],
-        first: bool,
-        background: wgpu::Color,
-    ) -> Result<Vec<u64>, RenderError> {
-        let items: Vec<Item> = draws
-            .iter()
-            .map(|&b| Item {
-                block: b,
-                uniform: cull.uniform(b),
-            })
-            .chain(queries.iter().map(|&b| Item {
-                block: b,
-                uniform: cull.uniform(b),
-            }))
-            .collect();
-        let blocks = self.block_buffer(items.len())?;
-        let stride = self.block_stride as usize;
-        let mut bytes = vec![0u8; stride * items.len().max(1)];
-        for (i, it) in items.iter().enumerate() {
-            bytes[i * stride..i * stride + std::mem::size_of::<uniforms::Block>()]
-                .copy_from_slice(bytemuck::bytes_of(&it.uniform));
-        }
-        let bind = self.bind_group(scene, &blocks);
-        let pipes = &self.pipelines[p];
-        let targets = self.targets.as_ref().expect("targets are allocated before a pass");
-        let inner = &self.engine.inner;
-        let nq = queries.len() as u32;
-        let what = format!(
-            "drawing {} blocks of cells and {} occlusion boxes",
-            draws.len(),
-            queries.len()
-        );
-        let submission = inner.scoped(&what, bytes.len() as u64, || {
-            inner.queue.write_buffer(&blocks, 0, &bytes);
-            let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("cand-gpu render geometry"),
-            });
-            {
-                let mut rp = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("cand-gpu render geometry pass"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: targets.msaa.as_ref().unwrap_or(&targets.color),
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: if first {
-                                wgpu::LoadOp::Clear(background)
-                            } else {
-                                wgpu::LoadOp::Load
-                            },
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &targets.depth,
-                        depth_ops: Some(wgpu::Operations {
-                            load: if first {
-                                wgpu::LoadOp::Clear(1.0)
-                            } else {
-                                wgpu::LoadOp::Load
-                            },
-                            store: wgpu::StoreOp::Store,
-                        }),
-                        stencil_ops: None,
-                    }),
-                    timestamp_writes: None,
-                    occlusion_query_set: (nq > 0).then_some(&self.queries.set),
-                    multiview_mask: None,
-                });
-                if first {
-                    rp.set_pipeline(&pipes.mesh_opaque);
-                    for m in scene.meshes.iter().filter(|m| m.item.opacity >= 1.0) {
-                        draw_mesh(&mut rp, &bind, scene, m);
-                    }
-                }
-                let offset = |i: usize| (i * stride) as u32;
-                let mesh0 = 0u32;
-                if cull.sites > 0 {
-                    rp.set_pipeline(&pipes.atoms);
-                    for (i, it) in items[..draws.len()].iter().enumerate() {
-                        rp.set_bind_group(0, &bind, &[offset(i), mesh0]);
-                        rp.draw(0..4, 0..(it.block.cells() * cull.sites as u64) as u32);
-                    }
-                }
-                if cull.bonds > 0 {
-                    rp.set_pipeline(&pipes.bonds);
-                    for (i, it) in items[..draws.len()].iter().enumerate() {
-                        rp.set_bind_group(0, &bind, &[offset(i), mesh0]);
-                        rp.draw(0..36, 0..(it.block.cells() * cull.bonds as u64) as u32);
-                    }
-                }
-                if nq > 0 {
-                    rp.set_pipeline(&pipes.cull);
-                    for q in 0..queries.len() {
-                        rp.set_bind_group(0, &bind, &[offset(draws.len() + q), mesh0]);
-                        rp.begin_occlusion_query(q as u32);
-                        rp.draw(0..36, 0..1);
-                        rp.end_occlusion_query();
-                    }
-                }
-            }
-            if nq > 0 {
-                encoder.resolve_query_set(&self.queries.set, 0..nq, &self.queries.resolve, 0);
-                encoder.copy_buffer_to_buffer(&self.queries.resolve, 0, &self.queries.staging, 0, nq as u64 * 8);
-            }
-            inner.queue.submit([encoder.finish()])
-        })?;
-        if nq == 0 {
-            return Ok(Vec::new());
-        }
-        let results = read_mapped(
-            inner,
-            &self.queries.staging,
-            nq as u64 * 8,
-            submission,
-            "reading occlusion queries",
-            bytemuck::pod_collect_to_vec::<u8, u64>,
-        )?;
-        Ok(results)
-    }
-
-    /// Transparent meshes, sorted back to front, and the MSAA resolve.
-    fn final_pass(&mut self, p: usize, scene: &GpuScene, camera: &Camera) -> Result<(), RenderError> {
-        let blend: Vec<_> = scene.meshes.iter().filter(|m| m.item.opacity < 1.0).collect();
-        let targets = self.targets.as_ref().expect("targets are allocated before a pass");
-        if blend.is_empty() && targets.msaa.is_none() {
-            return Ok(());
-        }
-        let blocks = self.block_buffer(1)?;
-        let bind = self.bind_group(scene, &blocks);
-        let targets = self.targets.as_ref().expect("targets are allocated before a pass");
-        let inner = &self.engine.inner;
-        let pipes = &self.pipelines[p];
-        let submission = inner.scoped("drawing transparent meshes", 0, || {
-            write_mesh_uniforms(&inner.queue, scene, camera, true);
-            for m in &blend {
-                let sorted = sorted_indices(&m.item, camera);
-                inner.queue.write_buffer(&m.indices, 0, bytemuck::cast_slice(&sorted));
-            }
-            let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("cand-gpu render final"),
-            });
-            {
-                let (view, resolve) = match &targets.msaa {
-                    Some(m) => (m, Some(&targets.color)),
-                    None => (&targets.color, None),
-                };
-                let mut rp = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("cand-gpu render transparent pass"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view,
-                        depth_slice: None,
-                        resolve_target: resolve,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Load,
-                            store: if resolve.is_some() {
-                                wgpu::StoreOp::Discard
-                            } else {
-                                wgpu::StoreOp::Store
-                            },
-                        },
-                    })],
-                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &targets.depth,
-                        depth_ops: Some(wgpu::Operations {
-                            load: wgpu::LoadOp::Load,
-                            store: wgpu::StoreOp::Store,
-                        }),
-                        stencil_ops: None,
-                    }),
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                });
-                if !blend.is_empty() {
-                    rp.set_pipeline(&pipes.mesh_blend);
-                    for m in &blend {
-                        draw_mesh(&mut rp, &bind, scene, m);
-                    }
-                }
-            }
-            inner.queue.submit([encoder.finish()])
-        })?;
-        inner.wait("drawing transparent meshes", Some(submission))?;
-        Ok(())
-    }
-
-    fn post_pass(
-        &mut self,
-        p: usize,
-        scene: &GpuScene,
-        camera: &Camera,
-        settings: &RenderSettings,
-        tile: &Tile,
-        ss: u32,
-    ) -> Result<(), RenderError> {
-        let aspect = settings.width as f64 / settings.height as f64;
-        let [hx, hy] = camera.half_extent(aspect);
-        let (ao, radius, strength, fog) = match scene.depth_cue {
-            DepthCue::Ssao { radius, strength, fog } => (1, radius, strength, fog),
-            DepthCue::None => (0, 1.0, 0.0, 0.0),
-        };
-        // Fog runs over the depths the scene occupies (the camera's planes have slack).
-        let (first, last) = camera.scene_depths();
-        let background = match settings.background {
-            Background::Color(c) => {
-                let l = c.linear();
-                [l[0], l[1], l[2], 1.0]
-            }
-            Background::Transparent => [0.0; 4],
-        };
-        let u = uniforms::Post {
-            viewport: [
-                (settings.width * ss) as f32,
-                (settings.height * ss) as f32,
-                (tile.rx * ss as i64) as f32,
-                (tile.ry * ss as i64) as f32,
-            ],
-            lens: [
-                hx as f32,
-                hy as f32,
-                if camera.is_perspective() { 1.0 } else { 0.0 },
-                ss as f32,
-            ],
-            depth: [camera.near as f32, camera.far as f32, first as f32, last as f32],
-            cue: [radius, strength, fog, 0.0],
-            background,
-            flags: [ao, AO_MAX_PIXELS * ss, 0, 0],
-        };
-        let targets = self.targets.as_ref().expect("targets are allocated before a pass");
-        let ms = usize::from(self.pipelines[p].variant.samples > 1);
-        let inner = &self.engine.inner;
-        let pipes = &self.pipelines[p];
-        let submission = inner.scoped("the post pass", 0, || {
-            inner.queue.write_buffer(&self.post, 0, bytemuck::bytes_of(&u));
-            let bind = inner.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("cand-gpu render post bind group"),
-                layout: &self.layouts.post[ms],
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: self.post.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::TextureView(&targets.color),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::TextureView(&targets.depth),
-                    },
-                ],
-            });
-            let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("cand-gpu render post"),
-            });
-            {
-                let mut rp = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("cand-gpu render post pass"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &targets.output_view,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: None,
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                });
-                rp.set_pipeline(&pipes.post);
-                rp.set_bind_group(0, &bind, &[]);
-                rp.draw(0..3, 0..1);
-            }
-            inner.queue.submit([encoder.finish()])
-        })?;
-        inner.wait("the post pass", Some(submission))?;
-        Ok(())
-    }
-
-    fn read_tile(&mut self, tile: &Tile, image: &mut Image) -> Result<(), RenderError> {
-        let targets = self.targets.as_ref().expect("targets are allocated before a pass");
-        let inner = &self.engine.inner;
-        let pitch = padded_row_bytes(tile.w);
-        let bytes = pitch as u64 * tile.h as u64;
-        let what = format!("reading back a {}×{} tile", tile.w, tile.h);
-        let submission = inner.scoped(&what, bytes, || {
-            let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("cand-gpu render readback"),
-            });
-            encoder.copy_texture_to_buffer(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &targets.output,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d {
-                        x: (tile.x as i64 - tile.rx) as u32,
-                        y: (tile.y as i64 - tile.ry) as u32,
-                        z: 0,
-                    },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                wgpu::TexelCopyBufferInfo {
-                    buffer: &targets.readback,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(pitch),
-                        rows_per_image: Some(tile.h),
-                    },
-                },
-                wgpu::Extent3d {
-                    width: tile.w,
-                    height: tile.h,
-                    depth_or_array_layers: 1,
-                },
-            );
-            inner.queue.submit([encoder.finish()])
-        })?;
-        read_mapped(inner, &targets.readback, bytes, submission, &what, |src| {
-            unpad_into(image, src, tile.x, tile.y, tile.w, tile.h)
-        })?;
-        Ok(())
-    }
-}
-
-fn draw_mesh(rp: &mut wgpu::RenderPass<'_>, bind: &wgpu::BindGroup, scene: &GpuScene, m: &super::upload::GpuMesh) {
-    rp.set_bind_group(0, bind, &[0, (m.slot as u64 * scene.mesh_stride) as u32]);
-    rp.set_vertex_buffer(0, m.vertices.slice(..));
-    rp.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
-    rp.draw_indexed(0..m.index_count, 0, 0..m.item.copies() as u32);
-}
-
-/// Sets each mesh's copy order for this view: near copies first for opaque meshes (fewer
-/// shaded fragments), far first for transparent ones (correct blending).
-fn write_mesh_uniforms(queue: &wgpu::Queue, scene: &GpuScene, camera: &Camera, transparent: bool) {
-    if scene.mesh_uniforms.is_empty() {
-        return;
-    }
-    let stride = scene.mesh_stride as usize;
-    let mut bytes = vec![0u8; stride * scene.mesh_uniforms.len()];
-    for (i, u) in scene.mesh_uniforms.iter().enumerate() {
-        let mut u = *u;
-        let cell = u.cell.map(|c| glam::Vec4::from_array(c).truncate().as_dvec3());
-        // Copies along +cell[a] come nearer the camera when the camera looks against it.
-        u.repeat[3] = (0..3)
-            .filter(|&a| (cell[a].dot(v(camera.forward)) < 0.0) != transparent)
-            .map(|a| 1 << a)
-            .sum();
-        bytes[i * stride..i * stride + std::mem::size_of::<uniforms::Mesh>()].copy_from_slice(bytemuck::bytes_of(&u));
-    }
-    queue.write_buffer(&scene.mesh_params, 0, &bytes);
-}
-
-/// The triangles of `item` sorted by depth, farthest first, for blending.
-fn sorted_indices(item: &super::scene::MeshItem, camera: &Camera) -> Vec<u32> {
-    let m = &item.mesh;
-    let f = v(camera.forward);
-    let mut keyed: Vec<(f64, [u32; 3])> = m
-        .indices
-        .chunks_exact(3)
-        .map(|t| {
-            let c = [0, 1, 2].map(|a| t.iter().map(|&i| m.positions[i as usize][a] as f64).sum::<f64>() / 3.0);
-            (-(v(c) + v(item.origin)).dot(f), [t[0], t[1], t[2]])
-        })
-        .collect();
-    keyed.sort_by(|a, b| a.0.total_cmp(&b.0));
-    keyed.into_iter().flat_map(|(_, t)| t).collect()
-}
-
-fn frame_uniform(
-    scene: &GpuScene,
-    camera: &Camera,
-    settings: &RenderSettings,
-    tile: &Tile,
-    ss: u32,
-) -> uniforms::Frame {
-    let aspect = settings.width as f64 / settings.height as f64;
-    let (w, h) = (settings.width as f64, settings.height as f64);
-    // The tile's part of the full view, as a scale and shift of clip-space x and y.
-    let (x0, x1) = (tile.rx as f64, tile.rx as f64 + tile.rw as f64);
-    let (y0, y1) = (tile.ry as f64, tile.ry as f64 + tile.rh as f64);
-    let (nx0, nx1) = (2.0 * x0 / w - 1.0, 2.0 * x1 / w - 1.0);
-    let (ny0, ny1) = (1.0 - 2.0 * y0 / h, 1.0 - 2.0 * y1 / h);
-    let (sx, sy) = (2.0 / (nx1 - nx0), 2.0 / (ny0 - ny1));
-    let (cx, cy) = ((nx0 + nx1) / 2.0, (ny0 + ny1) / 2.0);
-    let window = DMat4::from_cols_array_2d(&[
-        [sx, 0.0, 0.0, 0.0],
-        [0.0, sy, 0.0, 0.0],
-        [0.0, 0.0, 1.0, 0.0],
-        [-sx * cx, -sy * cy, 0.0, 1.0],
-    ]);
-    let proj = window * DMat4::from_cols_array_2d(&camera.projection_matrix(aspect));
-    let [hx, hy] = camera.half_extent(aspect);
-    let l = &scene.lighting;
-    let light = normalize(v(l.direction.map(f64::from))).unwrap_or(DVec3::Z);
-    let (cell, origin, reps, bonds) = match &scene.lattice {
-        Some(lat) => (
-            lat.cell.map(v),
-            lat.origin - scene.centre,
-            [lat.reps[0], lat.reps[1], lat.reps[2], lat.sites],
-            lat.bonds,
-        ),
-        None => ([DVec3::ZERO; 3], DVec3::ZERO, [0; 4], 0),
-    };
-    let v4 = |v: DVec3| v.as_vec3().extend(0.0).to_array();
-    uniforms::Frame {
-        view: DMat4::from_cols_array_2d(&camera.view_matrix(scene.centre.to_array()))
-            .as_mat4()
-            .to_cols_array_2d(),
-        proj: proj.as_mat4().to_cols_array_2d(),
-        viewport: [
-            (w * ss as f64) as f32,
-            (h * ss as f64) as f32,
-            (tile.rx * ss as i64) as f32,
-            (tile.ry * ss as i64) as f32,
-        ],
-        lens: [
-            hx as f32,
-            hy as f32,
-            if camera.is_perspective() { 1.0 } else { 0.0 },
-            0.0,
-        ],
-        depth: [camera.near as f32, camera.far as f32, 0.0, 0.0],
-        light: v4(light),
-        material: [l.ambient, l.diffuse, l.specular, l.shininess],
-        cell: cell.map(v4),
-        origin: v4(origin),
-        reps,
-        counts: [bonds, 0, 0, 0],
-    }
-}
-
-/// Which cells to draw, in which order, for one camera.
-struct Culling {
-    reps: [u32; 3],
-    faces: [Face; 3],
-    /// Layer boundaries; empty when not culling (every cell in one layer).
-    schedule: Vec<u32>,
-    sites: u32,
-    bonds: u32,
-    cell: [[f64; 3]; 3],
-    origin: DVec3,
-    recip: [DVec3; 3],
-    extent_lo: DVec3,
-    extent_hi: DVec3,
-    camera: Camera,
-    edge: u32,
-    max_cells: u64,
-}
-
-impl Culling {
-    fn new(lattice: Option<&LatticeInfo>, camera: &Camera, enabled: bool) -> Culling {
-        let Some(l) = lattice else {
-            return Culling {
-                reps: [0; 3],
-                faces: [Face::Neither; 3],
-                schedule: Vec::new(),
-                sites: 0,
-                bonds: 0,
-                cell: [[0.0; 3]; 3],
-                origin: DVec3::ZERO,
-                recip: [DVec3::ZERO; 3],
-                extent_lo: DVec3::ZERO,
-                extent_hi: DVec3::ZERO,
-                camera: *camera,
-                edge: 1,
-                max_cells: 1,
-            };
-        };
-        let recip = reciprocal(&l.cell).unwrap_or([DVec3::ZERO; 3]);
-        let faces = [0, 1, 2].map(|a| faces_seen(camera, &recip[a], l.origin, l.reps[a]));
-        let cull = enabled && faces.iter().any(|&f| f != Face::Neither);
-        let per_cell = l.sites.max(l.bonds).max(1) as u64;
-        Culling {
-            reps: l.reps,
-            faces,
-            schedule: if cull {
-                plan::schedule(l.reps, faces)
-            } else {
-                Vec::new()
-            },
-            sites: l.sites,
-            bonds: l.bonds,
-            cell: l.cell,
-            origin: l.origin,
-            recip,
-            extent_lo: l.extent_lo,
-            extent_hi: l.extent_hi,
-            camera: *camera,
-            edge: plan::block_edge(l.reps),
-            max_cells: (MAX_INSTANCES_PER_DRAW / per_cell).max(1),
-        }
-    }
-
-    /// Layers in the schedule (1 without culling).
-    fn layers(&self) -> usize {
-        self.schedule.len().saturating_sub(1).max(1)
-    }
-
-    /// The blocks drawn without a test: the outer layer, or everything.
-    fn first_layer(&self) -> Vec<Block> {
-        if self.sites == 0 && self.bonds == 0 {
-            return Vec::new();
-        }
-        let blocks = if self.schedule.len() < 2 {
-            vec![Block::all(self.reps)]
-        } else {
-            plan::layer(self.reps, self.faces, self.schedule[0], self.schedule[1])
-        };
-        self.order(blocks.iter().flat_map(|b| b.split(u32::MAX, self.max_cells)).collect())
-    }
-
-    /// The occlusion boxes to test after pass `pass`: the box of every cell not yet drawn,
-    /// then the blocks of the next layer, at most [`MAX_QUERIES`] in all; and the blocks
-    /// past that many, to draw untested (which is always correct).
-    fn queries_after(&self, pass: usize) -> (Vec<Block>, Vec<Block>) {
-        if self.schedule.len() < pass + 3 {
-            return (Vec::new(), Vec::new());
-        }
-        let rest = plan::inner(self.reps, self.faces, self.schedule[pass + 1]);
-        if rest.is_empty() {
-            return (Vec::new(), Vec::new());
-        }
-        let next = plan::layer(self.reps, self.faces, self.schedule[pass + 1], self.schedule[pass + 2]);
-        let mut tested = vec![rest];
-        tested.extend(self.order(next.iter().flat_map(|b| b.split(self.edge, self.max_cells)).collect()));
-        let untested = tested.split_off(tested.len().min(MAX_QUERIES as usize));
-        (tested, untested)
-    }
-
-    /// `blocks` sorted front to back.
-    fn order(&self, mut blocks: Vec<Block>) -> Vec<Block> {
-        let key = |b: &Block| {
-            let c = [0, 1, 2].map(|a| (b.lo[a] + b.hi[a]) as f64 / 2.0);
-            (self.origin + frac_to_cart(&self.cell, c) - v(self.camera.eye)).dot(v(self.camera.forward))
-        };
-        blocks.sort_by(|a, b| key(a).total_cmp(&key(b)));
-        blocks
-    }
-
-    /// The uniform of block `b`: cells, their order (nearer first) and the box holding what
-    /// they draw.
-    fn uniform(&self, b: Block) -> uniforms::Block {
-        let mut flip = 0;
-        for a in 0..3 {
-            let high = if self.camera.is_perspective() {
-                let eye = self.recip[a].dot(v(self.camera.eye) - self.origin);
-                eye > (b.lo[a] + b.hi[a]) as f64 / 2.0
-            } else {
-                self.recip[a].dot(v(self.camera.forward)) < 0.0
-            };
-            if high {
-                flip |= 1 << a;
-            }
-        }
-        let d = b.dims();
-        let lo = [0, 1, 2].map(|a| (b.lo[a] as f64 + self.extent_lo[a]) as f32);
-        let hi = [0, 1, 2].map(|a| ((b.hi[a] as f64 - 1.0) + self.extent_hi[a]) as f32);
-        uniforms::Block {
-            lo: [b.lo[0], b.lo[1], b.lo[2], flip],
-            dims: [d[0], d[1], d[2], self.sites],
-            box_lo: [lo[0], lo[1], lo[2], 0.0],
-            box_hi: [hi[0], hi[1], hi[2], 0.0],
-        }
-    }
-}
-
-/// The face of lattice axis `a` (reciprocal row `g`, `n` cells) that `camera` sees.
-fn faces_seen(camera: &Camera, g: &DVec3, origin: DVec3, n: u32) -> Face {
-    if camera.is_perspective() {
-        let f = g.dot(v(camera.eye) - origin);
-        if f < 0.0 {
-            Face::Min
-        } else if f > n as f64 {
-            Face::Max
-        } else {
-            Face::Neither
-        }
-    } else {
-        let s = -g.dot(v(camera.forward));
-        let scale = g.length();
-        if s > 1e-9 * scale {
-            Face::Max
-        } else if s < -1e-9 * scale {
-            Face::Min
-        } else {
-            Face::Neither
-        }
     }
 }

@@ -1,8 +1,16 @@
-//! Structs shared by host and device, `#[repr(C)]` and [`bytemuck::Pod`], mirrored in
+//! Structs shared by host and device, `#[repr(C)]` and [`bytemuck::Pod`], and how each view
+//! fills them (the frame, the meshes' copy order), mirrored in
 //! `wgsl/render_common.wgsl` and `wgsl/render_post.wgsl`. A test (`gpu::shader_tests`)
 //! holds their sizes and offsets equal to naga's layout of the WGSL in every variant.
 
 use bytemuck::{Pod, Zeroable};
+use glam::{DMat4, DVec3};
+
+use super::geom::{normalize, v};
+use super::plan::Tile;
+use super::renderer::RenderSettings;
+use super::upload::GpuScene;
+use super::view::Camera;
 
 /// Per tile: camera, lens, light and the lattice (WGSL `struct Frame`).
 #[repr(C)]
@@ -118,4 +126,90 @@ pub struct Post {
     pub background: [f32; 4],
     /// Depth cue on (x), most pixels of the occlusion radius (y).
     pub flags: [u32; 4],
+}
+
+/// Sets each mesh's copy order for this view: near copies first for opaque meshes (fewer
+/// shaded fragments), far first for transparent ones (correct blending).
+pub(super) fn write_mesh_uniforms(queue: &wgpu::Queue, scene: &GpuScene, camera: &Camera, transparent: bool) {
+    if scene.mesh_uniforms.is_empty() {
+        return;
+    }
+    let stride = scene.mesh_stride as usize;
+    let mut bytes = vec![0u8; stride * scene.mesh_uniforms.len()];
+    for (i, u) in scene.mesh_uniforms.iter().enumerate() {
+        let mut u = *u;
+        let cell = u.cell.map(|c| glam::Vec4::from_array(c).truncate().as_dvec3());
+        // Copies along +cell[a] come nearer the camera when the camera looks against it.
+        u.repeat[3] = (0..3)
+            .filter(|&a| (cell[a].dot(v(camera.forward)) < 0.0) != transparent)
+            .map(|a| 1 << a)
+            .sum();
+        bytes[i * stride..i * stride + std::mem::size_of::<Mesh>()].copy_from_slice(bytemuck::bytes_of(&u));
+    }
+    queue.write_buffer(&scene.mesh_params, 0, &bytes);
+}
+
+/// The frame uniform of `tile` for `camera`: matrices (the tile's part of the view), lens,
+/// depth range, lighting and the lattice.
+pub(super) fn frame_uniform(
+    scene: &GpuScene,
+    camera: &Camera,
+    settings: &RenderSettings,
+    tile: &Tile,
+    ss: u32,
+) -> Frame {
+    let aspect = settings.width as f64 / settings.height as f64;
+    let (w, h) = (settings.width as f64, settings.height as f64);
+    // The tile's part of the full view, as a scale and shift of clip-space x and y.
+    let (x0, x1) = (tile.rx as f64, tile.rx as f64 + tile.rw as f64);
+    let (y0, y1) = (tile.ry as f64, tile.ry as f64 + tile.rh as f64);
+    let (nx0, nx1) = (2.0 * x0 / w - 1.0, 2.0 * x1 / w - 1.0);
+    let (ny0, ny1) = (1.0 - 2.0 * y0 / h, 1.0 - 2.0 * y1 / h);
+    let (sx, sy) = (2.0 / (nx1 - nx0), 2.0 / (ny0 - ny1));
+    let (cx, cy) = ((nx0 + nx1) / 2.0, (ny0 + ny1) / 2.0);
+    let window = DMat4::from_cols_array_2d(&[
+        [sx, 0.0, 0.0, 0.0],
+        [0.0, sy, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.0],
+        [-sx * cx, -sy * cy, 0.0, 1.0],
+    ]);
+    let proj = window * DMat4::from_cols_array_2d(&camera.projection_matrix(aspect));
+    let [hx, hy] = camera.half_extent(aspect);
+    let l = &scene.lighting;
+    let light = normalize(v(l.direction.map(f64::from))).unwrap_or(DVec3::Z);
+    let (cell, origin, reps, bonds) = match &scene.lattice {
+        Some(lat) => (
+            lat.cell.map(v),
+            lat.origin - scene.centre,
+            [lat.reps[0], lat.reps[1], lat.reps[2], lat.sites],
+            lat.bonds,
+        ),
+        None => ([DVec3::ZERO; 3], DVec3::ZERO, [0; 4], 0),
+    };
+    let v4 = |v: DVec3| v.as_vec3().extend(0.0).to_array();
+    Frame {
+        view: DMat4::from_cols_array_2d(&camera.view_matrix(scene.centre.to_array()))
+            .as_mat4()
+            .to_cols_array_2d(),
+        proj: proj.as_mat4().to_cols_array_2d(),
+        viewport: [
+            (w * ss as f64) as f32,
+            (h * ss as f64) as f32,
+            (tile.rx * ss as i64) as f32,
+            (tile.ry * ss as i64) as f32,
+        ],
+        lens: [
+            hx as f32,
+            hy as f32,
+            if camera.is_perspective() { 1.0 } else { 0.0 },
+            0.0,
+        ],
+        depth: [camera.near as f32, camera.far as f32, 0.0, 0.0],
+        light: v4(light),
+        material: [l.ambient, l.diffuse, l.specular, l.shininess],
+        cell: cell.map(v4),
+        origin: v4(origin),
+        reps,
+        counts: [bonds, 0, 0, 0],
+    }
 }
