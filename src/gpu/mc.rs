@@ -49,14 +49,14 @@ const WG: u32 = 64;
 
 /// Word offsets of the tables in the uniform [`table_words`] fills, in its order (prepended to
 /// the kernel under the same names).
-const TRI_COUNT_AT: usize = 0;
-const TRI_EDGES_AT: usize = TRI_COUNT_AT + 256;
-const CAP_COUNT_AT: usize = TRI_EDGES_AT + 256 * MAX_TRIS;
-const CAP_TRIS_AT: usize = CAP_COUNT_AT + 6 * 16;
-const FACE_CORNERS_AT: usize = CAP_TRIS_AT + 6 * 16 * MAX_CAP_TRIS;
-const EDGE_LOW_AT: usize = FACE_CORNERS_AT + 6;
+pub(crate) const TRI_COUNT_AT: usize = 0;
+pub(crate) const TRI_EDGES_AT: usize = TRI_COUNT_AT + 256;
+pub(crate) const CAP_COUNT_AT: usize = TRI_EDGES_AT + 256 * MAX_TRIS;
+pub(crate) const CAP_TRIS_AT: usize = CAP_COUNT_AT + 6 * 16;
+pub(crate) const FACE_CORNERS_AT: usize = CAP_TRIS_AT + 6 * 16 * MAX_CAP_TRIS;
+pub(crate) const EDGE_LOW_AT: usize = FACE_CORNERS_AT + 6;
 /// Words of tables.
-const TABLE_WORDS: usize = EDGE_LOW_AT + 12;
+pub(crate) const TABLE_WORDS: usize = EDGE_LOW_AT + 12;
 /// The vec4s of the kernel's uniform array of tables.
 const TABLE_VEC4: usize = TABLE_WORDS.div_ceil(4);
 

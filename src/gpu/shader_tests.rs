@@ -335,6 +335,36 @@ fn the_marching_cubes_kernels_validate_and_match_mc() {
 }
 
 #[test]
+fn the_marching_cubes_table_offsets_follow_the_tables() {
+    use super::mc::*;
+    use crate::mesh::tables as t;
+    let lens = [
+        t::TRI_COUNT.len(),
+        t::TRI_EDGES.len() * t::MAX_TRIS,
+        t::CAP_COUNT.iter().flatten().count(),
+        t::CAP_TRIS.iter().flatten().count() * t::MAX_CAP_TRIS,
+        t::FACE_CORNERS.len(),
+        t::EDGE_LOW.len(),
+    ];
+    let starts = [
+        TRI_COUNT_AT,
+        TRI_EDGES_AT,
+        CAP_COUNT_AT,
+        CAP_TRIS_AT,
+        FACE_CORNERS_AT,
+        EDGE_LOW_AT,
+        TABLE_WORDS,
+    ];
+    for (i, len) in lens.iter().enumerate() {
+        assert_eq!(starts[i] + len, starts[i + 1], "table {i}");
+    }
+    let words = table_words();
+    assert_eq!(words.len(), TABLE_WORDS.div_ceil(4) * 4);
+    assert_eq!(words[TRI_EDGES_AT - 1], t::TRI_COUNT[255] as u32);
+    assert_eq!(words[EDGE_LOW_AT..TABLE_WORDS], t::EDGE_LOW.map(u32::from));
+}
+
+#[test]
 fn the_scan_kernels_validate_and_match_level() {
     use super::scan::Level as L;
     Checked::default("prefix sum", &super::scan::shader_source())
