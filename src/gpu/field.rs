@@ -27,7 +27,8 @@ impl std::fmt::Debug for GpuField {
 }
 
 impl GpuField {
-    /// An unfilled field for `domain` (see [`GpuEvaluator::eval_to_field`]).
+    /// An unfilled field for `domain` (see
+    /// [`GpuEvaluator::eval_to_field`](super::GpuEvaluator::eval_to_field)).
     ///
     /// # Errors
     /// [`GpuError::TooLarge`] when it exceeds the device's buffer size, device errors.
