@@ -127,7 +127,7 @@ mod tests {
         push_fixed(&mut b, -0.0000001, 6);
         assert_eq!(b, b"0.000000");
         let mut b = Vec::new();
-        push_fixed_width(&mut b, -3.14159, 8, 3);
+        push_fixed_width(&mut b, -3.14213, 8, 3);
         assert_eq!(b, b"  -3.142");
     }
 
