@@ -13,7 +13,9 @@ use crate::model::{Binary, Expr, FociField, Model, PeriodicSurface};
 /// Whether a focus is a maximum or a minimum.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Kind {
+    /// A local maximum.
     Max,
+    /// A local minimum.
     Min,
 }
 
@@ -22,6 +24,7 @@ pub enum Kind {
 pub struct Focus {
     /// Fractional position in [0, 1)³.
     pub frac: [f64; 3],
+    /// Maximum or minimum.
     pub kind: Kind,
     /// The field (ρ or φ) at the focus.
     pub value: f64,
@@ -33,10 +36,13 @@ pub struct Focus {
 /// Why foci cannot be searched.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FociError {
+    /// A term's h/λ is not an integer vector.
     #[error("the model's field is not periodic over one cell (a term's h/λ is not an integer vector); foci are searched in one periodic cell")]
     NotCellPeriodic,
+    /// The field could not be evaluated.
     #[error(transparent)]
     Eval(#[from] crate::cpu::EvalError),
+    /// Fewer than 4 samples per cell edge.
     #[error("the foci search needs at least 4 samples per cell edge (got {0})")]
     Resolution(u32),
     /// Samples of the searched field that are ±∞ or NaN (a pole of φ, or of its Laplacian).

@@ -22,8 +22,13 @@ pub struct Locus {
 /// Why loci cannot be searched.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LociError {
+    /// The surfaces have no common period within 8 cells.
     #[error("the surfaces do not repeat within 8 cells along axis {axis} (h/λ is not a ratio of small integers)")]
-    NoPeriod { axis: usize },
+    NoPeriod {
+        /// The axis, 0 to 2.
+        axis: usize,
+    },
+    /// The field could not be evaluated.
     #[error(transparent)]
     Eval(#[from] crate::cpu::EvalError),
     /// The surfaces meet their levels in a curve or a surface, not in isolated points.

@@ -49,21 +49,30 @@ pub enum FociField {
 pub enum AtomsSpec {
     /// Foci of the field (§5): an element at the maxima and/or at the minima.
     Foci {
+        /// The field whose extrema are the sites.
         field: FociField,
+        /// The element at the maxima, if any.
         max: Option<String>,
+        /// The element at the minima, if any.
         min: Option<String>,
     },
     /// Loci by intersection of three surfaces with their levels (§4.1, Eq. 6).
     Intersect {
+        /// The three surfaces, as indices into the model's surfaces.
         surfaces: [usize; 3],
+        /// The level each meets.
         levels: [f64; 3],
+        /// The element placed.
         species: String,
     },
     /// Loci by modulation (§4.2): the curves where `surfaces[0]` (the main surface) meets
     /// `surfaces[1]` (the modulating one), and atoms where `surfaces[2]` cuts them.
     Modulation {
+        /// The main, modulating and cutting surfaces.
         surfaces: [usize; 3],
+        /// The level of each.
         levels: [f64; 3],
+        /// The element placed.
         species: String,
     },
     /// Several sets of sites in one crystal, from `[[atoms]]` tables (each one of the other
@@ -76,6 +85,7 @@ pub enum AtomsSpec {
 pub struct Model {
     /// Names of the periodic surfaces; `Expr::Surface(i)` is `surfaces[i]`.
     pub names: Vec<String>,
+    /// The periodic surfaces, in the order of `names`.
     pub surfaces: Vec<PeriodicSurface>,
     /// The model's field before its level is subtracted.
     pub phi: Expr,
@@ -83,6 +93,7 @@ pub struct Model {
     pub level: f64,
     /// Physical lengths of one cell along x, y, z (Å for atoms, mm for printed parts).
     pub cell: [f64; 3],
+    /// How atoms are placed, from `[atoms]` or `[[atoms]]`.
     pub atoms: Option<AtomsSpec>,
 }
 
