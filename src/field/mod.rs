@@ -19,6 +19,7 @@
 
 pub mod cube;
 pub mod npy;
+pub mod points;
 pub mod raw;
 pub mod vti;
 

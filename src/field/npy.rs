@@ -10,7 +10,7 @@ use std::path::Path;
 
 use super::{BinarySink, FieldError, FieldMeta};
 
-const MAGIC: &[u8] = b"\x93NUMPY";
+pub(super) const MAGIC: &[u8] = b"\x93NUMPY";
 const ALIGN: usize = 64;
 
 /// The header dict for a C-order `<f4` array of `shape`, exactly as NumPy writes it.
@@ -23,7 +23,11 @@ pub fn header_dict(shape: [u64; 3]) -> String {
 
 /// The whole header (magic, version, length and padded dict) for a C-order `<f4` array.
 pub fn header(shape: [u64; 3]) -> Vec<u8> {
-    let dict = header_dict(shape);
+    header_from_dict(&header_dict(shape))
+}
+
+/// The whole header (magic, version, length and padded dict) for the header dict `dict`.
+pub fn header_from_dict(dict: &str) -> Vec<u8> {
     // Magic and version, then a 2-byte (v1) or 4-byte (v2) length, then the dict and '\n'.
     let (version, len_bytes) = if 10 + dict.len() + 1 + ALIGN <= 0xffff {
         (1u8, 2)
@@ -152,7 +156,7 @@ pub fn read_npy(path: &Path) -> Result<([usize; 3], Vec<f32>), FieldError> {
 }
 
 /// The raw text of `key`'s value in a header dict: a quoted string, a tuple or a word.
-fn dict_value<'a>(text: &'a str, key: &str) -> Option<&'a str> {
+pub(super) fn dict_value<'a>(text: &'a str, key: &str) -> Option<&'a str> {
     let at = text
         .find(&format!("'{key}'"))
         .or_else(|| text.find(&format!("\"{key}\"")))?;
