@@ -2,5 +2,6 @@
 //! where no adapter exists.
 
 pub mod eval;
+pub mod points;
 
 pub use eval::{EvalError, Evaluator, Sample};
