@@ -1186,6 +1186,29 @@ fn render_with(job: &RenderJob, surface: Option<(crate::mesh::MeshCount, &str)>)
     b
 }
 
+/// Bytes held per point of `eval --at` besides its values: the f64 coordinates.
+pub const POINT_BYTES: u64 = 24;
+
+/// Points a GPU batch of `eval --at` holds on the host at most (its f32 coordinates and
+/// results): [`crate::gpu::points::DEFAULT_BATCH`].
+pub const POINT_BATCH: u64 = 1 << 18;
+
+/// `eval --at`: `points` points read from a file (f64 coordinates), `values_per_point` f64
+/// values each held and written (1, or 4 with the gradient), and on the GPU one batch of f32
+/// coordinates and results on the host.
+pub fn eval_points(points: u64, values_per_point: u64) -> Budget {
+    Budget::new("`eval --at`", "evaluate fewer points at once (split the points file)")
+        .memory("points", points, POINT_BYTES)
+        .memory("values", points.saturating_mul(values_per_point), 8)
+        .memory(
+            "device batch on the host (at most)",
+            points.min(POINT_BATCH),
+            12 + 4 * values_per_point,
+        )
+        .disk("values", points.saturating_mul(values_per_point), 8)
+        .disk("header (at most)", 1, HEADER_BYTES)
+}
+
 /// Bytes per sample of a fit: the f32 values, their f64 copy, the half spectrum, the FFT's
 /// scratch and the list of ±k pairs it ranks (measured: 59 to 60 at 96³ to 200³ samples of
 /// one cell, 26 at 100³ over 2×2×2 cells, where fewer pairs are on the lattice).

@@ -1,5 +1,7 @@
 //! The built binary, end to end.
 
+mod common;
+
 use cand_gpu::field::read_npy;
 use std::path::Path;
 use std::process::{Command, Output};
@@ -266,4 +268,143 @@ fn render_quiet_prints_nothing_and_verbose_prints_stages() {
     assert!(t.contains("wrote") && t.contains("scene"), "{t}");
     // No progress line is drawn when stderr is not a terminal.
     assert!(!t.contains('\u{1b}'), "escape codes on a non-terminal: {t:?}");
+}
+
+/// A C-order `<f8` `.npy` array of points, shape (n, 3).
+fn points_npy(path: &Path, points: &[[f64; 3]]) {
+    let mut bytes =
+        cand_gpu::field::npy::header_from_dict(&cand_gpu::field::points::f8_dict(&[points.len() as u64, 3]));
+    bytes.extend(points.iter().flatten().flat_map(|v| v.to_le_bytes()));
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// A `<f8` `.npy` file's shape and values.
+fn read_f8(path: &Path) -> (String, Vec<f64>) {
+    let bytes = std::fs::read(path).unwrap();
+    let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = String::from_utf8(bytes[10..10 + len].to_vec()).unwrap();
+    assert!(
+        header.contains("'descr': '<f8'") && header.contains("'fortran_order': False"),
+        "{header}"
+    );
+    let shape = header[header.find("'shape': ").unwrap() + 9..]
+        .split(')')
+        .next()
+        .unwrap()
+        .to_string()
+        + ")";
+    let values = bytes[10 + len..]
+        .chunks_exact(8)
+        .map(|b| f64::from_le_bytes(b.try_into().unwrap()))
+        .collect();
+    (shape, values)
+}
+
+#[test]
+fn eval_at_points_writes_phi_and_its_gradient() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/gyroid.toml");
+    // Fresh points each run, in and beyond the unit cell.
+    let mut s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
+        | 1;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64 * 6.0 - 3.0
+    };
+    let pts: Vec<[f64; 3]> = (0..5000).map(|_| [next(), next(), next()]).collect();
+    let at = dir.path().join("pts.npy");
+    points_npy(&at, &pts);
+    let tau = std::f64::consts::TAU;
+    let g = |r: &[f64; 3]| {
+        let [x, y, z] = r.map(|v| tau * v);
+        let phi = x.sin() * y.cos() + y.sin() * z.cos() + z.sin() * x.cos();
+        let d = [
+            x.cos() * y.cos() - z.sin() * x.sin(),
+            -x.sin() * y.sin() + y.cos() * z.cos(),
+            -y.sin() * z.sin() + z.cos() * x.cos(),
+        ];
+        (phi, d.map(|v| tau * v))
+    };
+    // The GPU where an adapter exists (`CAND_REQUIRE_GPU=1` makes a missing one a failure).
+    let mut backends = vec!["cpu"];
+    if common::engine().is_some() {
+        backends.push("gpu");
+    }
+    for backend in backends {
+        // f32 on the device: the bound of cand_gpu::gpu::points (values 1e-5 · Σ|A| over a few
+        // cells, gradients that times 2π|h|).
+        let (tol_v, tol_g) = if backend == "cpu" { (1e-12, 1e-11) } else { (2e-5, 2e-4) };
+        let out = dir.path().join("phi.npy");
+        let o = cand(&[
+            "eval",
+            model.to_str().unwrap(),
+            "--at",
+            at.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--backend",
+            backend,
+        ]);
+        assert!(o.status.success(), "{backend}: {}", text(&o));
+        assert!(text(&o).contains("5000 points"), "{}", text(&o));
+        let (shape, v) = read_f8(&out);
+        assert_eq!(shape, "(5000,)");
+        for (r, v) in pts.iter().zip(&v) {
+            assert!((v - g(r).0).abs() <= tol_v, "{backend} at {r:?}: {v} vs {}", g(r).0);
+        }
+        let o = cand(&[
+            "eval",
+            model.to_str().unwrap(),
+            "--at",
+            at.to_str().unwrap(),
+            "--gradient",
+            "-o",
+            out.to_str().unwrap(),
+            "--backend",
+            backend,
+            "-q",
+        ]);
+        assert!(o.status.success(), "{backend}: {}", text(&o));
+        assert!(text(&o).is_empty(), "{}", text(&o));
+        let (shape, v) = read_f8(&out);
+        assert_eq!(shape, "(5000, 4)");
+        for (r, v) in pts.iter().zip(v.chunks_exact(4)) {
+            let (phi, d) = g(r);
+            assert!((v[0] - phi).abs() <= tol_v, "{backend} at {r:?}: {} vs {phi}", v[0]);
+            for a in 0..3 {
+                assert!(
+                    (v[1 + a] - d[a]).abs() <= tol_g,
+                    "{backend} at {r:?} axis {a}: {} vs {}",
+                    v[1 + a],
+                    d[a]
+                );
+            }
+        }
+    }
+    // float32 points are read too (widened exactly).
+    let f4 = dir.path().join("f4.npy");
+    let mut bytes =
+        cand_gpu::field::npy::header_from_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3), }");
+    bytes.extend([0.25f32, 0.0, 0.0, 0.0, 0.25, 0.5].iter().flat_map(|v| v.to_le_bytes()));
+    std::fs::write(&f4, bytes).unwrap();
+    let out = dir.path().join("f4out.npy");
+    let o = cand(&[
+        "eval",
+        model.to_str().unwrap(),
+        "--at",
+        f4.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let (_, v) = read_f8(&out);
+    assert!((v[0] - g(&[0.25, 0.0, 0.0]).0).abs() < 1e-12 && (v[1] - g(&[0.0, 0.25, 0.5]).0).abs() < 1e-12);
 }

@@ -1,24 +1,38 @@
-//! `cand-gpu eval`: sample a model's field and write it to a file.
+//! `cand-gpu eval`: sample a model's field on a grid, or at the points of a file (`--at`), and
+//! write it to a file.
 
 use super::args::{triple, Common};
 use super::backend;
+use anyhow::bail;
+use cand_gpu::field::points::{write_values, PointsFile};
 use cand_gpu::field::{create_sink, FieldFormat, FieldMeta};
 use cand_gpu::output::check_paths;
-use cand_gpu::{budget, stream, Domain, Model};
-use std::path::PathBuf;
+use cand_gpu::{budget, cpu, stream, Domain, Model};
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(clap::Args, Debug)]
+#[command(after_long_help = AT_HELP)]
 pub struct Args {
     /// The model file (TOML).
     pub file: PathBuf,
-    /// Cells along x, y, z: `2` means 2,2,2.
-    #[arg(long, value_parser = triple, default_value = "1", value_name = "N|N1,N2,N3")]
-    pub cells: [u32; 3],
-    /// Samples per cell edge: `64`, or one per axis, `64,64,32`.
-    #[arg(long, value_parser = triple, default_value = "64", value_name = "N|N1,N2,N3")]
-    pub res: [u32; 3],
+    /// Cells along x, y, z: `2` means 2,2,2 [default: 1].
+    #[arg(long, value_parser = triple, value_name = "N|N1,N2,N3")]
+    pub cells: Option<[u32; 3]>,
+    /// Samples per cell edge: `64`, or one per axis, `64,64,32` [default: 64].
+    #[arg(long, value_parser = triple, value_name = "N|N1,N2,N3")]
+    pub res: Option<[u32; 3]>,
+    /// Evaluate at the points of this .npy file instead of on a grid: a float64 (or float32)
+    /// array of shape (n, 3), one row of x, y, z in cell units per point. Writes a float64
+    /// .npy of shape (n,): φ at each point. Takes the place of --cells and --res.
+    #[arg(long, value_name = "POINTS.npy")]
+    pub at: Option<PathBuf>,
+    /// With --at: write [φ, ∂φ/∂x, ∂φ/∂y, ∂φ/∂z] per point, shape (n, 4), the derivatives
+    /// with respect to cell units.
+    #[arg(long)]
+    pub gradient: bool,
     /// Output file; the format follows the extension: .npy, .vti (ParaView), .cube (VESTA, VMD), .raw.
+    /// With --at: a .npy file.
     #[arg(long, short)]
     pub output: PathBuf,
     /// Largest tile held in memory at once, in MiB of float32 samples.
@@ -28,12 +42,30 @@ pub struct Args {
     pub common: Common,
 }
 
+/// The long help's example of `--at`.
+const AT_HELP: &str = "\
+Points instead of a grid (--at):
+  python3 -c \"import numpy as np; np.save('pts.npy', np.random.rand(1000, 3))\"
+  cand-gpu eval examples/gyroid.toml --at pts.npy -o phi.npy             # shape (1000,)
+  cand-gpu eval examples/gyroid.toml --at pts.npy --gradient -o dphi.npy # shape (1000, 4)
+  python3 -c \"import numpy as np; print(np.load('dphi.npy')[:3])\"
+Points are in cell units (fractional coordinates; multiply Cartesian positions by the inverse
+cell). Values are computed in f64 on the CPU and in f32 on a GPU (--backend), and written as
+float64. An empty (0, 3) array gives an empty output. Points with NaN or infinite coordinates,
+and fields that are not finite at a point (a pole), are refused with the first row.";
+
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(at) = args.at.clone() {
+        return run_at(args, &at);
+    }
+    if args.gradient {
+        bail!("--gradient needs --at POINTS.npy: on a grid eval writes φ only (for its gradient, sample a finer grid and difference it)");
+    }
     let start = Instant::now();
     check_paths(&[("the model file", &args.file)], &[("-o", &args.output)])?;
     FieldFormat::from_path(&args.output)?;
     let model = Model::load(&args.file)?;
-    let domain = Domain::new(args.cells, args.res)?;
+    let domain = Domain::new(args.cells.unwrap_or([1; 3]), args.res.unwrap_or([64; 3]))?;
     let tile_samples = budget::samples_in_mib(args.tile_mib, 4);
     budget::eval(&domain, tile_samples, FieldFormat::from_path(&args.output)?)
         .check(&args.common.limits(&[&args.output]))?;
@@ -63,4 +95,68 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// `eval --at`: φ (and with `--gradient` its gradient) at the points of a `.npy` file, written
+/// as a float64 `.npy`.
+fn run_at(args: Args, at: &Path) -> anyhow::Result<()> {
+    let start = Instant::now();
+    if args.cells.is_some() || args.res.is_some() {
+        bail!(
+            "--at evaluates at the points of {}, so there is no grid: leave out --cells and --res (or leave out --at to sample a grid)",
+            at.display()
+        );
+    }
+    if FieldFormat::from_path(&args.output).ok() != Some(FieldFormat::Npy) {
+        bail!(
+            "--at writes a float64 NumPy array: name the output with the .npy extension (not `{}`)",
+            args.output.display()
+        );
+    }
+    check_paths(
+        &[("the model file", &args.file), ("the points file (--at)", at)],
+        &[("-o", &args.output)],
+    )?;
+    let model = Model::load(&args.file)?;
+    let file = PointsFile::open(at)?;
+    let per_point = cpu::points::values_per_point(args.gradient);
+    budget::eval_points(file.len() as u64, per_point as u64).check(&args.common.limits(&[&args.output]))?;
+    let points = file.read()?;
+    let (values, name) = evaluate(&args.common, &model, &points, args.gradient)?;
+    if let Some((row, count)) = cpu::points::first_non_finite(&values, per_point) {
+        let p = points[row];
+        bail!(
+            "{count} of the {} values are not finite numbers, the first at row {row} of {} ({}, {}, {}): the field has a pole \
+             there (a division by zero or a negative power of zero) or overflows; change `phi` (for example keep a \
+             denominator away from zero: `1 / (A^2 + 0.01)`) or leave out such points",
+            values.len(),
+            at.display(),
+            p[0],
+            p[1],
+            p[2]
+        );
+    }
+    let n = points.len() as u64;
+    let shape: &[u64] = if args.gradient { &[n, 4] } else { &[n] };
+    write_values(&args.output, shape, &values)?;
+    if !args.common.quiet {
+        eprintln!(
+            "wrote {}: {} float64 values at {n} points ({:.1} MiB) in {:.2} s on {name}",
+            args.output.display(),
+            if args.gradient { "φ and ∇φ" } else { "φ" },
+            values.len() as f64 * 8.0 / (1 << 20) as f64,
+            start.elapsed().as_secs_f64(),
+        );
+    }
+    Ok(())
+}
+
+/// The values at `points`, computed on the CPU (for every `--backend`, until the device has a
+/// points kernel), and the name of what computed them.
+fn evaluate(_common: &Common, model: &Model, points: &[[f64; 3]], gradient: bool) -> anyhow::Result<(Vec<f64>, String)> {
+    // Convolutions become cosine sums first, so that every backend evaluates cosine sums only.
+    let model = &cand_gpu::spectral::lower(model)?;
+    let field = model.field();
+    let values = cpu::points::eval_points(&field, &model.surfaces, points, gradient)?;
+    Ok((values, "the CPU".into()))
 }

@@ -8,6 +8,7 @@ mod common;
 mod degenerate;
 mod depth;
 mod outputs;
+mod points;
 mod props;
 mod resources;
 
