@@ -10,7 +10,7 @@ mod common;
 
 use cand_gpu::cpu::Evaluator;
 use cand_gpu::gpu::plan::KernelConfig;
-use cand_gpu::gpu::{Engine, EngineOptions, GpuError, GpuField};
+use cand_gpu::gpu::{Engine, EngineOptions, GpuError, GpuField, GpuPoints};
 use cand_gpu::model::{presets, Binary, Expr, Extremum, PeriodicSurface, Term};
 use cand_gpu::{Domain, Tile, TilePlan};
 use common::{engine, open_engine, seed, Rng};
@@ -646,4 +646,330 @@ fn the_report_names_the_adapter() {
         report.contains("chosen: [") && report.contains("max_storage_buffer_binding_size"),
         "{report}"
     );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Points (`eval --at`): the field and its gradient at arbitrary points, GPU against CPU.
+
+/// Bounds over the points within `r` cells of the origin: |value| ≤ m, every gradient
+/// component ≤ g, |value| ≥ lo (0 where nothing is known).
+fn point_bounds(e: &Expr, s: &[PeriodicSurface], r: f64) -> (f64, f64, f64) {
+    let b = |e: &Expr| point_bounds(e, s, r);
+    match e {
+        Expr::Num(c) => (c.abs(), 0.0, c.abs()),
+        Expr::Coord(_) => (r, 1.0, 0.0),
+        Expr::Surface(i) => {
+            let g = s[*i]
+                .terms
+                .iter()
+                .map(|t| t.a.abs() * t.wave_vector().iter().fold(0.0f64, |m, k| m.max(k.abs())))
+                .sum();
+            (s[*i].amplitude() + s[*i].level.abs(), g, 0.0)
+        }
+        Expr::Neg(a) | Expr::Abs(a) => b(a),
+        Expr::Pow(a, n) => {
+            let (m, g, lo) = b(a);
+            let k = *n as f64;
+            if *n >= 0 {
+                (m.powi(*n), k * m.powi(n - 1) * g, lo.powi(*n))
+            } else {
+                (lo.powi(*n), -k * lo.powi(n - 1) * g, m.powi(*n))
+            }
+        }
+        Expr::Binary(op, a, c) => {
+            let ((ma, ga, la), (mb, gb, lb)) = (b(a), b(c));
+            match op {
+                Binary::Add | Binary::Sub => (ma + mb, ga + gb, (la - mb).max(lb - ma).max(0.0)),
+                Binary::Sheet => (ma + mb, ga + gb, 0.0),
+                Binary::Mul | Binary::Xor => (ma * mb, ga * mb + ma * gb, la * lb),
+                Binary::Div => (ma / lb, ga / lb + ma * gb / (lb * lb), la / mb),
+                _ => (ma.max(mb), ga.max(gb), 0.0),
+            }
+        }
+        Expr::Extremum(_, xs) => xs
+            .iter()
+            .map(b)
+            .fold((0.0, 0.0, 0.0), |(m, g, _), (mx, gx, _)| (m.max(mx), g.max(gx), 0.0)),
+        Expr::Intersection(xs, ls) => xs.iter().zip(ls).fold((0.0, 0.0, 0.0), |(m, g, _), (x, l)| {
+            let (mx, gx, _) = b(x);
+            (m + (mx + l.abs()).powi(2), g + 2.0 * (mx + l.abs()) * gx, 0.0)
+        }),
+        Expr::Modulate(a, c, k) => {
+            let ((ma, ga, _), (mb, gb, _)) = (b(a), b(c));
+            (ma + mb / k.abs(), ga + gb / k.abs(), 0.0)
+        }
+        Expr::Conv(..) => (f64::INFINITY, f64::INFINITY, 0.0),
+    }
+}
+
+/// Whether a branch of min, max, abs or a difference is within `tol` (times its operands'
+/// bounds) of switching at r: there the backends may take different branches, whose
+/// gradients differ.
+fn near_tie(e: &Expr, s: &[PeriodicSurface], r: [f64; 3], tol: f64) -> bool {
+    let v = |e: &Expr| e.eval(s, r);
+    let m = |e: &Expr| point_bounds(e, s, 4.0).0;
+    let here = match e {
+        Expr::Abs(a) | Expr::Binary(Binary::Sheet, a, _) => v(a).abs() < tol * m(a),
+        Expr::Binary(Binary::UnionMin | Binary::UnionMax, a, b) => (v(a) - v(b)).abs() < tol * (m(a) + m(b)),
+        Expr::Binary(Binary::DifferenceMin | Binary::DifferenceMax, a, b) => (v(a) + v(b)).abs() < tol * (m(a) + m(b)),
+        Expr::Extremum(_, xs) => {
+            let vals: Vec<f64> = xs.iter().map(v).collect();
+            let scale: f64 = xs.iter().map(m).sum();
+            (0..vals.len()).any(|i| (i + 1..vals.len()).any(|j| (vals[i] - vals[j]).abs() < tol * scale))
+        }
+        _ => false,
+    };
+    here || e.children().into_iter().any(|c| near_tie(c, s, r, tol))
+}
+
+/// The largest |h/λ| along one axis among the surfaces `e` uses.
+fn largest_frequency(e: &Expr, s: &[PeriodicSurface]) -> f64 {
+    let mut f = 0.0f64;
+    for i in cand_gpu::gpu::codegen::slots(e) {
+        for t in &s[i].terms {
+            f = t.h.iter().fold(f, |f, h| f.max((h / t.lambda).abs()));
+        }
+    }
+    f
+}
+
+/// `n` random points in [-r, r)³.
+fn random_points(rng: &mut Rng, n: usize, r: f64) -> Vec<[f64; 3]> {
+    (0..n).map(|_| [0; 3].map(|_| rng.range(-r, r))).collect()
+}
+
+/// The largest errors seen, relative to each check's tolerance unit, over a test (printed
+/// for the record: `cargo test -- --nocapture`).
+#[derive(Default)]
+struct Worst {
+    value: f64,
+    gradient: f64,
+    /// Largest |gpu − cpu| of a value and of a gradient component.
+    abs_value: f64,
+    abs_gradient: f64,
+    /// Points whose gradients were compared, and those skipped near a branch tie.
+    compared: usize,
+    skipped: usize,
+}
+
+impl Worst {
+    fn report(&self, what: &str) {
+        println!(
+            "points, {what}: largest |gpu − cpu| {:.2e} (values), {:.2e} (gradients); relative to the bound's \
+             unit M·F {:.2e}, G·F {:.2e}; gradients compared at {} points, {} skipped near a branch tie",
+            self.abs_value, self.abs_gradient, self.value, self.gradient, self.compared, self.skipped
+        );
+    }
+}
+
+/// Evaluates `expr` at `points` on both backends, with and without the gradient, and checks
+/// every value within 1e-5 · M · F and every gradient component within 1e-5 · G · F (the
+/// bound of `cand_gpu::gpu::points`, 5 times over): M and G bound |φ| and |∂φ| over the
+/// points' extent R, F = 1 + 2π f_max R' with R' = 1 for fields periodic with the cell
+/// (wrapped into it) and R otherwise. Gradients are skipped near a branch tie.
+fn check_points(
+    gpu: &GpuPoints,
+    label: &str,
+    expr: &Expr,
+    s: &[PeriodicSurface],
+    points: &[[f64; 3]],
+    worst: &mut Worst,
+) {
+    let extent = points.iter().flatten().fold(1.0f64, |m, c| m.max(c.abs()));
+    let wrapped = cand_gpu::gpu::points::periodic_with_cell(expr, s);
+    let reach = if wrapped { 1.0 } else { extent };
+    let f = 1.0 + std::f64::consts::TAU * largest_frequency(expr, s) * reach;
+    let (m, g, _) = point_bounds(expr, s, extent);
+    let cpu_v = cand_gpu::cpu::points::eval_points(expr, s, points, false).unwrap();
+    let cpu_g = cand_gpu::cpu::points::eval_points(expr, s, points, true).unwrap();
+    let gpu_v = gpu
+        .eval(expr, s, points, false)
+        .unwrap_or_else(|e| panic!("{label}: {e}"));
+    let gpu_g = gpu
+        .eval(expr, s, points, true)
+        .unwrap_or_else(|e| panic!("{label}: {e}"));
+    assert_eq!(gpu_v.len(), points.len(), "{label}");
+    assert_eq!(gpu_g.len(), 4 * points.len(), "{label}");
+    let (mut skipped, mut compared) = (0usize, 0usize);
+    for (i, r) in points.iter().enumerate() {
+        // Where the bound is infinite (a division by something that can be 0), the
+        // first-order propagation of the grid tests, times F, at this point.
+        let tol_v = if m.is_finite() {
+            1e-5 * m * f
+        } else {
+            match propagated(expr, s, *r) {
+                Some((_, d)) => d * f,
+                None => continue,
+            }
+        };
+        for (what, gv, cv) in [
+            ("φ", gpu_v[i], cpu_v[i]),
+            ("φ (gradient kernel)", gpu_g[4 * i], cpu_g[4 * i]),
+        ] {
+            let err = (gv - cv).abs();
+            assert!(
+                err <= tol_v,
+                "{label}: point {i} {r:?}: {what} gpu {gv} cpu {cv}, |err| {err:e} > {tol_v:e} (M {m:e}, F {f})"
+            );
+            worst.value = worst.value.max(err / (m * f));
+            worst.abs_value = worst.abs_value.max(err);
+        }
+        if !g.is_finite() || near_tie(expr, s, *r, 1e-4 * f) {
+            skipped += 1;
+            continue;
+        }
+        compared += 1;
+        let tol_g = 1e-5 * g * f;
+        for a in 0..3 {
+            let (gv, cv) = (gpu_g[4 * i + 1 + a], cpu_g[4 * i + 1 + a]);
+            let err = (gv - cv).abs();
+            assert!(
+                err <= tol_g,
+                "{label}: point {i} {r:?}: ∂φ/∂{} gpu {gv} cpu {cv}, |err| {err:e} > {tol_g:e} (G {g:e}, F {f})",
+                ["x", "y", "z"][a]
+            );
+            worst.gradient = worst.gradient.max(err / (g * f));
+            worst.abs_gradient = worst.abs_gradient.max(err);
+        }
+    }
+    worst.compared += compared;
+    worst.skipped += skipped;
+}
+
+#[test]
+fn points_match_the_cpu_for_presets_and_operations() {
+    let engine = engine_or_skip!();
+    let gpu = GpuPoints::new(engine);
+    let seed = seed();
+    let mut rng = Rng(seed);
+    let mut worst = Worst::default();
+    for p in presets::PRESETS {
+        let n = if p.takes_n { 3 } else { 1 };
+        let surface = p
+            .surface(n)
+            .shifted([0; 3].map(|_| rng.range(-0.5, 0.5)))
+            .with_level(rng.range(-0.5, 0.5));
+        let points = {
+            let n = rng.int(1, 700) as usize;
+            random_points(&mut rng, n, 2.0)
+        };
+        let label = format!("preset {} (seed {seed})", p.name);
+        check_points(&gpu, &label, &Expr::Surface(0), &[surface], &points, &mut worst);
+    }
+    let surfaces: Vec<PeriodicSurface> = ["G", "I-WP", "D", "P"]
+        .iter()
+        .map(|n| {
+            preset(n)
+                .shifted([0; 3].map(|_| rng.range(-0.5, 0.5)))
+                .with_level(rng.range(-0.3, 0.3))
+        })
+        .collect();
+    for e in every_operation() {
+        let points = {
+            let n = rng.int(1, 900) as usize;
+            random_points(&mut rng, n, 2.0)
+        };
+        check_points(
+            &gpu,
+            &format!("{e:?} (seed {seed})"),
+            &e,
+            &surfaces,
+            &points,
+            &mut worst,
+        );
+    }
+    worst.report("presets and operations");
+    assert!(
+        worst.compared > 4 * worst.skipped,
+        "gradients compared at {} points, skipped at {}",
+        worst.compared,
+        worst.skipped
+    );
+}
+
+#[test]
+fn points_match_the_cpu_for_random_models_far_points_and_many_batches() {
+    let engine = engine_or_skip!();
+    let seed = seed();
+    let mut rng = Rng(seed);
+    let mut worst = Worst::default();
+    // Batches of 8 points: every model below runs in many batches, the last one partial.
+    let small = GpuPoints::new(engine).with_batch(8);
+    let gpu = GpuPoints::new(engine);
+    for case in 0..24 {
+        let surfaces: Vec<PeriodicSurface> = (0..rng.int(1, 4)).map(|_| random_surface(&mut rng)).collect();
+        let depth = rng.int(0, 3) as usize;
+        let expr = random_expr(&mut rng, depth, surfaces.len());
+        let points = {
+            let n = rng.int(1, 300) as usize;
+            random_points(&mut rng, n, 1.5)
+        };
+        let label = format!("random case {case} (CAND_TEST_SEED={seed})");
+        let g = if case % 3 == 0 { &small } else { &gpu };
+        check_points(g, &label, &expr, &surfaces, &points, &mut worst);
+    }
+    // Far from the origin: a periodic field is wrapped into the cell, so its error stays that
+    // of one cell; a field of the coordinates is not, and its error grows with the distance.
+    let gyroid = vec![preset("G").with_level(0.1)];
+    let far = random_points(&mut rng, 1001, 1000.0);
+    check_points(
+        &small,
+        &format!("far gyroid (seed {seed})"),
+        &Expr::Surface(0),
+        &gyroid,
+        &far,
+        &mut worst,
+    );
+    let graded = Expr::binary(
+        Binary::Add,
+        Expr::Surface(0),
+        Expr::binary(Binary::Mul, Expr::Num(0.01), Expr::Coord(2)),
+    );
+    check_points(
+        &gpu,
+        &format!("graded gyroid (seed {seed})"),
+        &graded,
+        &gyroid,
+        &far,
+        &mut worst,
+    );
+    worst.report("random models, far points");
+}
+
+#[test]
+fn points_refuse_what_f32_cannot_hold_and_keep_their_layout() {
+    let engine = engine_or_skip!();
+    let gpu = GpuPoints::new(engine);
+    let gyroid = vec![preset("G")];
+    let graded = Expr::binary(Binary::Add, Expr::Surface(0), Expr::Coord(0));
+    // A field of the coordinates, beyond MAX_COORD: refused, not silently imprecise.
+    let err = gpu.eval(&graded, &gyroid, &[[1e5, 0.0, 0.0]], false).unwrap_err();
+    assert!(
+        matches!(err, GpuError::Model(_)) && err.to_string().contains("--backend cpu"),
+        "{err}"
+    );
+    // A periodic field at the same point is wrapped, and fine.
+    let v = gpu.eval(&Expr::Surface(0), &gyroid, &[[1e5, 0.0, 0.0]], false).unwrap();
+    assert!(v[0].abs() < 1e-5, "{v:?}");
+    // A convolution has no pointwise value.
+    let conv = Expr::Conv(Box::new(Expr::Surface(0)), Box::new(Expr::Surface(0)));
+    assert!(matches!(
+        gpu.eval(&conv, &gyroid, &[[0.0; 3]], false),
+        Err(GpuError::Model(_))
+    ));
+    // No points, no values; a pole is ∞ on both backends.
+    assert!(gpu.eval(&Expr::Surface(0), &gyroid, &[], true).unwrap().is_empty());
+    let pole = Expr::binary(Binary::Div, Expr::Num(1.0), Expr::Coord(0));
+    let v = gpu.eval(&pole, &gyroid, &[[0.1, 0.2, 0.3], [0.0; 3]], true).unwrap();
+    assert!(v[0].is_finite() && !v[4].is_finite(), "{v:?}");
+    // The same model twice uses one compiled kernel per form; values do not depend on the batch.
+    let pts: Vec<[f64; 3]> = (0..37)
+        .map(|i| [i as f64 * 0.031, 0.5 - i as f64 * 0.017, 0.2])
+        .collect();
+    let a = gpu.eval(&Expr::Surface(0), &gyroid, &pts, true).unwrap();
+    let b = GpuPoints::new(engine)
+        .with_batch(4)
+        .eval(&Expr::Surface(0), &gyroid, &pts, true)
+        .unwrap();
+    assert_eq!(a, b);
 }

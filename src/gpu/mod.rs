@@ -10,6 +10,8 @@
 //!   sample): the host computes per-tile tables in f64 (`tables.rs`), the kernel does two
 //!   multiply-adds per sample and distinct |kz|. Results stream to host memory tile by tile
 //!   ([`GpuEvaluator::eval_tile`]) or stay on the device ([`GpuEvaluator::eval_to_device`]).
+//! * [`GpuPoints`] evaluates a field, or a field and its gradient, at arbitrary points
+//!   ([`points`]).
 //!
 //! # Numerics
 //! f32 on the device. At every sample |gpu − cpu| ≤ 1e-5 · M, where
@@ -47,6 +49,7 @@ mod kernels;
 mod layout;
 mod mc;
 pub mod plan;
+pub mod points;
 pub(crate) mod readback;
 mod scan;
 pub mod shaders;
@@ -58,4 +61,5 @@ pub use error::GpuError;
 pub use eval::{GpuEvaluator, GpuField};
 pub use foci::{GpuFoci, GpuFociError};
 pub use mc::{GpuMarcher, SlabField};
+pub use points::GpuPoints;
 pub use supercell::{GpuAtoms, GpuSupercell};
