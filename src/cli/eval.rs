@@ -1,11 +1,12 @@
 //! `cand-gpu eval`: sample a model's field on a grid, or at the points of a file (`--at`), and
 //! write it to a file.
 
-use super::args::{triple, Common};
+use super::args::{triple, BackendArg, Common};
 use super::backend;
 use anyhow::bail;
 use cand_gpu::field::points::{write_values, PointsFile};
 use cand_gpu::field::{create_sink, FieldFormat, FieldMeta};
+use cand_gpu::gpu::{GpuError, GpuPoints};
 use cand_gpu::output::check_paths;
 use cand_gpu::{budget, cpu, stream, Domain, Model};
 use std::path::{Path, PathBuf};
@@ -151,12 +152,26 @@ fn run_at(args: Args, at: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The values at `points`, computed on the CPU (for every `--backend`, until the device has a
-/// points kernel), and the name of what computed them.
-fn evaluate(_common: &Common, model: &Model, points: &[[f64; 3]], gradient: bool) -> anyhow::Result<(Vec<f64>, String)> {
+/// The values at `points` on the backend `--backend` asks for ([`backend::compute_engine`]),
+/// and the name of what computed them.
+fn evaluate(common: &Common, model: &Model, points: &[[f64; 3]], gradient: bool) -> anyhow::Result<(Vec<f64>, String)> {
     // Convolutions become cosine sums first, so that every backend evaluates cosine sums only.
     let model = &cand_gpu::spectral::lower(model)?;
     let field = model.field();
+    if let Some(engine) = backend::compute_engine(common, model)? {
+        let gpu = GpuPoints::new(&engine);
+        match gpu.eval(&field, &model.surfaces, points, gradient) {
+            Ok(values) => return Ok((values, engine.adapter_info().name.clone())),
+            // Points the GPU's f32 cannot hold well (far from the cell, values past f32's
+            // range): `auto` computes them on the CPU, as it does for models it refuses.
+            Err(GpuError::Model(why)) if common.backend == BackendArg::Auto => {
+                if !common.quiet {
+                    eprintln!("computing on the CPU: {why}");
+                }
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
     let values = cpu::points::eval_points(&field, &model.surfaces, points, gradient)?;
     Ok((values, "the CPU".into()))
 }
