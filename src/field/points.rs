@@ -59,14 +59,19 @@ impl PointsFile {
             path: path.to_path_buf(),
             what,
         };
-        // Asked of the path first: opening a FIFO would wait for a writer.
-        let not_regular = std::fs::metadata(path).is_ok_and(|m| !m.is_file());
+        let not_regular = || {
+            read_err(io::Error::other(
+                "it is not a regular file (a pipe or a device has no size to check the header against): save the points to a file first",
+            ))
+        };
+        // Asked of the path before it is opened: opening a FIFO would wait for a writer.
+        if std::fs::metadata(path).is_ok_and(|m| !m.is_file()) {
+            return Err(not_regular());
+        }
         let mut file = File::open(path).map_err(read_err)?;
         let meta = file.metadata().map_err(read_err)?;
-        if not_regular || !meta.is_file() {
-            return Err(read_err(io::Error::other(
-                "it is not a regular file (a pipe or a device has no size to check the header against): save the points to a file first",
-            )));
+        if !meta.is_file() {
+            return Err(not_regular());
         }
         let size = meta.len();
         let mut prefix = [0u8; 12];

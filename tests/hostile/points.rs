@@ -188,3 +188,37 @@ fn an_empty_points_array_gives_an_empty_output() {
         }
     }
 }
+
+#[test]
+fn the_plan_and_the_points_file_kind_are_checked_first() {
+    let dir = setup();
+    let pts = npy(&f8_dict(&[1000, 3]), &f8(&[0.25; 3000]));
+    // 1000 points with gradients need about 56 KiB: refused under 16 KiB, before the file is
+    // read or the output created.
+    refused(
+        dir.path(),
+        &pts,
+        &["--gradient", "--max-memory", "16K"],
+        &["`eval --at`", "--max-memory", "split the points file"],
+    );
+    // A FIFO has no size to check a header against: refused without waiting for a writer.
+    let fifo = dir.path().join("fifo.npy");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    if made.is_ok_and(|s| s.success()) {
+        // Should the binary open the FIFO after all, a writer unblocks it after a while (and
+        // the test fails on the message) instead of the test hanging.
+        let unblock = fifo.clone();
+        std::thread::spawn(move || {
+            use std::os::unix::fs::OpenOptionsExt;
+            std::thread::sleep(std::time::Duration::from_secs(10));
+            // O_NONBLOCK: no reader, no wait.
+            let _ = std::fs::OpenOptions::new()
+                .write(true)
+                .custom_flags(0o4000)
+                .open(unblock);
+        });
+        let o = cand_in(dir.path(), &["eval", "m.toml", "--at", "fifo.npy", "-o", "out/v.npy"]);
+        assert_refused(&o, &["fifo.npy", "not a regular file"]);
+        assert!(listing(&dir.path().join("out")).is_empty());
+    }
+}
