@@ -202,7 +202,7 @@ pub fn generate(
     })
 }
 
-/// Emits `phi_d`'s body as one `let` per node, each a [`Dual`](../../wgsl/points.wgsl) rule;
+/// Emits `phi_d`'s body as one `let` per node, each a `Dual` rule of `wgsl/points.wgsl`;
 /// numbers are read from `p` in the order of [`codegen`]'s `phi`, so both kernels share them.
 struct DualGen<'a> {
     body: String,
