@@ -77,7 +77,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 type Sampled = ([usize; 3], Vec<f32>, Option<[f64; 3]>);
 
 fn read(path: &Path) -> anyhow::Result<Sampled> {
-    if std::fs::metadata(path).is_ok_and(|m| m.len() == 0) {
+    // A pipe or a device has length 0 too; the readers refuse those by name.
+    if std::fs::metadata(path).is_ok_and(|m| m.is_file() && m.len() == 0) {
         bail!(
             "`{}` is empty: give a sampled field (e.g. from `cand-gpu eval model.toml -o field.npy`)",
             path.display()

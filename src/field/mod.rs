@@ -307,13 +307,18 @@ fn read_all(path: &Path) -> Result<Vec<u8>, FieldError> {
         io,
     };
     // Asked of the path first: opening a FIFO would wait for a writer.
-    let not_regular = std::fs::metadata(path).is_ok_and(|m| !m.is_file());
+    let not_regular = || {
+        fail(io::Error::other(
+            "it is not a regular file (a pipe or a device has no size to plan for): save the field to a file first",
+        ))
+    };
+    if std::fs::metadata(path).is_ok_and(|m| !m.is_file()) {
+        return Err(not_regular());
+    }
     let file = std::fs::File::open(path).map_err(fail)?;
     let meta = file.metadata().map_err(fail)?;
-    if not_regular || !meta.is_file() {
-        return Err(fail(io::Error::other(
-            "it is not a regular file (a pipe or a device has no size to plan for): save the field to a file first",
-        )));
+    if !meta.is_file() {
+        return Err(not_regular());
     }
     let planned = meta.len();
     let mut bytes = Vec::new();
