@@ -28,6 +28,7 @@ pub mod output;
 pub mod render;
 pub mod spectral;
 pub mod stream;
+pub mod tiling;
 
 pub use error::Error;
 pub use grid::{Domain, Tile, TilePlan};
