@@ -1,0 +1,470 @@
+//! Tilings of the hyperbolic plane by Wythoff's construction from the (2,4,6) triangle, and
+//! their images on P, D and G modulo the cube's translations.
+//!
+//! The mirrors of T are m_a (the side BC, opposite A), m_b (CA) and m_c (AB). A tiling is a
+//! non-empty set of active mirrors; its generator point p lies on every inactive mirror and at
+//! one hyperbolic distance from every active one, so all edges have one length. Each active
+//! mirror gives an edge from p to its mirror image, a geodesic crossing the mirror at right
+//! angles; each corner V of T of rotation order k (4 at A, 6 at B, 2 at C) carries a tile with 2k
+//! sides if both mirrors through V are active, k if one is (none if k = 2: the tile would be a
+//! digon, that is an edge), and none if p = V (then V is a vertex).
+//!
+//! | active | p | name | vertex figure | per unit: V, E, F |
+//! |---|---|---|---|---|
+//! | a | A | {6,4} | 6.6.6.6 | 12, 24, 8 |
+//! | b | B | {4,6} | 4⁶ | 8, 24, 12 |
+//! | c | C | r{6,4} | 4.6.4.6 | 24, 48, 20 |
+//! | a, c | on CA | t{6,4} | 4.12.12 | 48, 72, 20 |
+//! | b, c | on BC | t{4,6} | 6.8.8 | 48, 72, 20 |
+//! | a, b | on AB | rr{6,4} | 4.4.6.4 | 48, 96, 44 |
+//! | a, b, c | incentre | tr{6,4} | 4.8.12 | 96, 144, 44 |
+//!
+//! A genus-3 unit is 96 triangles; V − E + F = χ = −4 for every row.
+//!
+//! The tiling is laid on a surface triangle by triangle: the 96·(cells per cube) triangles of a
+//! cube are the classes of the triangle group modulo the cube's translations, found by a
+//! breadth-first search through the reflections, each class carrying the isometry of
+//! [`SurfaceMap::word`]. Vertices, edges (by their midpoints) and tiles (by their centres) are
+//! then kept once per cube, to 1e-8.
+
+use super::map::{Isometry, Side, SurfaceMap, SIDES};
+use crate::atoms::crystal::Crystal;
+use crate::atoms::symmetry::{space_group, SpaceGroup};
+use crate::exact::complex::Complex;
+use crate::exact::weierstrass::SurfacePoint;
+use std::collections::HashMap;
+
+/// A Wythoff tiling from the (2,4,6) triangle: which mirrors are active, in the order m_a (BC),
+/// m_b (CA), m_c (AB).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Wythoff {
+    /// Active mirrors: m_a, m_b, m_c.
+    pub active: [bool; 3],
+}
+
+/// The tilings known by name: (name, active mirrors, what the generator point is).
+pub const TILINGS: [(&str, [bool; 3], &str); 7] = [
+    ("{6,4}", [true, false, false], "the corner A (order 4)"),
+    ("{4,6}", [false, true, false], "the corner B (order 6, the flat points)"),
+    ("r{6,4}", [false, false, true], "the corner C (order 2)"),
+    ("t{6,4}", [true, false, true], "on CA, as far from BC as from AB"),
+    ("t{4,6}", [false, true, true], "on BC, as far from CA as from AB"),
+    ("rr{6,4}", [true, true, false], "on AB, as far from BC as from CA"),
+    ("tr{6,4}", [true, true, true], "the incentre"),
+];
+
+/// The mirror carried by each of m_a, m_b, m_c.
+const MIRRORS: [Side; 3] = [Side::BC, Side::CA, Side::AB];
+
+impl Wythoff {
+    /// The tiling of a name in [`TILINGS`] (`{6,4}`, `t{4,6}`, …), or None.
+    pub fn by_name(name: &str) -> Option<Wythoff> {
+        let name: String = name.chars().filter(|c| !c.is_whitespace()).collect();
+        TILINGS
+            .iter()
+            .find(|(n, _, _)| *n == name)
+            .map(|&(_, active, _)| Wythoff { active })
+    }
+
+    /// The known names, comma-separated, for messages.
+    pub fn names() -> String {
+        TILINGS.iter().map(|t| t.0).collect::<Vec<_>>().join(", ")
+    }
+}
+
+/// Hyperbolic distance (as sinh d) from z to the geodesic of a side of T.
+fn sinh_distance(map: &SurfaceMap, side: Side, z: Complex) -> f64 {
+    let q = 1.0 - z.norm();
+    match side {
+        Side::AB => 2.0 * z.im.abs() / q,
+        Side::CA => 2.0 * (z * Complex::cis(-std::f64::consts::FRAC_PI_4)).im.abs() / q,
+        Side::BC => {
+            let t = map.triangle();
+            ((z - t.bc_centre).norm() - t.bc_radius * t.bc_radius).abs() / (t.bc_radius * q)
+        }
+    }
+}
+
+/// The point at hyperbolic arc length fraction s ∈ [0, 1] along the geodesic from p to q.
+pub fn geodesic(p: Complex, q: Complex, s: f64) -> Complex {
+    // Move p to 0 by the disk automorphism φ(z) = (z − p)/(1 − p̄z), where geodesics from 0 are
+    // diameters, and back.
+    let w = (q - p) / (1.0 - p.conj() * q);
+    let r = w.abs();
+    if r == 0.0 {
+        return p;
+    }
+    let w = w * ((s * r.atanh()).tanh() / r);
+    (w + p) / (1.0 + p.conj() * w)
+}
+
+/// Bisection for the root of a continuous function with a sign change on [0, 1].
+fn bisect(f: impl Fn(f64) -> f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    let flo = f(lo);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if (f(mid) > 0.0) == (flo > 0.0) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+impl Wythoff {
+    /// The generator point p in the disk (module docs).
+    pub fn generator(&self, map: &SurfaceMap) -> Complex {
+        let t = map.triangle();
+        let (a, b, c) = (Complex::default(), t.b, t.c);
+        let d = |side: Side, z: Complex| sinh_distance(map, side, z);
+        match self.active {
+            [true, false, false] => a,
+            [false, true, false] => b,
+            [false, false, true] => c,
+            // On CA (from C to A), balancing BC against AB.
+            [true, false, true] => geodesic(
+                c,
+                a,
+                bisect(|s| d(Side::BC, geodesic(c, a, s)) - d(Side::AB, geodesic(c, a, s))),
+            ),
+            // On BC (from B to C), balancing CA against AB.
+            [false, true, true] => geodesic(
+                b,
+                c,
+                bisect(|s| d(Side::CA, geodesic(b, c, s)) - d(Side::AB, geodesic(b, c, s))),
+            ),
+            // On AB (from A to B), balancing BC against CA.
+            [true, true, false] => geodesic(
+                a,
+                b,
+                bisect(|s| d(Side::BC, geodesic(a, b, s)) - d(Side::CA, geodesic(a, b, s))),
+            ),
+            _ => {
+                // The incentre, on the bisector of A (arg z = π/8) out to where it meets BC,
+                // |e r − o| = ρ: r² − 2 Re(ē o) r + |o|² − ρ² = 0, the smaller root.
+                let e = Complex::cis(std::f64::consts::PI / 8.0);
+                let h = (e.conj() * t.bc_centre).re;
+                let far = e * (h - (h * h - t.bc_centre.norm() + t.bc_radius * t.bc_radius).sqrt());
+                let g = |s: f64| geodesic(a, far, s);
+                g(bisect(|s| d(Side::BC, g(s)) - d(Side::AB, g(s))))
+            }
+        }
+    }
+}
+
+/// One edge of a mapped tiling: a polyline on the surface, its midpoint in [0, 1)³.
+#[derive(Clone, Debug)]
+pub struct Edge {
+    /// Points from one end to the other, in cell units, with the surface's normals there.
+    pub points: Vec<SurfacePoint>,
+}
+
+/// One tile: its centre on the surface, in [0, 1)³, and its number of sides.
+#[derive(Clone, Copy, Debug)]
+pub struct Tile {
+    /// The image of the corner of T that it is centred on.
+    pub centre: [f64; 3],
+    /// Sides (and vertices).
+    pub sides: usize,
+}
+
+/// A tiling mapped onto a surface, one cube's worth (modulo the cube's translations).
+#[derive(Clone, Debug)]
+pub struct MappedTiling {
+    /// Vertices in [0, 1)³, with their normals.
+    pub vertices: Vec<SurfacePoint>,
+    /// Edges, each once.
+    pub edges: Vec<Edge>,
+    /// Tiles, each once.
+    pub tiles: Vec<Tile>,
+    /// Triangles of the (2,4,6) tiling per cube (96 per genus-3 unit).
+    pub triangles: usize,
+}
+
+/// Rounding key of a point modulo the cube, at 1e-8 (callers that meet a point near a cell
+/// boundary of the rounding look up the neighbours too).
+fn key(r: [f64; 3]) -> [i64; 3] {
+    r.map(|x| ((x.rem_euclid(1.0) * 1e8).round() as i64).rem_euclid(100_000_000))
+}
+
+/// A set of points modulo the cube, equal within 1e-8.
+#[derive(Default)]
+struct PointSet {
+    cells: HashMap<[i64; 3], usize>,
+}
+
+impl PointSet {
+    /// The index of a point within 1e-8 of r (mod 1), if any.
+    fn find(&self, r: [f64; 3]) -> Option<usize> {
+        let k = key(r);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let n = [k[0] + dx, k[1] + dy, k[2] + dz].map(|x| x.rem_euclid(100_000_000));
+                    if let Some(&i) = self.cells.get(&n) {
+                        return Some(i);
+                    }
+                }
+            }
+        }
+        None
+    }
+
+    /// (index, false) if a point within 1e-8 of r (mod 1) is there, else (next, true) with r
+    /// inserted as `next`.
+    fn find_or_insert(&mut self, r: [f64; 3], next: usize) -> (usize, bool) {
+        if let Some(i) = self.find(r) {
+            return (i, false);
+        }
+        let k = key(r);
+        self.cells.insert(k, next);
+        (next, true)
+    }
+}
+
+/// Every class of triangles modulo the cube's translations: (isometry, parity) per class.
+pub fn triangle_classes(map: &SurfaceMap) -> Vec<(Isometry, bool)> {
+    // A point inside T, off every symmetry element, marks the triangle.
+    let mark = Complex::new(0.3, 0.06);
+    let mut seen = PointSet::default();
+    let start = (Isometry::IDENTITY, false);
+    seen.find_or_insert(map.image(&start.0, start.1, mark).position, 0);
+    let mut out = vec![start];
+    let mut i = 0;
+    while i < out.len() {
+        let (s, odd) = out[i];
+        for side in SIDES {
+            let (t, o) = map.extend(s, odd, &[side]);
+            let t = t.reduced();
+            let (_, new) = seen.find_or_insert(map.image(&t, o, mark).position, out.len());
+            if new {
+                out.push((t, o));
+            }
+        }
+        i += 1;
+    }
+    out
+}
+
+impl Wythoff {
+    /// The tiling mapped onto the surface of `map`, one cube's worth, with `samples` points per
+    /// edge (at least 2: the ends).
+    pub fn map(&self, map: &SurfaceMap, samples: usize) -> MappedTiling {
+        let samples = samples.max(2);
+        let p = self.generator(map);
+        let t = map.triangle();
+        let corners = [(Complex::default(), 4usize, [1, 2]), (t.b, 6, [0, 2]), (t.c, 2, [0, 1])];
+        let classes = triangle_classes(map);
+        let (mut vset, mut eset, mut tset) = (PointSet::default(), PointSet::default(), PointSet::default());
+        let mut out = MappedTiling {
+            vertices: Vec::new(),
+            edges: Vec::new(),
+            tiles: Vec::new(),
+            triangles: classes.len(),
+        };
+        for (s, odd) in &classes {
+            let v = map.image(s, *odd, p);
+            if vset.find_or_insert(v.position, out.vertices.len()).1 {
+                out.vertices.push(SurfacePoint {
+                    position: v.position.map(|x| x.rem_euclid(1.0)),
+                    normal: v.normal,
+                });
+            }
+            for (m, &side) in MIRRORS.iter().enumerate() {
+                if !self.active[m] {
+                    continue;
+                }
+                let q = map.triangle().reflect(side, p);
+                let mid = map.image(s, *odd, geodesic(p, q, 0.5)).position;
+                if !eset.find_or_insert(mid, out.edges.len()).1 {
+                    continue;
+                }
+                let shift = mid.map(|x| x.rem_euclid(1.0) - x);
+                let points = (0..samples)
+                    .map(|i| {
+                        let z = geodesic(p, q, i as f64 / (samples - 1) as f64);
+                        let r = map.image_of(s, *odd, z);
+                        SurfacePoint {
+                            position: [0, 1, 2].map(|k| r.position[k] + shift[k]),
+                            normal: r.normal,
+                        }
+                    })
+                    .collect();
+                out.edges.push(Edge { points });
+            }
+            for &(c, order, through) in &corners {
+                let n = through.iter().filter(|&&m| self.active[m]).count();
+                let sides = match n {
+                    2 => 2 * order,
+                    1 if order > 2 => order,
+                    _ => continue,
+                };
+                let centre = map.image(s, *odd, c).position;
+                if tset.find_or_insert(centre, out.tiles.len()).1 {
+                    out.tiles.push(Tile {
+                        centre: centre.map(|x| x.rem_euclid(1.0)),
+                        sides,
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
+impl MappedTiling {
+    /// The vertices as a crystal of one species in a cube of edge `edge` Å.
+    pub fn vertex_crystal(&self, species: &str, edge: f64) -> Crystal {
+        let mut c = Crystal::orthorhombic([edge; 3]);
+        for v in &self.vertices {
+            c.push(species, v.position);
+        }
+        c.sort();
+        c
+    }
+
+    /// The space group of the vertices (positions equal within 1e-6 of the cube edge), by moyo.
+    pub fn vertex_space_group(&self) -> Option<SpaceGroup> {
+        space_group(&self.vertex_crystal("Si", 1.0), 1e-6)
+    }
+
+    /// The number of edges at each vertex (in the order of `vertices`), from the edges' ends.
+    pub fn coordination(&self) -> Vec<usize> {
+        let mut set = PointSet::default();
+        for (i, v) in self.vertices.iter().enumerate() {
+            set.find_or_insert(v.position, i);
+        }
+        let mut count = vec![0; self.vertices.len()];
+        for e in &self.edges {
+            for end in [e.points[0], e.points[e.points.len() - 1]] {
+                if let Some(i) = set.find(end.position) {
+                    count[i] += 1;
+                }
+            }
+        }
+        count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::exact::weierstrass::Tpms;
+    use crate::tiling::map::tests::{nodal_ops, off_surface};
+
+    const ALL: [Tpms; 3] = [Tpms::P, Tpms::D, Tpms::G];
+
+    /// Per genus-3 unit: (vertices, edges, tiles, coordination), from Gauss–Bonnet and the
+    /// stabilisers of the generator point.
+    const PER_UNIT: [(&str, [usize; 4]); 7] = [
+        ("{6,4}", [12, 24, 8, 4]),
+        ("{4,6}", [8, 24, 12, 6]),
+        ("r{6,4}", [24, 48, 20, 4]),
+        ("t{6,4}", [48, 72, 20, 3]),
+        ("t{4,6}", [48, 72, 20, 3]),
+        ("rr{6,4}", [48, 96, 44, 4]),
+        ("tr{6,4}", [96, 144, 44, 3]),
+    ];
+
+    #[test]
+    fn counts_per_unit_agree_on_the_three_surfaces() {
+        for s in ALL {
+            let m = SurfaceMap::new(s);
+            let units = m.oracle().lattice_kind().points_per_cube();
+            for (name, [v, e, f, k]) in PER_UNIT {
+                let t = Wythoff::by_name(name).unwrap().map(&m, 3);
+                assert_eq!(t.triangles, 96 * units, "{s:?} {name}");
+                let got = [t.vertices.len(), t.edges.len(), t.tiles.len()];
+                assert_eq!(got, [v * units, e * units, f * units], "{s:?} {name}");
+                assert!(t.coordination().iter().all(|&c| c == k), "{s:?} {name}");
+                // V − E + F = χ = −4 per unit.
+                assert_eq!(v as i64 - e as i64 + f as i64, -4);
+            }
+        }
+    }
+
+    #[test]
+    fn the_regular_tilings_on_p_are_sodalite_and_the_flat_points() {
+        let m = SurfaceMap::new(Tpms::P);
+        let has = |pts: &[SurfacePoint], r: [f64; 3]| {
+            pts.iter().any(|p| {
+                (0..3).all(|k| {
+                    let d = (p.position[k] - r[k]).rem_euclid(1.0);
+                    d.min(1.0 - d) < 1e-12
+                })
+            })
+        };
+        // {6,4}: the sodalite sites, the twelve permutations of (½, 0, ¼) and (½, 0, ¾).
+        let sod = Wythoff::by_name("{6,4}").unwrap().map(&m, 2);
+        let perms = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
+        for q in [0.25, 0.75] {
+            for p in perms {
+                let base = [0.5, 0.0, q];
+                assert!(has(&sod.vertices, [base[p[0]], base[p[1]], base[p[2]]]));
+            }
+        }
+        // {4,6}: the eight flat points (¼ or ¾)³, where τ⁸ − 14τ⁴ + 1 vanishes.
+        let flat = Wythoff::by_name("{4,6}").unwrap().map(&m, 2);
+        for c in 0..8 {
+            let r = [c & 1, c >> 1 & 1, c >> 2].map(|b| 0.25 + 0.5 * b as f64);
+            assert!(has(&flat.vertices, r), "{r:?}");
+        }
+    }
+
+    #[test]
+    fn vertices_and_edge_points_lie_on_the_exact_surface() {
+        for s in ALL {
+            let m = SurfaceMap::new(s);
+            let ops = nodal_ops(s);
+            for name in ["{6,4}", "{4,6}", "tr{6,4}"] {
+                let t = Wythoff::by_name(name).unwrap().map(&m, 5);
+                let edges = t.edges.iter().flat_map(|e| e.points.iter());
+                let worst = t
+                    .vertices
+                    .iter()
+                    .chain(edges)
+                    .map(|&v| off_surface(&m, &ops, v))
+                    .fold(0.0, f64::max);
+                assert!(worst < 1e-12, "{s:?} {name}: {worst:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn space_groups_of_the_vertices() {
+        // Sodalite (Im-3m) and the flat points of P, a primitive cubic net of half the cube
+        // (Pm-3m).
+        let p = SurfaceMap::new(Tpms::P);
+        let g = |m: &SurfaceMap, name: &str| {
+            Wythoff::by_name(name)
+                .unwrap()
+                .map(m, 2)
+                .vertex_space_group()
+                .unwrap()
+                .number
+        };
+        assert_eq!(g(&p, "{6,4}"), 229);
+        assert_eq!(g(&p, "{4,6}"), 221);
+        // On D and G, as measured (the vertex sets can be more symmetric than the surface):
+        // Im-3m and Fm-3m on D, Ia-3d and Im-3m on G.
+        let d = SurfaceMap::new(Tpms::D);
+        let gy = SurfaceMap::new(Tpms::G);
+        assert_eq!([g(&d, "{6,4}"), g(&d, "{4,6}")], [229, 225]);
+        assert_eq!([g(&gy, "{6,4}"), g(&gy, "{4,6}")], [230, 229]);
+    }
+
+    #[test]
+    fn names_parse_and_unknown_names_do_not() {
+        assert!(Wythoff::by_name(" { 6 , 4 } ").is_some());
+        assert!(Wythoff::by_name("{7,3}").is_none());
+        assert!(Wythoff::names().contains("tr{6,4}"));
+    }
+
+    #[test]
+    fn geodesics_run_between_their_ends() {
+        let (p, q) = (Complex::new(0.1, 0.2), Complex::new(-0.3, 0.5));
+        assert!((geodesic(p, q, 0.0) - p).abs() < 1e-15 && (geodesic(p, q, 1.0) - q).abs() < 1e-15);
+    }
+}
