@@ -249,6 +249,8 @@ pub struct GaussMap {
 }
 
 /// Least squares by Householder QR: the x minimising |J x − r|, J given by rows.
+// Column-wise reflections read as the textbook's indices; iterators would hide the rows.
+#[allow(clippy::needless_range_loop)]
 fn least_squares(mut j: Vec<Vec<f64>>, mut r: Vec<f64>) -> Vec<f64> {
     let (m, n) = (j.len(), j[0].len());
     for k in 0..n {
@@ -504,11 +506,11 @@ impl SurfaceMap {
         // Indices: AB = 0, BC = 1, CA = 2. r_i r_j = (r_i r_AB)(r_AB r_j).
         let with_ab = [id, rb, ra]; // r_i r_AB
         let ab_with = [id, ib, ia]; // r_AB r_j
-        for i in 0..3 {
-            for j in 0..3 {
-                // Not reduced modulo the cube: these are the maps of the disk's rotations themselves,
-                // so that images stay continuous across the sides of T.
-                map.pairs[i][j] = with_ab[i].then_after(&ab_with[j]);
+        for (row, left) in map.pairs.iter_mut().zip(&with_ab) {
+            for (slot, right) in row.iter_mut().zip(&ab_with) {
+                // Not reduced modulo the cube: these are the maps of the disk's rotations
+                // themselves, so that images stay continuous across the sides of T.
+                *slot = left.then_after(right);
             }
         }
         let pts: Vec<[f64; 3]> = near_a
