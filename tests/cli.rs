@@ -267,3 +267,103 @@ fn render_quiet_prints_nothing_and_verbose_prints_stages() {
     // No progress line is drawn when stderr is not a terminal.
     assert!(!t.contains('\u{1b}'), "escape codes on a non-terminal: {t:?}");
 }
+
+#[test]
+fn tile_maps_the_regular_tilings_and_refuses_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let xyz = dir.path().join("sod.xyz");
+    let o = cand(&[
+        "tile",
+        "--surface",
+        "P",
+        "--tiling",
+        "{6,4}",
+        "-o",
+        xyz.to_str().unwrap(),
+    ]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("12 vertices, 24 edges, 8 tiles"), "{t}");
+    assert!(
+        t.contains("coordination of the net: 4") && t.contains("Im-3m (No. 229)"),
+        "{t}"
+    );
+    let first = std::fs::read_to_string(&xyz).unwrap();
+    assert_eq!(first.lines().next(), Some("12"));
+
+    // Edges as OBJ lines over 2 × 2 × 2 cubes of D: 4 units per cube, 24 edges each.
+    let obj = dir.path().join("d.obj");
+    let o = cand(&[
+        "tile",
+        "--surface",
+        "d",
+        "--tiling",
+        "{4,6}",
+        "--cells",
+        "2",
+        "--edge-points",
+        "5",
+        "-o",
+        obj.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("32 vertices, 96 edges, 48 tiles"), "{}", text(&o));
+    let lines = std::fs::read_to_string(&obj).unwrap();
+    assert_eq!(lines.lines().filter(|l| l.starts_with("l ")).count(), 96 * 8);
+    assert_eq!(lines.lines().filter(|l| l.starts_with("v ")).count(), 96 * 8 * 5);
+
+    let out = dir.path().join("bad.xyz");
+    let bad: [&[&str]; 6] = [
+        &["--surface", "Q", "--tiling", "{6,4}"],
+        &["--surface", "G", "--tiling", "{7,3}"],
+        &["--surface", "G", "--tiling", "{6,4}", "--cells", "0"],
+        &[
+            "--surface",
+            "G",
+            "--tiling",
+            "{6,4}",
+            "--cells",
+            "100000",
+            "--max-disk",
+            "1G",
+        ],
+        &["--surface", "G", "--tiling", "{6,4}", "--edge-points", "1"],
+        &["--surface", "G", "--tiling", "{6,4}", "--species", "Xx"],
+    ];
+    let wants = [
+        "P, D and G",
+        "{6,4}, {4,6}",
+        "at least 1",
+        "lower --cells",
+        "--edge-points",
+        "--species",
+    ];
+    for (args, want) in bad.iter().zip(wants) {
+        let mut all = vec!["tile"];
+        all.extend_from_slice(args);
+        all.extend_from_slice(&["-o", out.to_str().unwrap()]);
+        let o = cand(&all);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", text(&o));
+        assert!(
+            text(&o).contains(want) && !text(&o).contains("panicked"),
+            "{args:?}: {}",
+            text(&o)
+        );
+    }
+    let o = cand(&[
+        "tile",
+        "--surface",
+        "P",
+        "--tiling",
+        "{6,4}",
+        "-o",
+        dir.path().join("x.png").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).contains(".obj or .glb"), "{}", text(&o));
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left.len(), 2, "only the two good outputs are left: {left:?}");
+}

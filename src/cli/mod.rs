@@ -15,6 +15,7 @@ mod mesh;
 mod presets;
 mod progress;
 mod render;
+mod tile;
 
 use clap::{Parser, Subcommand};
 
@@ -49,6 +50,8 @@ pub enum Command {
     Analyze(analyze::Args),
     /// Render a model (or, with no file, the default scene) to a PNG or JPEG, offscreen.
     Render(render::Args),
+    /// Map a tiling of the hyperbolic plane onto the exact P, D or G: edges (.obj, .glb) or atoms.
+    Tile(tile::Args),
     /// The GPU adapters found, the one chosen, its limits and features.
     Info(info::Args),
     /// Time whole runs side by side with their baselines.
@@ -71,5 +74,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => bench::run(a),
         Command::Info(a) => info::run(a),
         Command::Render(a) => render::run(a),
+        Command::Tile(a) => tile::run(a),
     }
 }
