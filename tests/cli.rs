@@ -272,12 +272,17 @@ fn render_quiet_prints_nothing_and_verbose_prints_stages() {
 fn tile_maps_the_regular_tilings_and_refuses_bad_input() {
     let dir = tempfile::tempdir().unwrap();
     let xyz = dir.path().join("sod.xyz");
+    let png = dir.path().join("disk.png");
     let o = cand(&[
         "tile",
         "--surface",
         "P",
         "--tiling",
         "{6,4}",
+        "--disk",
+        png.to_str().unwrap(),
+        "--disk-size",
+        "64",
         "-o",
         xyz.to_str().unwrap(),
     ]);
@@ -290,6 +295,7 @@ fn tile_maps_the_regular_tilings_and_refuses_bad_input() {
     );
     let first = std::fs::read_to_string(&xyz).unwrap();
     assert_eq!(first.lines().next(), Some("12"));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
 
     // Edges as OBJ lines over 2 × 2 × 2 cubes of D: 4 units per cube, 24 edges each.
     let obj = dir.path().join("d.obj");
@@ -313,7 +319,10 @@ fn tile_maps_the_regular_tilings_and_refuses_bad_input() {
     assert_eq!(lines.lines().filter(|l| l.starts_with("v ")).count(), 96 * 8 * 5);
 
     let out = dir.path().join("bad.xyz");
-    let bad: [&[&str]; 6] = [
+    // A disk image that would be written through a link onto the atoms.
+    let link = dir.path().join("link.png");
+    std::os::unix::fs::symlink(&out, &link).unwrap();
+    let bad: [&[&str]; 8] = [
         &["--surface", "Q", "--tiling", "{6,4}"],
         &["--surface", "G", "--tiling", "{7,3}"],
         &["--surface", "G", "--tiling", "{6,4}", "--cells", "0"],
@@ -329,6 +338,8 @@ fn tile_maps_the_regular_tilings_and_refuses_bad_input() {
         ],
         &["--surface", "G", "--tiling", "{6,4}", "--edge-points", "1"],
         &["--surface", "G", "--tiling", "{6,4}", "--species", "Xx"],
+        &["--surface", "G", "--tiling", "{6,4}", "--disk", "d.jpg"],
+        &["--surface", "G", "--tiling", "{6,4}", "--disk", link.to_str().unwrap()],
     ];
     let wants = [
         "P, D and G",
@@ -337,6 +348,8 @@ fn tile_maps_the_regular_tilings_and_refuses_bad_input() {
         "lower --cells",
         "--edge-points",
         "--species",
+        ".png",
+        "link.png",
     ];
     for (args, want) in bad.iter().zip(wants) {
         let mut all = vec!["tile"];
@@ -365,5 +378,5 @@ fn tile_maps_the_regular_tilings_and_refuses_bad_input() {
         .unwrap()
         .map(|e| e.unwrap().file_name())
         .collect();
-    assert_eq!(left.len(), 2, "only the two good outputs are left: {left:?}");
+    assert_eq!(left.len(), 4, "only the good outputs and the link are left: {left:?}");
 }

@@ -6,6 +6,7 @@ use cand_gpu::atoms::{crystal::Supercell, AtomFormat};
 use cand_gpu::budget::{self, Budget};
 use cand_gpu::exact::weierstrass::Tpms;
 use cand_gpu::output::{check_paths, AtomicFile};
+use cand_gpu::tiling::disk::{self, MAX_DISK_SIZE};
 use cand_gpu::tiling::{SurfaceMap, Wythoff};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -46,6 +47,13 @@ pub struct Args {
     /// Element of the atoms at the vertices.
     #[arg(long, default_value = "Si")]
     pub species: String,
+    /// Also draw the tiling in the Poincaré disk (Fig. 10a) into this PNG: the triangles shaded
+    /// by parity, the fundamental triangle red, one tile orange.
+    #[arg(long, value_name = "FILE.png")]
+    pub disk: Option<PathBuf>,
+    /// Side of the disk image, pixels.
+    #[arg(long, default_value_t = 800, value_name = "PIXELS")]
+    pub disk_size: u32,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -131,15 +139,30 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.species
     );
     let kind = output_kind(&args.output)?;
-    check_paths(&[], &[("-o", args.output.as_path())])?;
+    let mut outputs = vec![("-o", args.output.as_path())];
+    if let Some(disk) = &args.disk {
+        anyhow::ensure!(
+            disk.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")),
+            "--disk writes a PNG: give it a .png name, not `{}`",
+            disk.display()
+        );
+        anyhow::ensure!(
+            (16..=MAX_DISK_SIZE).contains(&args.disk_size),
+            "--disk-size takes 16 to {MAX_DISK_SIZE} pixels, not {}",
+            args.disk_size
+        );
+        outputs.push(("--disk", disk.as_path()));
+    }
+    check_paths(&[], &outputs)?;
 
     // The map and one cube's tiling take milliseconds whatever the input, so the plan is
     // checked with their exact counts, before anything is replicated or written.
     let map = SurfaceMap::new(surface);
     let t = tiling.map(&map, args.edge_points);
     let cubes = cells.iter().map(|&c| u64::from(c)).fold(1u64, u64::saturating_mul);
-    let limits = args.limits.limits(&[args.output.as_path()]);
-    let plan = match kind {
+    let paths: Vec<&Path> = outputs.iter().map(|&(_, p)| p).collect();
+    let limits = args.limits.limits(&paths);
+    let mut plan = match kind {
         Output::Lines => {
             let points = (t.edges.len() as u64)
                 .saturating_mul(args.edge_points as u64)
@@ -155,6 +178,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .disk("atoms", atoms, budget::atom_bytes(format))
         }
     };
+    if args.disk.is_some() {
+        // The RGBA image and its RGB copy for the encoder; the PNG at most its stored rows.
+        let pixels = u64::from(args.disk_size).pow(2);
+        plan = plan
+            .memory("disk image pixels", pixels, 7)
+            .disk("disk image (at most)", pixels, 4);
+    }
     plan.check(&limits)?;
 
     let mut err = std::io::stderr().lock();
@@ -227,6 +257,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             format!("{} atoms ({})", cell.len(), format.name())
         }
     };
+    if let Some(disk) = &args.disk {
+        disk::draw(&tiling, args.disk_size).save_png(disk)?;
+        if !args.quiet {
+            writeln!(
+                err,
+                "wrote {}: the Poincaré disk, {} pixels square",
+                disk.display(),
+                args.disk_size
+            )?;
+        }
+    }
     if !args.quiet {
         writeln!(
             err,

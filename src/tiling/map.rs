@@ -894,13 +894,16 @@ pub(crate) mod tests {
                 t
             }
         };
+        let (centre, rho) = great_circle();
         let mut best = f64::INFINITY;
         for op in ops {
             let inv = op.inverse();
             let y = inv.apply(p.position);
             for sign in [1.0, -1.0] {
                 let tau = to_tau(inv.turn(p.normal).map(|x| sign * x));
-                if tau.abs() < 0.6 {
+                // Only normals in the patch or its mirror (the oracle's domain), with a margin.
+                let t = if tau.im < 0.0 { tau.conj() } else { tau };
+                if t.arg() <= std::f64::consts::FRAC_PI_4 + 1e-9 && (t - centre).abs() <= rho + 1e-9 {
                     best = best.min(periodic_distance(o.point(tau).position, y));
                 }
             }

@@ -27,7 +27,7 @@
 //! [`SurfaceMap::word`]. Vertices, edges (by their midpoints) and tiles (by their centres) are
 //! then kept once per cube, to 1e-8.
 
-use super::map::{Isometry, Side, SurfaceMap, SIDES};
+use super::map::{Isometry, Side, SurfaceMap, Triangle, SIDES};
 use crate::atoms::crystal::Crystal;
 use crate::atoms::symmetry::{space_group, SpaceGroup};
 use crate::exact::complex::Complex;
@@ -53,8 +53,8 @@ pub const TILINGS: [(&str, [bool; 3], &str); 7] = [
     ("tr{6,4}", [true, true, true], "the incentre"),
 ];
 
-/// The mirror carried by each of m_a, m_b, m_c.
-const MIRRORS: [Side; 3] = [Side::BC, Side::CA, Side::AB];
+/// The side of T that each of m_a, m_b, m_c is.
+pub const MIRRORS: [Side; 3] = [Side::BC, Side::CA, Side::AB];
 
 impl Wythoff {
     /// The tiling of a name in [`TILINGS`] (`{6,4}`, `t{4,6}`, …), or None.
@@ -66,6 +66,11 @@ impl Wythoff {
             .map(|&(_, active, _)| Wythoff { active })
     }
 
+    /// The tiling's name in [`TILINGS`].
+    pub fn name(&self) -> &'static str {
+        TILINGS.iter().find(|t| t.1 == self.active).map_or("?", |t| t.0)
+    }
+
     /// The known names, comma-separated, for messages.
     pub fn names() -> String {
         TILINGS.iter().map(|t| t.0).collect::<Vec<_>>().join(", ")
@@ -73,15 +78,12 @@ impl Wythoff {
 }
 
 /// Hyperbolic distance (as sinh d) from z to the geodesic of a side of T.
-fn sinh_distance(map: &SurfaceMap, side: Side, z: Complex) -> f64 {
+fn sinh_distance(t: &Triangle, side: Side, z: Complex) -> f64 {
     let q = 1.0 - z.norm();
     match side {
         Side::AB => 2.0 * z.im.abs() / q,
         Side::CA => 2.0 * (z * Complex::cis(-std::f64::consts::FRAC_PI_4)).im.abs() / q,
-        Side::BC => {
-            let t = map.triangle();
-            ((z - t.bc_centre).norm() - t.bc_radius * t.bc_radius).abs() / (t.bc_radius * q)
-        }
+        Side::BC => ((z - t.bc_centre).norm() - t.bc_radius * t.bc_radius).abs() / (t.bc_radius * q),
     }
 }
 
@@ -115,10 +117,9 @@ fn bisect(f: impl Fn(f64) -> f64) -> f64 {
 
 impl Wythoff {
     /// The generator point p in the disk (module docs).
-    pub fn generator(&self, map: &SurfaceMap) -> Complex {
-        let t = map.triangle();
+    pub fn generator(&self, t: &Triangle) -> Complex {
         let (a, b, c) = (Complex::default(), t.b, t.c);
-        let d = |side: Side, z: Complex| sinh_distance(map, side, z);
+        let d = |side: Side, z: Complex| sinh_distance(t, side, z);
         match self.active {
             [true, false, false] => a,
             [false, true, false] => b,
@@ -150,6 +151,38 @@ impl Wythoff {
                 let g = |s: f64| geodesic(a, far, s);
                 g(bisect(|s| d(Side::BC, g(s)) - d(Side::AB, g(s))))
             }
+        }
+    }
+}
+
+/// Which elements of a mapped tiling are sites for atoms.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sites {
+    /// The vertices of the net.
+    Vertices,
+    /// The centres of the tiles.
+    Tiles,
+    /// The midpoints of the edges.
+    Edges,
+}
+
+impl Sites {
+    /// What the sites are, in words.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Sites::Vertices => "vertices",
+            Sites::Tiles => "tile centres",
+            Sites::Edges => "edge midpoints",
+        }
+    }
+
+    /// The sites of a name: `vertices`, `tiles` or `edges`.
+    pub fn by_name(name: &str) -> Option<Sites> {
+        match name {
+            "vertices" => Some(Sites::Vertices),
+            "tiles" => Some(Sites::Tiles),
+            "edges" => Some(Sites::Edges),
+            _ => None,
         }
     }
 }
@@ -253,7 +286,7 @@ impl Wythoff {
     /// edge (at least 2: the ends).
     pub fn map(&self, map: &SurfaceMap, samples: usize) -> MappedTiling {
         let samples = samples.max(2);
-        let p = self.generator(map);
+        let p = self.generator(map.triangle());
         let t = map.triangle();
         let corners = [(Complex::default(), 4usize, [1, 2]), (t.b, 6, [0, 2]), (t.c, 2, [0, 1])];
         let classes = triangle_classes(map);
@@ -315,6 +348,20 @@ impl Wythoff {
 }
 
 impl MappedTiling {
+    /// The sites in [0, 1)³: vertices, tile centres or edge midpoints (the middle point of each
+    /// polyline, the foot on the mirror when the polyline has an odd number of points).
+    pub fn sites(&self, at: Sites) -> Vec<[f64; 3]> {
+        match at {
+            Sites::Vertices => self.vertices.iter().map(|v| v.position).collect(),
+            Sites::Tiles => self.tiles.iter().map(|t| t.centre).collect(),
+            Sites::Edges => self
+                .edges
+                .iter()
+                .map(|e| e.points[e.points.len() / 2].position.map(|x| x.rem_euclid(1.0)))
+                .collect(),
+        }
+    }
+
     /// The vertices as a crystal of one species in a cube of edge `edge` Å.
     pub fn vertex_crystal(&self, species: &str, edge: f64) -> Crystal {
         let mut c = Crystal::orthorhombic([edge; 3]);
@@ -456,10 +503,38 @@ mod tests {
     }
 
     #[test]
+    fn sites_are_vertices_tile_centres_or_edge_midpoints() {
+        let m = SurfaceMap::new(Tpms::P);
+        let t = Wythoff::by_name("{6,4}").unwrap().map(&m, 3);
+        assert_eq!(t.sites(Sites::Vertices).len(), 12);
+        // The tiles of {6,4} are centred on the flat points, its edges on the ⟨110⟩ points:
+        // the vertices of {4,6} and, as sites, the same 24 midpoints.
+        let flat = Wythoff::by_name("{4,6}").unwrap().map(&m, 3);
+        let close = |a: &[[f64; 3]], b: &[[f64; 3]]| {
+            a.len() == b.len()
+                && a.iter().all(|p| {
+                    b.iter().any(|q| {
+                        (0..3).all(|k| {
+                            let d = (p[k] - q[k]).rem_euclid(1.0);
+                            d.min(1.0 - d) < 1e-12
+                        })
+                    })
+                })
+        };
+        assert!(close(&t.sites(Sites::Tiles), &flat.sites(Sites::Vertices)));
+        assert!(close(&t.sites(Sites::Edges), &flat.sites(Sites::Edges)));
+        assert_eq!(Sites::by_name("edges"), Some(Sites::Edges));
+        assert_eq!(Sites::by_name("faces"), None);
+    }
+
+    #[test]
     fn names_parse_and_unknown_names_do_not() {
         assert!(Wythoff::by_name(" { 6 , 4 } ").is_some());
         assert!(Wythoff::by_name("{7,3}").is_none());
         assert!(Wythoff::names().contains("tr{6,4}"));
+        for (name, _, _) in TILINGS {
+            assert_eq!(Wythoff::by_name(name).unwrap().name(), name);
+        }
     }
 
     #[test]
