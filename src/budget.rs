@@ -924,6 +924,13 @@ pub fn search_cost(model: &crate::Model, res: u32) -> Result<SearchCost, crate::
         let edges = |period: [u32; 3], extra: u64| period.map(|p| (p as u64).saturating_mul(res.max(4) as u64) + extra);
         Ok(match spec {
             Foci { .. } => foci_cost(res),
+            // Mapped, not searched: no samples.
+            Tiling { .. } => SearchCost {
+                samples: 0,
+                bytes_per_sample: 0,
+                period: [1; 3],
+                res,
+            },
             Intersect { surfaces, .. } => {
                 let period = period_of(surfaces)?;
                 SearchCost {

@@ -184,6 +184,27 @@ pub(crate) fn unreduced(model: &Model, res: u32, search: &FociSearch) -> Result<
             ));
             c
         }
+        AtomsSpec::Tiling {
+            surface,
+            tiling,
+            at,
+            species,
+        } => {
+            // The tiling's sites lie on the exact surface, in the cube of the preset of its name.
+            report.period = [1; 3];
+            let sites = tiling.map(&crate::tiling::SurfaceMap::new(*surface), 3).sites(*at);
+            let mut c = Crystal::orthorhombic(model.cell);
+            for f in &sites {
+                c.push(species, f.map(super::crystal::tidy));
+            }
+            report.classes.push(format!(
+                "{} {} of {} mapped onto the exact {surface:?} → {species}",
+                sites.len(),
+                at.describe(),
+                tiling.name()
+            ));
+            c
+        }
         AtomsSpec::Sets(sets) => {
             let (c, r) = super::sets::merge(model, sets, res, search)?;
             report = r;

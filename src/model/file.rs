@@ -64,6 +64,14 @@ pub enum AtomsSpec {
         levels: [f64; 3],
         species: String,
     },
+    /// Sites of a Wythoff tiling of the hyperbolic plane mapped onto the exact P, D or G
+    /// ([`crate::tiling`]): its vertices, tile centres or edge midpoints in the preset's cube.
+    Tiling {
+        surface: crate::exact::weierstrass::Tpms,
+        tiling: crate::tiling::Wythoff,
+        at: crate::tiling::Sites,
+        species: String,
+    },
     /// Several sets of sites in one crystal, from `[[atoms]]` tables (each one of the other
     /// methods): e.g. two classes of loci on one surface, each its own element and size.
     Sets(Vec<AtomsSpec>),
@@ -793,7 +801,13 @@ impl<'t> Loader<'t> {
     }
 
     fn atoms(&mut self, t: &DeTable, span: Range<usize>) -> Option<AtomsSpec> {
-        self.check_keys(t, "[atoms]", &["method", "field", "species", "surfaces", "levels"]);
+        self.check_keys(
+            t,
+            "[atoms]",
+            &[
+                "method", "field", "species", "surfaces", "levels", "surface", "tiling", "at",
+            ],
+        );
         let Some(mv) = t.get("method") else {
             self.err(
                 span,
@@ -923,16 +937,81 @@ impl<'t> Loader<'t> {
                     }
                 })
             }
+            "tiling" => self.tiling_atoms(t, span),
             other => {
                 let msg = format!("unknown [atoms] method `{other}`");
                 self.err(
                     mv.span(),
                     msg,
-                    "expected \"foci\" (§5), \"intersect\" (§4.1) or \"modulation\" (§4.2)",
+                    "expected \"foci\" (§5), \"intersect\" (§4.1), \"modulation\" (§4.2) or \"tiling\" (§4)",
                 );
                 None
             }
         }
+    }
+
+    /// `method = "tiling"`: `surface` (P, D or G), `tiling` (a name of [`crate::tiling::TILINGS`]),
+    /// `at` (vertices, tiles or edges; vertices when left out) and `species`.
+    fn tiling_atoms(&mut self, t: &DeTable, span: Range<usize>) -> Option<AtomsSpec> {
+        use crate::exact::weierstrass::Tpms;
+        use crate::tiling::{Sites, Wythoff};
+        let mut get = |key: &str, help: &str| match t.get(key) {
+            Some(v) => self
+                .string(v, &format!("[atoms] {key}"))
+                .map(|s| (s.to_string(), v.span())),
+            None => {
+                self.err(span.clone(), format!("[atoms] has no `{key}`"), help);
+                None
+            }
+        };
+        let (surface, sspan) = get("surface", "add `surface = \"P\"` (or D, G)")?;
+        let (tiling, tspan) = get("tiling", "add e.g. `tiling = \"{6,4}\"`")?;
+        let (species, pspan) = get("species", "add e.g. `species = \"Si\"`")?;
+        let surface = match surface.as_str() {
+            "P" => Tpms::P,
+            "D" => Tpms::D,
+            "G" => Tpms::G,
+            _ => {
+                self.err(
+                    sspan,
+                    format!("unknown surface `{surface}`"),
+                    "the known are P, D and G",
+                );
+                return None;
+            }
+        };
+        let Some(tiling) = Wythoff::by_name(&tiling) else {
+            let help = format!("the known are {}", Wythoff::names());
+            self.err(tspan, format!("unknown tiling `{tiling}`"), help);
+            return None;
+        };
+        let at = match t.get("at") {
+            None => Sites::Vertices,
+            Some(v) => match Sites::by_name(self.string(v, "[atoms] at")?) {
+                Some(at) => at,
+                None => {
+                    self.err(
+                        v.span(),
+                        "unknown `at`",
+                        "expected \"vertices\", \"tiles\" or \"edges\"",
+                    );
+                    return None;
+                }
+            },
+        };
+        if !is_element(&species) {
+            self.err(
+                pspan,
+                format!("`{species}` is not an element symbol"),
+                "use a symbol such as \"Si\"",
+            );
+        }
+        Some(AtomsSpec::Tiling {
+            surface,
+            tiling,
+            at,
+            species,
+        })
     }
 }
 

@@ -528,6 +528,26 @@ mod tests {
     }
 
     #[test]
+    fn a_model_file_places_atoms_on_a_tiling() {
+        let toml = |tiling: &str, at: &str| {
+            format!(
+                "[surfaces]\nP = {{ preset = \"P\" }}\n[model]\nphi = \"P\"\ncell = [8.9, 8.9, 8.9]\n\
+                 [atoms]\nmethod = \"tiling\"\nsurface = \"P\"\ntiling = \"{tiling}\"\nat = \"{at}\"\nspecies = \"Si\"\n"
+            )
+        };
+        let model = crate::Model::from_toml(&toml("{6,4}", "vertices"), "inline").unwrap();
+        let (crystal, _) = crate::atoms::build::crystal(&model, 8).unwrap();
+        assert_eq!(crystal.sites.len(), 12);
+        assert_eq!(space_group(&crystal, 1e-4).unwrap().number, 229);
+        for (tiling, at, want) in [("{7,3}", "vertices", "{6,4}, {4,6}"), ("{6,4}", "faces", "\"tiles\"")] {
+            let e = crate::Model::from_toml(&toml(tiling, at), "inline")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want), "{e}");
+        }
+    }
+
+    #[test]
     fn names_parse_and_unknown_names_do_not() {
         assert!(Wythoff::by_name(" { 6 , 4 } ").is_some());
         assert!(Wythoff::by_name("{7,3}").is_none());
