@@ -28,7 +28,8 @@ pub struct Args {
     #[arg(long)]
     pub surface: String,
     /// The tiling: {6,4}, {4,6}, r{6,4}, t{6,4}, t{4,6}, rr{6,4} or tr{6,4} (Wythoff's
-    /// construction from the (2,4,6) triangle).
+    /// construction from the (2,4,6) triangle), or a dual: V4.6.4.6, V4.12.12, V6.8.8,
+    /// V4.4.6.4, V4.8.12.
     #[arg(long)]
     pub tiling: String,
     /// Preset cubes along x, y, z: `2` means 2,2,2.
@@ -117,6 +118,7 @@ fn write_lines(path: &Path, lines: &[Vec<[f64; 3]>], cube: f64, comment: &str) -
     Ok(())
 }
 
+/// Runs `cand-gpu tile`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let surface = surface(&args.surface)?;

@@ -4,9 +4,10 @@
 //! Triangles of the (2,4,6) tiling are shaded by the parity of the reflections that fold them
 //! onto T (so the 96 triangles of a genus-3 unit alternate), T itself is red, and one tile of
 //! the tiling, the one centred on the first corner of T that carries a tile (A, then B, then C),
-//! is orange. Edges are the images of the generator's segments to its feet on the active
-//! mirrors, drawn at a constant width in pixels: a hyperbolic width scaled by the disk's
-//! conformal factor 2/(1 − |z|²).
+//! is orange (for a dual: the tile about the generator point). Edges are the images of the
+//! generator's segments to its feet on the active mirrors (for a dual, of the active sides),
+//! drawn at a constant width in pixels: a hyperbolic width scaled by the disk's conformal
+//! factor 2/(1 − |z|²).
 
 use super::map::Triangle;
 use super::wythoff::{geodesic, Wythoff, MIRRORS};
@@ -78,13 +79,22 @@ fn unfold(t: &Triangle, word: &[super::map::Side], mut z: Complex) -> Complex {
 pub fn draw(tiling: &Wythoff, size: u32) -> Image {
     let t = Triangle::new();
     let p = tiling.generator(&t);
-    let feet: Vec<Complex> = MIRRORS
-        .iter()
-        .zip(tiling.active)
-        .filter(|&(_, on)| on)
-        .map(|(&m, _)| geodesic(p, t.reflect(m, p), 0.5))
+    // The tiling's edges inside T, as geodesic segments: from p to its feet on the active
+    // mirrors, or for a dual the active sides themselves.
+    let corners = super::wythoff::corners(&t);
+    let segments: Vec<(Complex, Complex)> = (0..3)
+        .filter(|&m| tiling.active[m])
+        .map(|m| {
+            if tiling.dual {
+                let on: Vec<Complex> = corners.iter().filter(|c| c.2.contains(&m)).map(|c| c.0).collect();
+                (on[0], on[1])
+            } else {
+                (p, geodesic(p, t.reflect(MIRRORS[m], p), 0.5))
+            }
+        })
         .collect();
     // The tile pieces in T: corner, the feet on its two mirrors (or p where a mirror is off).
+    // A dual has one tile over all of T, the one about p.
     let foot = |m: usize| {
         if tiling.active[m] {
             geodesic(p, t.reflect(MIRRORS[m], p), 0.5)
@@ -92,15 +102,18 @@ pub fn draw(tiling: &Wythoff, size: u32) -> Image {
             p
         }
     };
-    let corners = [(Complex::default(), 4, [1, 2]), (t.b, 6, [0, 2]), (t.c, 2, [0, 1])];
-    let pieces: Vec<(Complex, Vec<Complex>)> = corners
-        .iter()
-        .filter(|(c, order, through)| {
-            let n = through.iter().filter(|&&m| tiling.active[m]).count();
-            (*c - p).abs() > 1e-12 && (n == 2 || (n == 1 && *order > 2))
-        })
-        .map(|&(c, _, [m1, m2])| (c, vec![c, foot(m1), p, foot(m2)]))
-        .collect();
+    let pieces: Vec<(Complex, Vec<Complex>)> = if tiling.dual {
+        vec![(p, corners.iter().map(|c| c.0).collect())]
+    } else {
+        corners
+            .iter()
+            .filter(|(c, order, through)| {
+                let n = through.iter().filter(|&&m| tiling.active[m]).count();
+                (*c - p).abs() > 1e-12 && (n == 2 || (n == 1 && *order > 2))
+            })
+            .map(|&(c, _, [m1, m2])| (c, vec![c, foot(m1), p, foot(m2)]))
+            .collect()
+    };
     let chosen = pieces.first().map(|(c, _)| *c);
     let n = size as usize;
     let half_pixel = 1.0 / size as f64;
@@ -110,7 +123,7 @@ pub fn draw(tiling: &Wythoff, size: u32) -> Image {
         }
         let (zt, word) = t.fold(z);
         let line = 1.2 * 2.0 * half_pixel * 2.0 / (1.0 - z.norm());
-        if feet.iter().any(|&f| segment_distance(p, f, zt) < line) {
+        if segments.iter().any(|&(a, b)| segment_distance(a, b, zt) < line) {
             return [25, 25, 45];
         }
         let odd = word.len() % 2 == 1;

@@ -19,7 +19,10 @@
 //! | a, b | on AB | rr{6,4} | 4.4.6.4 | 48, 96, 44 |
 //! | a, b, c | incentre | tr{6,4} | 4.8.12 | 96, 144, 44 |
 //!
-//! A genus-3 unit is 96 triangles; V − E + F = χ = −4 for every row.
+//! A genus-3 unit is 96 triangles; V − E + F = χ = −4 for every row. The duals (a vertex at
+//! each tile's centre, an edge across each edge, a tile about each vertex) swap V and F: the
+//! dual of {6,4} is {4,6}, and the others are named by their tiles' vertex configurations,
+//! V4.6.4.6, V4.12.12, V6.8.8, V4.4.6.4 and V4.8.12 (the last is the (2,4,6) triangles).
 //!
 //! The tiling is laid on a surface triangle by triangle: the 96·(cells per cube) triangles of a
 //! cube are the classes of the triangle group modulo the cube's translations, found by a
@@ -35,22 +38,45 @@ use crate::exact::weierstrass::SurfacePoint;
 use std::collections::HashMap;
 
 /// A Wythoff tiling from the (2,4,6) triangle: which mirrors are active, in the order m_a (BC),
-/// m_b (CA), m_c (AB).
+/// m_b (CA), m_c (AB), and whether it is the dual (vertices at the tiles' centres).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Wythoff {
     /// Active mirrors: m_a, m_b, m_c.
     pub active: [bool; 3],
+    /// The dual tiling: a vertex at the centre of every tile, an edge across every edge.
+    pub dual: bool,
 }
 
-/// The tilings known by name: (name, active mirrors, what the generator point is).
-pub const TILINGS: [(&str, [bool; 3], &str); 7] = [
-    ("{6,4}", [true, false, false], "the corner A (order 4)"),
-    ("{4,6}", [false, true, false], "the corner B (order 6, the flat points)"),
-    ("r{6,4}", [false, false, true], "the corner C (order 2)"),
-    ("t{6,4}", [true, false, true], "on CA, as far from BC as from AB"),
-    ("t{4,6}", [false, true, true], "on BC, as far from CA as from AB"),
-    ("rr{6,4}", [true, true, false], "on AB, as far from BC as from CA"),
-    ("tr{6,4}", [true, true, true], "the incentre"),
+/// The tilings known by name: (name, active mirrors, dual, what the generator point is). The
+/// duals of {6,4} and {4,6} are each other, so they are not listed twice.
+pub const TILINGS: [(&str, [bool; 3], bool, &str); 12] = [
+    ("{6,4}", [true, false, false], false, "the corner A (order 4)"),
+    (
+        "{4,6}",
+        [false, true, false],
+        false,
+        "the corner B (order 6, the flat points)",
+    ),
+    ("r{6,4}", [false, false, true], false, "the corner C (order 2)"),
+    ("t{6,4}", [true, false, true], false, "on CA, as far from BC as from AB"),
+    ("t{4,6}", [false, true, true], false, "on BC, as far from CA as from AB"),
+    (
+        "rr{6,4}",
+        [true, true, false],
+        false,
+        "on AB, as far from BC as from CA",
+    ),
+    ("tr{6,4}", [true, true, true], false, "the incentre"),
+    ("V4.6.4.6", [false, false, true], true, "the dual of r{6,4}"),
+    ("V4.12.12", [true, false, true], true, "the dual of t{6,4}"),
+    ("V6.8.8", [false, true, true], true, "the dual of t{4,6}"),
+    ("V4.4.6.4", [true, true, false], true, "the dual of rr{6,4}"),
+    (
+        "V4.8.12",
+        [true, true, true],
+        true,
+        "the dual of tr{6,4}, the (2,4,6) triangles themselves",
+    ),
 ];
 
 /// The side of T that each of m_a, m_b, m_c is.
@@ -62,13 +88,16 @@ impl Wythoff {
         let name: String = name.chars().filter(|c| !c.is_whitespace()).collect();
         TILINGS
             .iter()
-            .find(|(n, _, _)| *n == name)
-            .map(|&(_, active, _)| Wythoff { active })
+            .find(|(n, _, _, _)| *n == name)
+            .map(|&(_, active, dual, _)| Wythoff { active, dual })
     }
 
     /// The tiling's name in [`TILINGS`].
     pub fn name(&self) -> &'static str {
-        TILINGS.iter().find(|t| t.1 == self.active).map_or("?", |t| t.0)
+        TILINGS
+            .iter()
+            .find(|t| t.1 == self.active && t.2 == self.dual)
+            .map_or("?", |t| t.0)
     }
 
     /// The known names, comma-separated, for messages.
@@ -192,6 +221,9 @@ impl Sites {
 pub struct Edge {
     /// Points from one end to the other, in cell units, with the surface's normals there.
     pub points: Vec<SurfacePoint>,
+    /// Where the edge crosses its mirror of T (the midpoint, for the tilings that are not
+    /// duals), in [0, 1)³.
+    pub crossing: [f64; 3],
 }
 
 /// One tile: its centre on the surface, in [0, 1)³, and its number of sides.
@@ -285,10 +317,12 @@ impl Wythoff {
     /// The tiling mapped onto the surface of `map`, one cube's worth, with `samples` points per
     /// edge (at least 2: the ends).
     pub fn map(&self, map: &SurfaceMap, samples: usize) -> MappedTiling {
+        if self.dual {
+            return self.map_dual(map, samples);
+        }
         let samples = samples.max(2);
         let p = self.generator(map.triangle());
-        let t = map.triangle();
-        let corners = [(Complex::default(), 4usize, [1, 2]), (t.b, 6, [0, 2]), (t.c, 2, [0, 1])];
+        let corners = corners(map.triangle());
         let classes = triangle_classes(map);
         let (mut vset, mut eset, mut tset) = (PointSet::default(), PointSet::default(), PointSet::default());
         let mut out = MappedTiling {
@@ -325,14 +359,14 @@ impl Wythoff {
                         }
                     })
                     .collect();
-                out.edges.push(Edge { points });
+                out.edges.push(Edge {
+                    points,
+                    crossing: mid.map(|x| x.rem_euclid(1.0)),
+                });
             }
             for &(c, order, through) in &corners {
-                let n = through.iter().filter(|&&m| self.active[m]).count();
-                let sides = match n {
-                    2 => 2 * order,
-                    1 if order > 2 => order,
-                    _ => continue,
+                let Some(sides) = self.tile_sides(order, through) else {
+                    continue;
                 };
                 let centre = map.image(s, *odd, c).position;
                 if tset.find_or_insert(centre, out.tiles.len()).1 {
@@ -347,18 +381,112 @@ impl Wythoff {
     }
 }
 
+impl Wythoff {
+    /// The sides of the tile at a corner of T of rotation order `order` on the mirrors
+    /// `through`: 2k if both mirrors are active, k if one is (and k > 2), else no tile.
+    fn tile_sides(&self, order: usize, through: [usize; 2]) -> Option<usize> {
+        match through.iter().filter(|&&m| self.active[m]).count() {
+            2 => Some(2 * order),
+            1 if order > 2 => Some(order),
+            _ => None,
+        }
+    }
+
+    /// The dual: its vertices are the primal's tile centres (the corners of T that carry a
+    /// tile), its tiles are centred on the primal's vertices with as many sides as edges meet
+    /// there, and each active mirror carries an edge along the side of T between its two
+    /// corners, continued through a corner without a tile (C, where the primal's "tile" is a
+    /// digon) to the image of the first corner under the half-turn there.
+    fn map_dual(&self, map: &SurfaceMap, samples: usize) -> MappedTiling {
+        let samples = samples.max(2);
+        let primal = Wythoff { dual: false, ..*self }.map(map, 3);
+        let t = map.triangle();
+        let p = self.generator(t);
+        let corners = corners(t);
+        let classes = triangle_classes(map);
+        let (mut vset, mut eset) = (PointSet::default(), PointSet::default());
+        let mut out = MappedTiling {
+            vertices: Vec::new(),
+            edges: Vec::new(),
+            tiles: primal
+                .vertices
+                .iter()
+                .zip(primal.coordination())
+                .map(|(v, sides)| Tile {
+                    centre: v.position,
+                    sides,
+                })
+                .collect(),
+            triangles: classes.len(),
+        };
+        for (s, odd) in &classes {
+            for &(c, order, through) in &corners {
+                if self.tile_sides(order, through).is_some() {
+                    let v = map.image(s, *odd, c);
+                    if vset.find_or_insert(v.position, out.vertices.len()).1 {
+                        out.vertices.push(SurfacePoint {
+                            position: v.position.map(|x| x.rem_euclid(1.0)),
+                            normal: v.normal,
+                        });
+                    }
+                }
+            }
+            for (m, &side) in MIRRORS.iter().enumerate() {
+                if !self.active[m] {
+                    continue;
+                }
+                let on: Vec<&(Complex, usize, [usize; 2])> = corners.iter().filter(|c| c.2.contains(&m)).collect();
+                let has = |c: &(Complex, usize, [usize; 2])| self.tile_sides(c.1, c.2).is_some();
+                // Through a corner without a tile the edge goes on to the first corner's image
+                // in the other mirror there (perpendicular to this one: a half-turn).
+                let past = |from: Complex, at: &(Complex, usize, [usize; 2])| {
+                    let other = if at.2[0] == m { at.2[1] } else { at.2[0] };
+                    t.reflect(MIRRORS[other], from)
+                };
+                let (a, b) = match (has(on[0]), has(on[1])) {
+                    (true, true) => (on[0].0, on[1].0),
+                    (true, false) => (on[0].0, past(on[0].0, on[1])),
+                    (false, true) => (past(on[1].0, on[0]), on[1].0),
+                    (false, false) => continue,
+                };
+                let cross = geodesic(p, t.reflect(side, p), 0.5);
+                let mid = map.image(s, *odd, cross).position;
+                if !eset.find_or_insert(mid, out.edges.len()).1 {
+                    continue;
+                }
+                let shift = mid.map(|x| x.rem_euclid(1.0) - x);
+                let points = (0..samples)
+                    .map(|i| {
+                        let r = map.image_of(s, *odd, geodesic(a, b, i as f64 / (samples - 1) as f64));
+                        SurfacePoint {
+                            position: [0, 1, 2].map(|k| r.position[k] + shift[k]),
+                            normal: r.normal,
+                        }
+                    })
+                    .collect();
+                out.edges.push(Edge {
+                    points,
+                    crossing: mid.map(|x| x.rem_euclid(1.0)),
+                });
+            }
+        }
+        out
+    }
+}
+
+/// The corners of T: (position, rotation order, the two mirrors through it).
+pub fn corners(t: &Triangle) -> [(Complex, usize, [usize; 2]); 3] {
+    [(Complex::default(), 4, [1, 2]), (t.b, 6, [0, 2]), (t.c, 2, [0, 1])]
+}
+
 impl MappedTiling {
-    /// The sites in [0, 1)³: vertices, tile centres or edge midpoints (the middle point of each
-    /// polyline, the foot on the mirror when the polyline has an odd number of points).
+    /// The sites in [0, 1)³: vertices, tile centres or edge midpoints (where each edge crosses
+    /// its mirror).
     pub fn sites(&self, at: Sites) -> Vec<[f64; 3]> {
         match at {
             Sites::Vertices => self.vertices.iter().map(|v| v.position).collect(),
             Sites::Tiles => self.tiles.iter().map(|t| t.centre).collect(),
-            Sites::Edges => self
-                .edges
-                .iter()
-                .map(|e| e.points[e.points.len() / 2].position.map(|x| x.rem_euclid(1.0)))
-                .collect(),
+            Sites::Edges => self.edges.iter().map(|e| e.crossing).collect(),
         }
     }
 
@@ -433,6 +561,30 @@ mod tests {
     }
 
     #[test]
+    fn the_duals_swap_vertices_and_tiles() {
+        for s in ALL {
+            let m = SurfaceMap::new(s);
+            let units = m.oracle().lattice_kind().points_per_cube();
+            for (name, active, dual, _) in TILINGS {
+                if !dual {
+                    continue;
+                }
+                let d = Wythoff { active, dual }.map(&m, 3);
+                let p = Wythoff { active, dual: false }.map(&m, 3);
+                assert_eq!(d.triangles, 96 * units);
+                let got = [d.vertices.len(), d.edges.len(), d.tiles.len()];
+                assert_eq!(got, [p.tiles.len(), p.edges.len(), p.vertices.len()], "{s:?} {name}");
+                // A dual vertex meets as many edges as its primal tile has sides.
+                let mut degrees = d.coordination();
+                let mut sides: Vec<usize> = p.tiles.iter().map(|t| t.sides).collect();
+                degrees.sort_unstable();
+                sides.sort_unstable();
+                assert_eq!(degrees, sides, "{s:?} {name}");
+            }
+        }
+    }
+
+    #[test]
     fn the_regular_tilings_on_p_are_sodalite_and_the_flat_points() {
         let m = SurfaceMap::new(Tpms::P);
         let has = |pts: &[SurfacePoint], r: [f64; 3]| {
@@ -465,7 +617,7 @@ mod tests {
         for s in ALL {
             let m = SurfaceMap::new(s);
             let ops = nodal_ops(s);
-            for name in ["{6,4}", "{4,6}", "tr{6,4}"] {
+            for name in ["{6,4}", "{4,6}", "tr{6,4}", "V4.8.12"] {
                 let t = Wythoff::by_name(name).unwrap().map(&m, 5);
                 let edges = t.edges.iter().flat_map(|e| e.points.iter());
                 let worst = t
@@ -552,7 +704,7 @@ mod tests {
         assert!(Wythoff::by_name(" { 6 , 4 } ").is_some());
         assert!(Wythoff::by_name("{7,3}").is_none());
         assert!(Wythoff::names().contains("tr{6,4}"));
-        for (name, _, _) in TILINGS {
+        for (name, _, _, _) in TILINGS {
             assert_eq!(Wythoff::by_name(name).unwrap().name(), name);
         }
     }
