@@ -24,6 +24,14 @@
 //! dual of {6,4} is {4,6}, and the others are named by their tiles' vertex configurations,
 //! V4.6.4.6, V4.12.12, V6.8.8, V4.4.6.4 and V4.8.12 (the last is the (2,4,6) triangles).
 //!
+//! On P the vertices of {6,4} are the 12 sodalite sites per cube (the permutations of
+//! (½, 0, ¼) and (½, 0, ¾)), joined at √2/4 of the cube edge: the sodalite net **sod**,
+//! Im-3m; those of {4,6} are the 8 flat points (¼ or ¾)³, joined along the cube axes at ½: the
+//! primitive cubic net **pcu** of half the cube, Pm-3m. On D the vertices of {6,4} (48 per
+//! cube) have Im-3m and those of {4,6} (32, the flat points) Fm-3m; on G (24 and 16) Ia-3d and
+//! Im-3m, as moyo finds them (the sets of vertices can be more symmetric than the surface). The
+//! names of the nets on D and G are not asserted here.
+//!
 //! The tiling is laid on a surface triangle by triangle: the 96·(cells per cube) triangles of a
 //! cube are the classes of the triangle group modulo the cube's translations, found by a
 //! breadth-first search through the reflections, each class carrying the isometry of
