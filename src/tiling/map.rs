@@ -24,12 +24,20 @@
 //! triangles are Schwarz triangles (f is a ratio of Schwarz triangle functions through the upper
 //! half plane); rather than the hypergeometric connection formulas we use that the reflections
 //! in AB and AC act on both sides as z ↦ z̄ and z ↦ i z̄, so f(z) = z g(z⁴) with g real, a power
-//! series that converges out to the nearest pole of f (the nearest copy of the antipodal corner
-//! −⟨100⟩, at |z| ≈ 0.86). Its coefficients are fitted once (Gauss–Newton, about [`TERMS`]
-//! terms) so that BC lands on the great circle, the corners on τ_c and τ_b and f′(B) = 0; the
-//! residual on BC is 4e-16, the coefficients decay by about 0.13 per term, and fits with 11 to 16
-//! terms agree on T to 3e-15. By the reflection principle and the uniqueness of the conformal map of a
-//! triangle with its corners fixed this is the map.
+//! series that converges out to the nearest pole of f (a copy of the antipodal corner −⟨100⟩,
+//! where τ = ∞; the decay of the coefficients puts it near |z| = 0.86). Its [`TERMS`]
+//! coefficients are fitted once (Gauss–Newton) so that BC lands on the great circle, the corners
+//! on τ_c and τ_b and f′(B) = 0; the residual on BC is 4e-16, the coefficients decay by about
+//! 0.13 per term, and fits with 11 to 16 terms agree on T to 3e-15. By the reflection principle
+//! and the uniqueness of the conformal map of a triangle with its corners fixed this is the map.
+//!
+//! # Accuracy (the tests)
+//!
+//! Angles are kept to 1.3e-9 (central differences of step 1e-5, so the bound is the
+//! differences'); random words of *246 (of 246 on G) move points onto the images under the
+//! measured isometries to 8e-15; chords integrated around A through the eight triangles there
+//! agree with the folded points to 3e-15; and mapped points, moved back by a symmetry of the
+//! surface, are the oracle's points of the τ their normals give to 2e-16.
 //!
 //! The surface point of z ∈ T is the oracle's point of f(z); of z̄ (the mirror triangle) it is
 //! the oracle's point of the mirror τ̄. Elsewhere the map follows the group: every z of the disk
@@ -46,9 +54,10 @@
 //! P and D realise the whole of *246: the reflections are Euclidean symmetries too (each side of
 //! the patch is either a straight line of the surface, and the reflection a half-turn about it,
 //! or a planar geodesic in a mirror plane; r_AB is a half-turn on P and a mirror on D), so the
-//! odd words also act by isometries. The
-//! gyroid realises only the rotation subgroup 246: its reflections of H² are not isometries of
-//! G (they map G to its Bonnet associates), which is why odd words go through the mirror patch.
+//! odd words also act by isometries. The gyroid realises only the rotation subgroup 246: since
+//! Φ(τ̄) = diag(1, −1, 1) · Φ(τ)‾, the point of τ̄ is the mirror image of the Bonnet associate at
+//! −θ at τ, so the reflections of H² are intrinsic isometries of every associate but motions of
+//! space only for θ = 0 and π/2; that is why odd words go through the mirror patch.
 
 use crate::exact::complex::{Complex, I};
 use crate::exact::weierstrass::{gauss_legendre, tau_b, tau_c, Oracle, SurfacePoint, Tpms};
@@ -294,7 +303,7 @@ fn great_circle() -> (Complex, f64) {
 }
 
 impl GaussMap {
-    /// Fit the series (about a millisecond).
+    /// Fit the series (a few milliseconds).
     ///
     /// # Panics
     ///
