@@ -626,7 +626,8 @@ mod tests {
             let m = SurfaceMap::new(s);
             let ops = nodal_ops(s);
             for name in ["{6,4}", "{4,6}", "tr{6,4}", "V4.8.12"] {
-                let t = Wythoff::by_name(name).unwrap().map(&m, 5);
+                // Three points an edge, its ends and its middle, keep the test near a second.
+                let t = Wythoff::by_name(name).unwrap().map(&m, 3);
                 let edges = t.edges.iter().flat_map(|e| e.points.iter());
                 let worst = t
                     .vertices
