@@ -408,3 +408,116 @@ fn eval_at_points_writes_phi_and_its_gradient() {
     let (_, v) = read_f8(&out);
     assert!((v[0] - g(&[0.25, 0.0, 0.0]).0).abs() < 1e-12 && (v[1] - g(&[0.0, 0.25, 0.5]).0).abs() < 1e-12);
 }
+
+#[test]
+fn tile_maps_the_regular_tilings_and_refuses_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let xyz = dir.path().join("sod.xyz");
+    let png = dir.path().join("disk.png");
+    let o = cand(&[
+        "tile",
+        "--surface",
+        "P",
+        "--tiling",
+        "{6,4}",
+        "--disk",
+        png.to_str().unwrap(),
+        "--disk-size",
+        "64",
+        "-o",
+        xyz.to_str().unwrap(),
+    ]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("12 vertices, 24 edges, 8 tiles"), "{t}");
+    assert!(
+        t.contains("coordination of the net: 4") && t.contains("Im-3m (No. 229)"),
+        "{t}"
+    );
+    let first = std::fs::read_to_string(&xyz).unwrap();
+    assert_eq!(first.lines().next(), Some("12"));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+
+    // Edges as OBJ lines over 2 × 2 × 2 cubes of D: 4 units per cube, 24 edges each.
+    let obj = dir.path().join("d.obj");
+    let o = cand(&[
+        "tile",
+        "--surface",
+        "d",
+        "--tiling",
+        "{4,6}",
+        "--cells",
+        "2",
+        "--edge-points",
+        "5",
+        "-o",
+        obj.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("32 vertices, 96 edges, 48 tiles"), "{}", text(&o));
+    let lines = std::fs::read_to_string(&obj).unwrap();
+    assert_eq!(lines.lines().filter(|l| l.starts_with("l ")).count(), 96 * 8);
+    assert_eq!(lines.lines().filter(|l| l.starts_with("v ")).count(), 96 * 8 * 5);
+
+    let out = dir.path().join("bad.xyz");
+    // A disk image that would be written through a link onto the atoms.
+    let link = dir.path().join("link.png");
+    std::os::unix::fs::symlink(&out, &link).unwrap();
+    let bad: [&[&str]; 8] = [
+        &["--surface", "Q", "--tiling", "{6,4}"],
+        &["--surface", "G", "--tiling", "{7,3}"],
+        &["--surface", "G", "--tiling", "{6,4}", "--cells", "0"],
+        &[
+            "--surface",
+            "G",
+            "--tiling",
+            "{6,4}",
+            "--cells",
+            "100000",
+            "--max-disk",
+            "1G",
+        ],
+        &["--surface", "G", "--tiling", "{6,4}", "--edge-points", "1"],
+        &["--surface", "G", "--tiling", "{6,4}", "--species", "Xx"],
+        &["--surface", "G", "--tiling", "{6,4}", "--disk", "d.jpg"],
+        &["--surface", "G", "--tiling", "{6,4}", "--disk", link.to_str().unwrap()],
+    ];
+    let wants = [
+        "P, D and G",
+        "{6,4}, {4,6}",
+        "at least 1",
+        "lower --cells",
+        "--edge-points",
+        "--species",
+        ".png",
+        "link.png",
+    ];
+    for (args, want) in bad.iter().zip(wants) {
+        let mut all = vec!["tile"];
+        all.extend_from_slice(args);
+        all.extend_from_slice(&["-o", out.to_str().unwrap()]);
+        let o = cand(&all);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", text(&o));
+        assert!(
+            text(&o).contains(want) && !text(&o).contains("panicked"),
+            "{args:?}: {}",
+            text(&o)
+        );
+    }
+    let o = cand(&[
+        "tile",
+        "--surface",
+        "P",
+        "--tiling",
+        "{6,4}",
+        "-o",
+        dir.path().join("x.png").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).contains(".obj or .glb"), "{}", text(&o));
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left.len(), 4, "only the good outputs and the link are left: {left:?}");
+}
