@@ -7,7 +7,7 @@
 //! Operations are applied row by row on the surfaces' row values.
 //!
 //! The z loop reads contiguous cos and sin tables and is compiled twice, for the baseline
-//! x86-64 and for AVX2, chosen at run time ([`ZRow`]); both do the same operations in the same
+//! x86-64 and for AVX2, chosen at run time (`ZRow`); both do the same operations in the same
 //! order (no fused multiply-adds), so the output does not depend on the CPU. The AVX2 form's
 //! inner loop is `vmulpd`, `vmulpd`, `vsubpd`, `vaddpd` and `vcvtpd2ps` on four samples at a
 //! time (checked in the disassembly once).
