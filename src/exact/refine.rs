@@ -1,0 +1,591 @@
+//! Refining a periodic vector towards a minimal surface: least squares on the mean curvature
+//! of its zero set, in the seed's symmetry-adapted cosine basis.
+//!
+//! 1. The seed's symmetry ([`super::symmetry::find`]) gives the basis of the functions it
+//!    allows ([`super::basis::build`]), the first `families` families of it; the seed's
+//!    projection onto it is the starting point.
+//! 2. Points spread over the zero set by area: the crossings of the zero set with the edges of
+//!    a periodic grid, each weighted by h²/‖n‖₁ (lines along axis a cross a unit of area
+//!    |n_a| times per h² of cross-section, so these weights sum to the area).
+//! 3. Damped Levenberg–Marquardt on the residuals √wᵢ H(xᵢ), where each xᵢ is put back on
+//!    φ = 0 by Newton steps along ∇φ after every change of the coefficients. The derivative of
+//!    a residual takes both the change of H at the point and the motion of the point along
+//!    the normal, δx = −(δφ/|∇φ|) n, into account.
+//!
+//! One leading coefficient is held fixed: φ and cφ have the same zero set. A positive invariant
+//! factor, (1 + εψ)φ, leaves the zero set unchanged too; in a truncated basis that is nearly
+//! so, which makes some directions nearly degenerate: the solve is damped (a floor on the
+//! Marquardt parameter) so that they do not take large steps. The constant term is free where
+//! the symmetry allows one; where an operation maps φ to −φ (P, D, G) it cannot be. The sign
+//! of φ, and so the sign of H, is the seed's.
+//!
+//! Everything is in cell units: H·a and distances in cell edges, for a cubic cell of edge a.
+
+use super::basis::{self, Basis, BasisError};
+use super::curvature;
+use super::symmetry::{self, Symmetry};
+use crate::model::surface::PeriodicSurface;
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+use std::f64::consts::TAU;
+
+/// The default number of families: enough for P to come within 1e-8 cell edges of the exact
+/// surface.
+pub const DEFAULT_FAMILIES: usize = 5;
+
+/// What to refine towards and how hard to try.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Options {
+    /// How many families of frequencies (of those the symmetry allows) the basis holds.
+    pub families: usize,
+    /// The most Levenberg–Marquardt iterations.
+    pub max_iterations: usize,
+    /// Grid points per cell edge for the fitted points; `None` picks one from the basis's
+    /// highest frequency.
+    pub resolution: Option<usize>,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options { families: DEFAULT_FAMILIES, max_iterations: 60, resolution: None }
+    }
+}
+
+/// How close a zero set is to minimal, measured on points spread over it by area.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quality {
+    /// √(∫H² dA / ∫dA), H in units of 1/a.
+    pub rms_h: f64,
+    /// The largest |H|·a at the points.
+    pub max_h: f64,
+    /// The area per cell, a², from the points' weights (a low-order estimate, to about 1e-3).
+    pub area: f64,
+    /// How many points.
+    pub points: usize,
+}
+
+/// A refined periodic vector and what was measured of it.
+#[derive(Clone, Debug)]
+pub struct Refined {
+    /// The refined surface, level 0 (its constant, where allowed, is a term with h = 0).
+    pub surface: PeriodicSurface,
+    /// The seed's symmetry.
+    pub symmetry: Symmetry,
+    /// The basis fitted in.
+    pub basis: Basis,
+    /// The coefficients of the basis functions.
+    pub coefficients: Vec<f64>,
+    /// Points fitted.
+    pub fitted_points: usize,
+    /// Levenberg–Marquardt iterations taken.
+    pub iterations: usize,
+    /// The seed's quality, on the same points as `quality`'s grid.
+    pub seed_quality: Quality,
+    /// The refined surface's quality, on points of another grid than the fitted ones.
+    pub quality: Quality,
+    /// The largest distance between the seed's and the refined zero sets, cell units.
+    pub moved: f64,
+}
+
+/// Why a seed cannot be refined.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RefineError {
+    /// The basis could not be built.
+    #[error(transparent)]
+    Basis(#[from] BasisError),
+    /// The seed does not repeat over one cell.
+    #[error("refine works in one periodic cell, but the seed does not repeat over the cell: {0}")]
+    NotCellPeriodic(String),
+    /// The seed's zero set does not cross the sampling grid.
+    #[error("the seed's zero set is empty (φ does not change sign in the cell): a minimal surface needs a seed whose φ = 0 is a surface, e.g. a nodal preset such as P or G")]
+    NoZeroSet,
+    /// The seed has no component in the basis.
+    #[error("the seed has no cosines in the first {0} families its symmetry allows: ask for more families")]
+    NoSeedTerms(usize),
+    /// Points could not be put back on the zero set.
+    #[error("the zero set broke up while refining (points could not be put back on it): try fewer families, or a seed nearer a minimal surface")]
+    Diverged,
+}
+
+/// One wave of a field as the solver evaluates it: α cos(k·x) + β sin(k·x).
+#[derive(Clone, Copy, Debug)]
+struct Wave {
+    k: [f64; 3],
+    cos: f64,
+    sin: f64,
+    /// The basis function it belongs to.
+    function: usize,
+}
+
+/// φ, ∇φ and the Hessian at a point.
+#[derive(Clone, Copy, Debug, Default)]
+struct Jet {
+    f: f64,
+    g: [f64; 3],
+    m: [[f64; 3]; 3],
+}
+
+impl Jet {
+    fn add_wave(&mut self, k: [f64; 3], cos: f64, sin: f64, c: f64, s: f64) {
+        // v = α cos θ + β sin θ; ∇v = k(−α sin θ + β cos θ); ∇∇v = −k kᵀ v.
+        let v = cos * c + sin * s;
+        let d = -cos * s + sin * c;
+        self.f += v;
+        for a in 0..3 {
+            self.g[a] += d * k[a];
+            for b in 0..3 {
+                self.m[a][b] -= v * k[a] * k[b];
+            }
+        }
+    }
+
+    fn mean(&self) -> f64 {
+        curvature::mean(self.g, self.m)
+    }
+
+    /// δH for a change (δg, δM) of the gradient and Hessian at the point.
+    fn mean_derivative(&self, dg: [f64; 3], dm: [[f64; 3]; 3]) -> f64 {
+        let g = self.g;
+        let g2 = dot(g, g);
+        let gn = g2.sqrt();
+        let tr = self.m[0][0] + self.m[1][1] + self.m[2][2];
+        let dtr = dm[0][0] + dm[1][1] + dm[2][2];
+        let mg = mul(self.m, g);
+        let n = g2 * tr - dot(g, mg);
+        let d = 2.0 * g2 * gn;
+        let gdg = dot(g, dg);
+        let dn = 2.0 * gdg * tr + g2 * dtr - 2.0 * dot(dg, mg) - dot(g, mul(dm, g));
+        let dd = 6.0 * gn * gdg;
+        (dn - n / d * dd) / d
+    }
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn mul(m: [[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    m.map(|row| dot(row, v))
+}
+
+/// The basis flattened into waves, and the coefficients' field.
+struct Field<'a> {
+    basis: &'a Basis,
+    waves: Vec<Wave>,
+}
+
+impl<'a> Field<'a> {
+    fn new(basis: &'a Basis) -> Self {
+        let waves = basis
+            .functions
+            .iter()
+            .enumerate()
+            .flat_map(|(j, f)| {
+                f.waves.iter().map(move |w| Wave {
+                    k: w.m.map(|m| TAU * m as f64),
+                    cos: w.cos,
+                    sin: w.sin,
+                    function: j,
+                })
+            })
+            .collect();
+        Field { basis, waves }
+    }
+
+    fn jet(&self, c: &[f64], x: [f64; 3]) -> Jet {
+        let mut jet = Jet::default();
+        for w in &self.waves {
+            let (s, co) = dot(w.k, x).sin_cos();
+            let cj = c[w.function];
+            jet.add_wave(w.k, cj * w.cos, cj * w.sin, co, s);
+        }
+        jet
+    }
+
+    /// The jet of the field and of each basis function at x.
+    fn jets(&self, c: &[f64], x: [f64; 3]) -> (Jet, Vec<Jet>) {
+        let mut each = vec![Jet::default(); self.basis.functions.len()];
+        for w in &self.waves {
+            let (s, co) = dot(w.k, x).sin_cos();
+            each[w.function].add_wave(w.k, w.cos, w.sin, co, s);
+        }
+        let mut jet = Jet::default();
+        for (e, &cj) in each.iter().zip(c) {
+            jet.f += cj * e.f;
+            for a in 0..3 {
+                jet.g[a] += cj * e.g[a];
+                for b in 0..3 {
+                    jet.m[a][b] += cj * e.m[a][b];
+                }
+            }
+        }
+        (jet, each)
+    }
+}
+
+/// Newton steps along ∇φ from x onto φ = 0: `None` where they do not converge, or wander more
+/// than a tenth of the cell.
+fn project_with(jet: impl Fn([f64; 3]) -> Jet, x0: [f64; 3]) -> Option<[f64; 3]> {
+    let mut x = x0;
+    for _ in 0..40 {
+        let j = jet(x);
+        let g2 = dot(j.g, j.g);
+        if !(g2 > 0.0) || !j.f.is_finite() {
+            return None;
+        }
+        let s = j.f / g2;
+        for a in 0..3 {
+            x[a] -= s * j.g[a];
+        }
+        let step = s.abs() * g2.sqrt();
+        if dot([x[0] - x0[0], x[1] - x0[1], x[2] - x0[2]], [x[0] - x0[0], x[1] - x0[1], x[2] - x0[2]]) > 0.01 {
+            return None;
+        }
+        if step < 1e-15 {
+            return Some(x);
+        }
+    }
+    None
+}
+
+/// The analytic jet of a periodic surface.
+fn surface_jet(s: &PeriodicSurface, x: [f64; 3]) -> Jet {
+    Jet { f: s.eval(x), g: s.gradient(x), m: s.hessian(x) }
+}
+
+/// Where the zero set of `s` crosses the edges of the n³ grid offset by `offset`/n, by linear
+/// interpolation along each edge, then put on the zero set.
+fn crossings(s: &PeriodicSurface, n: usize, offset: [f64; 3]) -> Vec<[f64; 3]> {
+    let at = |i: usize, j: usize, k: usize| [i, j, k].map(|v| v as f64);
+    let pos = |p: [f64; 3]| [0, 1, 2].map(|a| (p[a] + offset[a]) / n as f64);
+    let values: Vec<f64> = (0..n * n * n)
+        .into_par_iter()
+        .map(|idx| s.eval(pos(at(idx / (n * n), idx / n % n, idx % n))))
+        .collect();
+    let v = |i: usize, j: usize, k: usize| values[(i % n) * n * n + (j % n) * n + k % n];
+    let mut out = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                let v0 = v(i, j, k);
+                for (a, v1) in [v(i + 1, j, k), v(i, j + 1, k), v(i, j, k + 1)].into_iter().enumerate() {
+                    if (v0 < 0.0) != (v1 < 0.0) {
+                        let t = v0 / (v0 - v1);
+                        let mut p = at(i, j, k);
+                        p[a] += t;
+                        out.push(pos(p));
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Points on the zero set of `s` from an n³ grid, with their area weights h²/‖n‖₁.
+fn surface_points(s: &PeriodicSurface, n: usize, offset: [f64; 3]) -> Vec<([f64; 3], f64)> {
+    let h2 = 1.0 / (n * n) as f64;
+    crossings(s, n, offset)
+        .into_par_iter()
+        .filter_map(|x| {
+            let x = project_with(|y| surface_jet(s, y), x)?;
+            let g = s.gradient(x);
+            let norm = dot(g, g).sqrt();
+            let l1 = (g[0].abs() + g[1].abs() + g[2].abs()) / norm;
+            Some((x, h2 / l1))
+        })
+        .collect()
+}
+
+/// Grid points per cell edge for the quality measure: finer than the fit's, on another grid.
+const QUALITY_OFFSET: [f64; 3] = [0.3183098861837907, 0.1415926535897932, 0.4142135623730950];
+
+/// The mean curvature of the zero set of `s` at points spread over it by area, from an n³
+/// grid offset from the origin (so that its points are not those of a fit on a grid through
+/// the origin).
+pub fn quality(s: &PeriodicSurface, n: usize) -> Quality {
+    let points = surface_points(s, n, QUALITY_OFFSET);
+    let (mut sum_w, mut sum_h2, mut max_h) = (0.0, 0.0, 0.0f64);
+    for &(x, w) in &points {
+        let h = curvature::mean(s.gradient(x), s.hessian(x));
+        sum_w += w;
+        sum_h2 += w * h * h;
+        max_h = max_h.max(h.abs());
+    }
+    Quality {
+        rms_h: (sum_h2 / sum_w).sqrt(),
+        max_h,
+        area: sum_w,
+        points: points.len(),
+    }
+}
+
+/// The largest distance, cell units, from points of the zero set of `a` (from an n³ grid) to
+/// the zero set of `b`, and back: each point is put on the other zero set by Newton steps along
+/// its gradient, which moves it along the normal, so the step's length is the distance to
+/// within the square of the distance times the curvature.
+pub fn distance(a: &PeriodicSurface, b: &PeriodicSurface, n: usize) -> f64 {
+    let one_way = |from: &PeriodicSurface, to: &PeriodicSurface| {
+        surface_points(from, n, QUALITY_OFFSET)
+            .into_par_iter()
+            .map(|(x, _)| match project_with(|y| surface_jet(to, y), x) {
+                Some(y) => dot([y[0] - x[0], y[1] - x[1], y[2] - x[2]], [y[0] - x[0], y[1] - x[1], y[2] - x[2]]).sqrt(),
+                None => f64::INFINITY,
+            })
+            .reduce(|| 0.0, f64::max)
+    };
+    one_way(a, b).max(one_way(b, a))
+}
+
+/// The largest distance, cell units, from the given points to the zero set of `s`.
+pub fn distance_to(s: &PeriodicSurface, points: &[[f64; 3]]) -> f64 {
+    points
+        .par_iter()
+        .map(|&x| match project_with(|y| surface_jet(s, y), x) {
+            Some(y) => dot([y[0] - x[0], y[1] - x[1], y[2] - x[2]], [y[0] - x[0], y[1] - x[1], y[2] - x[2]]).sqrt(),
+            None => f64::INFINITY,
+        })
+        .reduce(|| 0.0, f64::max)
+}
+
+/// Residuals √wᵢ H(xᵢ) at the points.
+fn residuals(field: &Field, c: &[f64], points: &[[f64; 3]], weights: &[f64]) -> Vec<f64> {
+    points
+        .par_iter()
+        .zip(weights)
+        .map(|(&x, &w)| w.sqrt() * field.jet(c, x).mean())
+        .collect()
+}
+
+/// Every point put back on the zero set of the coefficients `c`; `None` if one cannot be.
+fn project_all(field: &Field, c: &[f64], points: &[[f64; 3]]) -> Option<Vec<[f64; 3]>> {
+    points.par_iter().map(|&x| project_with(|y| field.jet(c, y), x)).collect()
+}
+
+/// The Jacobian of the residuals in the free coefficients (row per point).
+fn jacobian(field: &Field, c: &[f64], free: &[usize], points: &[[f64; 3]], weights: &[f64]) -> DMatrix<f64> {
+    let rows: Vec<Vec<f64>> = points
+        .par_iter()
+        .zip(weights)
+        .map(|(&x, &w)| {
+            let (jet, each) = field.jets(c, x);
+            let gn = dot(jet.g, jet.g).sqrt();
+            let n = jet.g.map(|g| g / gn);
+            // ∂H/∂n at fixed coefficients, by a central difference across the level sets.
+            let e = 1e-5;
+            let hp = field.jet(c, [0, 1, 2].map(|a| x[a] + e * n[a])).mean();
+            let hm = field.jet(c, [0, 1, 2].map(|a| x[a] - e * n[a])).mean();
+            let dhdn = (hp - hm) / (2.0 * e);
+            let sw = w.sqrt();
+            free.iter()
+                .map(|&j| {
+                    let f = &each[j];
+                    sw * (jet.mean_derivative(f.g, f.m) - f.f / gn * dhdn)
+                })
+                .collect()
+        })
+        .collect();
+    DMatrix::from_fn(points.len(), free.len(), |i, j| rows[i][j])
+}
+
+fn norm2(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum()
+}
+
+/// Refines `seed` (a cell-periodic cosine sum) towards a minimal surface with its symmetry.
+///
+/// # Errors
+/// [`RefineError`]: a seed that does not repeat over the cell, has no zero set or no
+/// component in the basis; a basis that cannot be built (0 or too many families); a zero set
+/// that breaks up.
+pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, RefineError> {
+    if !seed.is_cell_periodic() {
+        return Err(RefineError::NotCellPeriodic(PeriodicSurface::repeat_fix(seed.periodic_factor())));
+    }
+    let symmetry = symmetry::find(seed);
+    let basis = basis::build(&symmetry, options.families)?;
+    let field = Field::new(&basis);
+    let mut c = basis.project(seed);
+    // The leading coefficient, by the size of its contribution (|c_j|·‖f_j‖), is held fixed.
+    let size = |j: usize| c[j].abs() * norm2(&basis.functions[j].waves.iter().flat_map(|w| [w.cos, w.sin]).collect::<Vec<_>>()).sqrt();
+    let lead = (0..c.len()).max_by(|&a, &b| size(a).total_cmp(&size(b))).filter(|&j| size(j) > 0.0);
+    let Some(lead) = lead else {
+        return Err(RefineError::NoSeedTerms(options.families));
+    };
+    let free: Vec<usize> = (0..c.len()).filter(|&j| j != lead).collect();
+
+    let top = basis
+        .functions
+        .iter()
+        .flat_map(|f| f.waves.iter().flat_map(|w| w.m.map(i32::abs)))
+        .max()
+        .unwrap_or(1) as usize;
+    let n = options.resolution.unwrap_or((8 * top).clamp(24, 96));
+    let start = basis.surface(&c);
+    let seeded = surface_points(&start, n, [0.0; 3]);
+    if seeded.is_empty() {
+        return Err(RefineError::NoZeroSet);
+    }
+    let (mut points, weights): (Vec<[f64; 3]>, Vec<f64>) = seeded.into_iter().unzip();
+    let mut r = residuals(&field, &c, &points, &weights);
+    let mut cost = norm2(&r);
+    let mut mu_rel: f64 = 1e-3;
+    let mut iterations = 0;
+    let mut stalls = 0;
+    while iterations < options.max_iterations && !free.is_empty() {
+        iterations += 1;
+        let mut jac = jacobian(&field, &c, &free, &points, &weights);
+        // Marquardt's scaling: columns of unit norm, so that the damping treats every
+        // coefficient alike whatever its family's size.
+        let scale: Vec<f64> = (0..free.len())
+            .map(|j| {
+                let s = jac.column(j).norm();
+                if s > 0.0 {
+                    s
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        for (j, s) in scale.iter().enumerate() {
+            jac.column_mut(j).scale_mut(1.0 / s);
+        }
+        let svd = jac.svd(true, true);
+        let (u, vt) = (svd.u.as_ref().expect("asked for U"), svd.v_t.as_ref().expect("asked for Vᵀ"));
+        let ur = u.transpose() * DVector::from_column_slice(&r);
+        let smax = svd.singular_values.max();
+        let mut accepted = None;
+        for _ in 0..12 {
+            // The damping floor keeps the nearly degenerate directions (a factor that leaves
+            // the zero set unchanged) from taking large steps.
+            let mu = (mu_rel.max(1e-14)) * smax * smax;
+            let mut step = DVector::zeros(free.len());
+            for k in 0..svd.singular_values.len() {
+                let s = svd.singular_values[k];
+                step -= vt.row(k).transpose() * (s * ur[k] / (s * s + mu));
+            }
+            let mut trial = c.clone();
+            for (i, &j) in free.iter().enumerate() {
+                trial[j] += step[i] / scale[i];
+            }
+            if let Some(moved) = project_all(&field, &trial, &points) {
+                let rt = residuals(&field, &trial, &moved, &weights);
+                let ct = norm2(&rt);
+                if ct < cost {
+                    accepted = Some((trial, moved, rt, ct));
+                    mu_rel = (mu_rel * 0.1).max(1e-14);
+                    break;
+                }
+            }
+            mu_rel *= 10.0;
+        }
+        let Some((trial, moved, rt, ct)) = accepted else {
+            break;
+        };
+        let gain = (cost - ct) / cost;
+        c = trial;
+        points = moved;
+        r = rt;
+        cost = ct;
+        stalls = if gain < 1e-6 { stalls + 1 } else { 0 };
+        if stalls >= 2 || cost == 0.0 {
+            break;
+        }
+    }
+    let surface = basis.surface(&c);
+    if surface_points(&surface, n, [0.0; 3]).is_empty() {
+        return Err(RefineError::Diverged);
+    }
+    let nq = n + 7;
+    let quality = quality(&surface, nq);
+    let seed_quality = self::quality(seed, nq);
+    let moved = distance(seed, &surface, nq);
+    Ok(Refined {
+        surface,
+        symmetry,
+        coefficients: c,
+        basis,
+        fitted_points: points.len(),
+        iterations,
+        seed_quality,
+        quality,
+        moved,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::presets::find;
+
+    fn refine_preset(name: &str, families: usize) -> Refined {
+        let seed = find(name).unwrap().0.surface(1);
+        refine(&seed, &Options { families, ..Options::default() }).unwrap()
+    }
+
+    #[test]
+    fn the_jacobian_matches_finite_differences() {
+        let seed = find("G").unwrap().0.surface(1);
+        let basis = basis::build(&symmetry::find(&seed), 3).unwrap();
+        let field = Field::new(&basis);
+        let mut c = basis.project(&seed);
+        for (j, x) in c.iter_mut().enumerate() {
+            *x += 0.01 * (j as f64 + 1.0);
+        }
+        let points: Vec<[f64; 3]> = surface_points(&basis.surface(&c), 12, [0.0; 3]).into_iter().map(|p| p.0).take(20).collect();
+        let weights = vec![1.0; points.len()];
+        let free: Vec<usize> = (0..c.len()).collect();
+        let jac = jacobian(&field, &c, &free, &points, &weights);
+        let r0 = residuals(&field, &c, &points, &weights);
+        for (i, &j) in free.iter().enumerate() {
+            let e = 1e-6;
+            let mut cp = c.clone();
+            cp[j] += e;
+            let pp = project_all(&field, &cp, &points).unwrap();
+            let rp = residuals(&field, &cp, &pp, &weights);
+            for p in 0..points.len() {
+                let fd = (rp[p] - r0[p]) / e;
+                assert!((fd - jac[(p, i)]).abs() < 1e-3 * (1.0 + fd.abs()), "{p} {j}: {fd} vs {}", jac[(p, i)]);
+            }
+        }
+    }
+
+    #[test]
+    fn refining_the_nodal_p_reaches_a_minimal_surface() {
+        let r = refine_preset("P", 5);
+        eprintln!(
+            "P: {} functions, {} terms, {} iterations, rms H {:e}, max H {:e}, moved {:e}, area {}",
+            r.coefficients.len(),
+            r.surface.terms.len(),
+            r.iterations,
+            r.quality.rms_h,
+            r.quality.max_h,
+            r.moved,
+            r.quality.area
+        );
+        assert!(r.quality.rms_h < 1e-4);
+    }
+
+    #[test]
+    #[ignore]
+    fn explore() {
+        for name in ["P", "D", "G", "I-WP"] {
+            for families in 3..=10 {
+                let t = std::time::Instant::now();
+                let r = refine_preset(name, families);
+                eprintln!(
+                    "{name} f={families}: {} fns, {} terms, {} it, {} pts, rms H {:.3e}, max H {:.3e}, moved {:.3e}, area {:.6} ({:.2}s)",
+                    r.coefficients.len(),
+                    r.surface.terms.len(),
+                    r.iterations,
+                    r.fitted_points,
+                    r.quality.rms_h,
+                    r.quality.max_h,
+                    r.moved,
+                    r.quality.area,
+                    t.elapsed().as_secs_f64()
+                );
+            }
+        }
+    }
+}
