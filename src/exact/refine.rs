@@ -33,6 +33,9 @@ use std::f64::consts::TAU;
 /// surface.
 pub const DEFAULT_FAMILIES: usize = 5;
 
+/// Singular values of the scaled Jacobian below this fraction of the largest take no step.
+const SINGULAR_CUTOFF: f64 = 1e-5;
+
 /// What to refine towards and how hard to try.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Options {
@@ -102,8 +105,8 @@ pub enum RefineError {
     /// The seed has no component in the basis.
     #[error("the seed has no cosines in the first {0} families its symmetry allows: ask for more families")]
     NoSeedTerms(usize),
-    /// Points could not be put back on the zero set.
-    #[error("the zero set broke up while refining (points could not be put back on it): try fewer families, or a seed nearer a minimal surface")]
+    /// The refined zero set is further from minimal than the seed's.
+    #[error("the refinement did not converge: the refined zero set is further from minimal than the seed's (a new piece of zero set grew where no fitted point watches): try another number of families")]
     Diverged,
 }
 
@@ -348,6 +351,28 @@ pub fn distance_to(s: &PeriodicSurface, points: &[[f64; 3]]) -> f64 {
         .reduce(|| 0.0, f64::max)
 }
 
+/// How far from the seed's zero set (first order, cell units) a point must be to serve as a
+/// sentinel: further than a refined surface moves from a nodal seed (I-WP moves 0.05).
+const SENTINEL_DISTANCE: f64 = 0.1;
+
+/// Grid points well away from the zero set, with the side of it they are on. A step that
+/// moves one of them to the other side has grown a new piece of zero set where no fitted
+/// point watches: the residuals at the fitted points cannot see it (a factor (1 + εψ)φ that
+/// vanishes somewhere adds a sheet and leaves the fitted points' curvature alone), so the
+/// solver refuses such steps.
+fn sentinels(s: &PeriodicSurface, n: usize) -> Vec<([f64; 3], bool)> {
+    let m = n.min(32);
+    (0..m * m * m)
+        .into_par_iter()
+        .filter_map(|i| {
+            let x = [i / (m * m), i / m % m, i % m].map(|v| (v as f64 + 0.5) / m as f64);
+            let f = s.eval(x);
+            let g = s.gradient(x);
+            (f.abs() > SENTINEL_DISTANCE * dot(g, g).sqrt()).then_some((x, f > 0.0))
+        })
+        .collect()
+}
+
 /// Residuals √wᵢ H(xᵢ) at the points.
 fn residuals(field: &Field, c: &[f64], points: &[[f64; 3]], weights: &[f64]) -> Vec<f64> {
     points
@@ -413,7 +438,6 @@ pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, Refi
         return Err(RefineError::NoSeedTerms(options.families));
     };
     let free: Vec<usize> = (0..c.len()).filter(|&j| j != lead).collect();
-
     let top = basis
         .functions
         .iter()
@@ -427,6 +451,7 @@ pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, Refi
         return Err(RefineError::NoZeroSet);
     }
     let (mut points, weights): (Vec<[f64; 3]>, Vec<f64>) = seeded.into_iter().unzip();
+    let guards = sentinels(&start, n);
     let mut r = residuals(&field, &c, &points, &weights);
     let mut cost = norm2(&r);
     let mut mu_rel: f64 = 1e-3;
@@ -462,13 +487,19 @@ pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, Refi
             let mut step = DVector::zeros(free.len());
             for k in 0..svd.singular_values.len() {
                 let s = svd.singular_values[k];
+                // Directions this flat are those of a factor that leaves the zero set alone
+                // (to the basis's truncation); a step along them only wanders.
+                if s < SINGULAR_CUTOFF * smax {
+                    continue;
+                }
                 step -= vt.row(k).transpose() * (s * ur[k] / (s * s + mu));
             }
             let mut trial = c.clone();
             for (i, &j) in free.iter().enumerate() {
                 trial[j] += step[i] / scale[i];
             }
-            if let Some(moved) = project_all(&field, &trial, &points) {
+            let kept_sides = guards.par_iter().all(|&(x, side)| (field.jet(&trial, x).f > 0.0) == side);
+            if let Some(moved) = project_all(&field, &trial, &points).filter(|_| kept_sides) {
                 let rt = residuals(&field, &trial, &moved, &weights);
                 let ct = norm2(&rt);
                 if ct < cost {
@@ -493,12 +524,12 @@ pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, Refi
         }
     }
     let surface = basis.surface(&c);
-    if surface_points(&surface, n, [0.0; 3]).is_empty() {
-        return Err(RefineError::Diverged);
-    }
     let nq = n + 7;
     let quality = quality(&surface, nq);
     let seed_quality = self::quality(seed, nq);
+    if !(quality.rms_h <= seed_quality.rms_h) {
+        return Err(RefineError::Diverged);
+    }
     let moved = distance(seed, &surface, nq);
     Ok(Refined {
         surface,
@@ -520,7 +551,8 @@ mod tests {
 
     fn refine_preset(name: &str, families: usize) -> Refined {
         let seed = find(name).unwrap().0.surface(1);
-        refine(&seed, &Options { families, ..Options::default() }).unwrap()
+        let resolution = std::env::var("REFINE_RES").ok().map(|v| v.parse().unwrap());
+        refine(&seed, &Options { families, resolution, ..Options::default() }).unwrap()
     }
 
     #[test]
@@ -568,13 +600,38 @@ mod tests {
 
     #[test]
     #[ignore]
+    fn oracle_sanity() {
+        use crate::exact::weierstrass::{Oracle, Tpms};
+        for (t, name) in [(Tpms::P, "P"), (Tpms::D, "D"), (Tpms::G, "G")] {
+            let pts = Oracle::new(t).patch(24);
+            let nodal = find(name).unwrap().0.surface(1);
+            let d = distance_to(&nodal, &pts.iter().map(|p| p.position).collect::<Vec<_>>());
+            let first = |s: &PeriodicSurface| pts.iter().map(|p| (s.eval(p.position) / dot(s.gradient(p.position), s.gradient(p.position)).sqrt()).abs()).fold(0.0, f64::max);
+            eprintln!("{name}: {} points, nodal distance {d:.3e} first-order {:.3e} {:?}", pts.len(), first(&nodal), &pts[..3]);
+        }
+    }
+
+    #[test]
+    #[ignore]
     fn explore() {
         for name in ["P", "D", "G", "I-WP"] {
-            for families in 3..=10 {
+            let only = std::env::var("REFINE_ONLY").unwrap_or_default();
+            if !only.is_empty() && only != name {
+                continue;
+            }
+            let fams: Vec<usize> = std::env::var("REFINE_FAMILIES").map_or((3..=10).collect(), |s| s.split(',').map(|x| x.parse().unwrap()).collect());
+            for families in fams {
                 let t = std::time::Instant::now();
                 let r = refine_preset(name, families);
+                let secs = t.elapsed().as_secs_f64();
+                use crate::exact::weierstrass::{Oracle, Tpms};
+                let tpms = match name { "P" => Some(Tpms::P), "D" => Some(Tpms::D), "G" => Some(Tpms::G), _ => None };
+                let exact = tpms.map_or(f64::NAN, |t| {
+                    let pts: Vec<[f64; 3]> = Oracle::new(t).patch(24).iter().map(|p| p.position).collect();
+                    distance_to(&r.surface, &pts)
+                });
                 eprintln!(
-                    "{name} f={families}: {} fns, {} terms, {} it, {} pts, rms H {:.3e}, max H {:.3e}, moved {:.3e}, area {:.6} ({:.2}s)",
+                    "{name} f={families}: exact {exact:.3e} {} fns, {} terms, {} it, {} pts, rms H {:.3e}, max H {:.3e}, moved {:.3e}, area {:.6} ({secs:.2}s)",
                     r.coefficients.len(),
                     r.surface.terms.len(),
                     r.iterations,
@@ -583,7 +640,6 @@ mod tests {
                     r.quality.max_h,
                     r.moved,
                     r.quality.area,
-                    t.elapsed().as_secs_f64()
                 );
             }
         }
