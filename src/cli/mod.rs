@@ -14,6 +14,7 @@ mod info;
 mod mesh;
 mod presets;
 mod progress;
+mod refine;
 mod render;
 
 use clap::{Parser, Subcommand};
@@ -41,6 +42,8 @@ pub enum Command {
     Eval(eval::Args),
     /// Fit the K dominant Fourier terms of a sampled periodic field and write them as a model file.
     Fit(fit::Args),
+    /// Refine a periodic vector towards a minimal surface: fit the cosines its symmetry allows to zero mean curvature.
+    Refine(refine::Args),
     /// Place atoms at a model's foci or loci, replicate them and write the supercell.
     Atoms(atoms::Args),
     /// Mesh a model's surface, solid (--solid) or sheet (--sheet T) and write it (.stl, .ply, .obj, .glb).
@@ -65,6 +68,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Check(a) => check::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Fit(a) => fit::run(a),
+        Command::Refine(a) => refine::run(a),
         Command::Atoms(a) => atoms::run(a),
         Command::Mesh(a) => mesh::run(a),
         Command::Analyze(a) => analyze::run(a),
