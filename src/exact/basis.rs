@@ -215,18 +215,25 @@ fn clean(x: f64) -> f64 {
     x
 }
 
+/// Whether `families` is a count [`build`] accepts: at least 1, at most [`MAX_FAMILIES`].
+///
+/// # Errors
+/// [`BasisError::NoFamilies`] or [`BasisError::TooManyFamilies`].
+pub fn check_families(families: usize) -> Result<(), BasisError> {
+    match families {
+        0 => Err(BasisError::NoFamilies),
+        n if n > MAX_FAMILIES => Err(BasisError::TooManyFamilies(n)),
+        _ => Ok(()),
+    }
+}
+
 /// The basis of the constant (where allowed) and the first `families` families with |h| > 0
 /// that the symmetry allows.
 ///
 /// # Errors
 /// [`BasisError`] for 0 or more than [`MAX_FAMILIES`] families, or a basis past [`MAX_WAVES`].
 pub fn build(symmetry: &Symmetry, families: usize) -> Result<Basis, BasisError> {
-    if families == 0 {
-        return Err(BasisError::NoFamilies);
-    }
-    if families > MAX_FAMILIES {
-        return Err(BasisError::TooManyFamilies(families));
-    }
+    check_families(families)?;
     let mut basis = Basis { families: Vec::new(), functions: Vec::new() };
     if symmetry.allows_constant() {
         basis.families.push(Family { h: [0; 3], norm2: 0, functions: 1 });
@@ -282,7 +289,8 @@ impl Basis {
                 }
                 // α cos θ + β sin θ = A cos(θ + p) with A = |(α, β)|, p = −atan2(β, α).
                 let h = w.m.map(|x| x as f64);
-                terms.push(Term::new(a.hypot(b), h, -b.atan2(a), 1.0));
+                // (+ 0.0 turns −0 into 0, which prints as a plain 0.)
+                terms.push(Term::new(a.hypot(b), h, -b.atan2(a) + 0.0, 1.0));
             }
         }
         PeriodicSurface::new(terms)

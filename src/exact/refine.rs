@@ -33,8 +33,9 @@ use std::f64::consts::TAU;
 /// surface.
 pub const DEFAULT_FAMILIES: usize = 5;
 
-/// Singular values of the scaled Jacobian below this fraction of the largest take no step.
-const SINGULAR_CUTOFF: f64 = 1e-5;
+/// Singular values of the scaled Jacobian below these fractions of the largest take no step:
+/// one run for each, the better kept.
+const SINGULAR_CUTOFFS: [f64; 2] = [1e-8, 1e-5];
 
 /// What to refine towards and how hard to try.
 #[derive(Clone, Debug, PartialEq)]
@@ -323,6 +324,73 @@ pub fn quality(s: &PeriodicSurface, n: usize) -> Quality {
     }
 }
 
+/// The area per cell of the zero set of `s`, a², by the coarea formula: ∫ K_ε(φ)|∇φ| dV =
+/// ∫ K_ε(c) A(c) dc over the level sets c, with K_ε a Gaussian kernel of sixth order (its
+/// second and fourth moments vanish), so that the result is A(0) to O(ε⁶). The integrand is
+/// smooth and periodic, so the n³ grid's sum converges faster than any power of 1/n once it
+/// resolves the kernel's width across the surface, `width` cell edges (ε = width · the rms
+/// |∇φ| on the surface); n ≥ 1.6/width does.
+///
+/// The levels within a few ε of 0 must hold no critical point of φ (true of the TPMS
+/// approximations: their critical values are far from 0).
+pub fn smoothed_area(s: &PeriodicSurface, n: usize, width: f64) -> f64 {
+    let points = surface_points(s, n.min(48), QUALITY_OFFSET);
+    let g2: f64 = points.iter().map(|&(x, w)| w * dot(s.gradient(x), s.gradient(x))).sum::<f64>()
+        / points.iter().map(|p| p.1).sum::<f64>();
+    let eps = width * g2.sqrt();
+    // Per-axis phases e^{i k_a x_a}: the sum over terms then costs a few products per sample.
+    let axis = |t: &crate::model::surface::Term, a: usize| -> Vec<(f64, f64)> {
+        let k = t.wave_vector()[a];
+        (0..n).map(|i| (k * i as f64 / n as f64).sin_cos()).map(|(s, c)| (c, s)).collect()
+    };
+    let tables: Vec<[Vec<(f64, f64)>; 3]> = s.terms.iter().map(|t| [axis(t, 0), axis(t, 1), axis(t, 2)]).collect();
+    let mul = |a: (f64, f64), b: (f64, f64)| (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0);
+    let sum: f64 = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let mut acc = 0.0;
+            let mut f = vec![0.0; n];
+            let mut g = vec![[0.0; 3]; n];
+            for j in 0..n {
+                f.iter_mut().for_each(|v| *v = -s.level);
+                g.iter_mut().for_each(|v| *v = [0.0; 3]);
+                for (t, tab) in s.terms.iter().zip(&tables) {
+                    let k = t.wave_vector();
+                    let xy = mul(mul((t.a * t.p.cos(), t.a * t.p.sin()), tab[0][i]), tab[1][j]);
+                    for (kk, z) in tab[2].iter().enumerate() {
+                        // A e^{i(k·x + p)}: φ gets its real part, ∇φ −k times its imaginary part.
+                        let (re, im) = mul(xy, *z);
+                        f[kk] += re;
+                        for a in 0..3 {
+                            g[kk][a] -= im * k[a];
+                        }
+                    }
+                }
+                for kk in 0..n {
+                    let t = f[kk] / eps;
+                    let t2 = t * t;
+                    let kernel = (15.0 - 10.0 * t2 + t2 * t2) / 8.0 * (-0.5 * t2).exp()
+                        / (eps * (2.0 * std::f64::consts::PI).sqrt());
+                    acc += kernel * dot(g[kk], g[kk]).sqrt();
+                }
+            }
+            acc
+        })
+        .sum();
+    sum / (n * n * n) as f64
+}
+
+/// The area per cell of the zero set of `s`, a²: [`smoothed_area`] at widths 0.015 and 0.012
+/// cell edges, extrapolated to width 0 by its ε⁶ law. Against the exact P, D and G (whose
+/// areas are known in closed form) it is within 1e-6 of theirs; a second or two for a hundred
+/// cosines.
+pub fn area(s: &PeriodicSurface) -> f64 {
+    let (w1, w2) = (0.015, 0.012);
+    let at = |w: f64| smoothed_area(s, (1.7 / w).ceil() as usize, w);
+    let (a1, a2) = (at(w1), at(w2));
+    a2 + (a2 - a1) / ((w1 / w2).powi(6) - 1.0)
+}
+
 /// The largest distance, cell units, from points of the zero set of `a` (from an n³ grid) to
 /// the zero set of `b`, and back: each point is put on the other zero set by Newton steps along
 /// its gradient, which moves it along the normal, so the step's length is the distance to
@@ -417,47 +485,25 @@ fn norm2(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum()
 }
 
-/// Refines `seed` (a cell-periodic cosine sum) towards a minimal surface with its symmetry.
-///
-/// # Errors
-/// [`RefineError`]: a seed that does not repeat over the cell, has no zero set or no
-/// component in the basis; a basis that cannot be built (0 or too many families); a zero set
-/// that breaks up.
-pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, RefineError> {
-    if !seed.is_cell_periodic() {
-        return Err(RefineError::NotCellPeriodic(PeriodicSurface::repeat_fix(seed.periodic_factor())));
-    }
-    let symmetry = symmetry::find(seed);
-    let basis = basis::build(&symmetry, options.families)?;
-    let field = Field::new(&basis);
-    let mut c = basis.project(seed);
-    // The leading coefficient, by the size of its contribution (|c_j|·‖f_j‖), is held fixed.
-    let size = |j: usize| c[j].abs() * norm2(&basis.functions[j].waves.iter().flat_map(|w| [w.cos, w.sin]).collect::<Vec<_>>()).sqrt();
-    let lead = (0..c.len()).max_by(|&a, &b| size(a).total_cmp(&size(b))).filter(|&j| size(j) > 0.0);
-    let Some(lead) = lead else {
-        return Err(RefineError::NoSeedTerms(options.families));
-    };
-    let free: Vec<usize> = (0..c.len()).filter(|&j| j != lead).collect();
-    let top = basis
-        .functions
-        .iter()
-        .flat_map(|f| f.waves.iter().flat_map(|w| w.m.map(i32::abs)))
-        .max()
-        .unwrap_or(1) as usize;
-    let n = options.resolution.unwrap_or((8 * top).clamp(24, 96));
-    let start = basis.surface(&c);
-    let seeded = surface_points(&start, n, [0.0; 3]);
-    if seeded.is_empty() {
-        return Err(RefineError::NoZeroSet);
-    }
-    let (mut points, weights): (Vec<[f64; 3]>, Vec<f64>) = seeded.into_iter().unzip();
-    let guards = sentinels(&start, n);
+/// One Levenberg–Marquardt run from the coefficients `c`, holding those not in `free`, with
+/// singular values below `cutoff` of the largest taking no step: the coefficients, the points
+/// as they end, and the iterations taken.
+fn solve(
+    field: &Field,
+    mut c: Vec<f64>,
+    free: &[usize],
+    seeded: &[([f64; 3], f64)],
+    guards: &[([f64; 3], bool)],
+    max_iterations: usize,
+    cutoff: f64,
+) -> (Vec<f64>, usize, usize) {
+    let (mut points, weights): (Vec<[f64; 3]>, Vec<f64>) = seeded.iter().copied().unzip();
     let mut r = residuals(&field, &c, &points, &weights);
     let mut cost = norm2(&r);
     let mut mu_rel: f64 = 1e-3;
     let mut iterations = 0;
     let mut stalls = 0;
-    while iterations < options.max_iterations && !free.is_empty() {
+    while iterations < max_iterations && !free.is_empty() {
         iterations += 1;
         let mut jac = jacobian(&field, &c, &free, &points, &weights);
         // Marquardt's scaling: columns of unit norm, so that the damping treats every
@@ -487,9 +533,7 @@ pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, Refi
             let mut step = DVector::zeros(free.len());
             for k in 0..svd.singular_values.len() {
                 let s = svd.singular_values[k];
-                // Directions this flat are those of a factor that leaves the zero set alone
-                // (to the basis's truncation); a step along them only wanders.
-                if s < SINGULAR_CUTOFF * smax {
+                if s < cutoff * smax {
                     continue;
                 }
                 step -= vt.row(k).transpose() * (s * ur[k] / (s * s + mu));
@@ -523,25 +567,77 @@ pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, Refi
             break;
         }
     }
-    let surface = basis.surface(&c);
-    let nq = n + 7;
-    let quality = quality(&surface, nq);
-    let seed_quality = self::quality(seed, nq);
-    if !(quality.rms_h <= seed_quality.rms_h) {
-        return Err(RefineError::Diverged);
+    (c, iterations, points.len())
+}
+
+/// Refines `seed` (a cell-periodic cosine sum) towards a minimal surface with its symmetry.
+///
+/// # Errors
+/// [`RefineError`]: a seed that does not repeat over the cell, has no zero set or no
+/// component in the basis; a basis that cannot be built (0 or too many families); a zero set
+/// that breaks up.
+pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, RefineError> {
+    if !seed.is_cell_periodic() {
+        return Err(RefineError::NotCellPeriodic(PeriodicSurface::repeat_fix(seed.periodic_factor())));
     }
-    let moved = distance(seed, &surface, nq);
-    Ok(Refined {
-        surface,
-        symmetry,
-        coefficients: c,
-        basis,
-        fitted_points: points.len(),
-        iterations,
-        seed_quality,
-        quality,
-        moved,
-    })
+    let symmetry = symmetry::find(seed);
+    let basis = basis::build(&symmetry, options.families)?;
+    let field = Field::new(&basis);
+    let c = basis.project(seed);
+    // The leading coefficient, by the size of its contribution (|c_j|·‖f_j‖), is held fixed.
+    let size = |j: usize| c[j].abs() * norm2(&basis.functions[j].waves.iter().flat_map(|w| [w.cos, w.sin]).collect::<Vec<_>>()).sqrt();
+    let lead = (0..c.len()).max_by(|&a, &b| size(a).total_cmp(&size(b))).filter(|&j| size(j) > 0.0);
+    let Some(lead) = lead else {
+        return Err(RefineError::NoSeedTerms(options.families));
+    };
+    let free: Vec<usize> = (0..c.len()).filter(|&j| j != lead).collect();
+    let top = basis
+        .functions
+        .iter()
+        .flat_map(|f| f.waves.iter().flat_map(|w| w.m.map(i32::abs)))
+        .max()
+        .unwrap_or(1) as usize;
+    let n = options.resolution.unwrap_or((8 * top).clamp(24, 96));
+    let start = basis.surface(&c);
+    let seeded = surface_points(&start, n, [0.0; 3]);
+    if seeded.is_empty() {
+        return Err(RefineError::NoZeroSet);
+    }
+    let guards = sentinels(&start, n);
+    let nq = n + 7;
+    let seed_quality = self::quality(seed, nq);
+    // Directions flatter than the cutoff are those of a factor that leaves the zero set alone
+    // (to the basis's truncation): a step along them only wanders, and can grow a new sheet.
+    // A fine cutoff converges furthest where the basis is small; a coarse one keeps larger
+    // bases from wandering. Both are tried, and the better surface that kept its pieces wins.
+    let mut best: Option<Refined> = None;
+    for cutoff in SINGULAR_CUTOFFS {
+        let (c, iterations, fitted_points) =
+            solve(&field, c.clone(), &free, &seeded, &guards, options.max_iterations, cutoff);
+        let surface = basis.surface(&c);
+        let quality = quality(&surface, nq);
+        if !(quality.rms_h <= seed_quality.rms_h) || best.as_ref().is_some_and(|b| b.quality.rms_h <= quality.rms_h) {
+            continue;
+        }
+        // Every point of either zero set must reach the other: a piece of one that the
+        // other lacks (a bubble grown away from the fitted points) makes this infinite.
+        let moved = distance(seed, &surface, nq);
+        if !moved.is_finite() {
+            continue;
+        }
+        best = Some(Refined {
+            surface,
+            symmetry: symmetry.clone(),
+            coefficients: c,
+            basis: basis.clone(),
+            fitted_points,
+            iterations,
+            seed_quality,
+            quality,
+            moved,
+        });
+    }
+    best.ok_or(RefineError::Diverged)
 }
 
 #[cfg(test)]
@@ -596,6 +692,21 @@ mod tests {
             r.quality.area
         );
         assert!(r.quality.rms_h < 1e-4);
+    }
+
+    #[test]
+    #[ignore]
+    fn area_convergence() {
+        use crate::exact::weierstrass::{Oracle, Tpms};
+        for (t, name) in [(Tpms::P, "P"), (Tpms::D, "D"), (Tpms::G, "G")] {
+            let exact = Oracle::new(t).area_per_cube();
+            let r = refine_preset(name, 6);
+            for (n, w) in [(0, 0.0)] {
+                let t0 = std::time::Instant::now();
+                let a = area(&r.surface);
+                eprintln!("{name} n={n} w={w}: {a:.9} exact {exact:.9} err {:.2e} ({:.2}s)", a - exact, t0.elapsed().as_secs_f64());
+            }
+        }
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! Nothing here touches a GPU.
 
 pub mod diagnostic;
+pub mod exact_presets;
 pub mod expr;
 pub mod file;
 pub mod limits;

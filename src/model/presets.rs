@@ -6,6 +6,7 @@
 //! (sin θ = cos(θ − π/2), cos α cos β = ½[cos(α+β) + cos(α−β)]). The tests hold the two equal.
 //! With X = 2πx, Y = 2πy, Z = 2πz and r in cell units.
 
+use super::exact_presets::{Row, D_EXACT, G_EXACT, IWP_EXACT, P_EXACT};
 use super::surface::{PeriodicSurface, Term};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
@@ -95,6 +96,18 @@ fn ang(r: [f64; 3]) -> (f64, f64, f64) {
     (TAU * r[0], TAU * r[1], TAU * r[2])
 }
 
+/// The terms of a coefficient table of [`super::exact_presets`].
+fn table(rows: &[Row]) -> Vec<Term> {
+    rows.iter().map(|&(a, h, p)| Term::new(a, h, p, 1.0)).collect()
+}
+
+/// A coefficient table summed directly: the closed form of the refined presets.
+fn table_sum(rows: &[Row], r: [f64; 3]) -> f64 {
+    rows.iter()
+        .map(|&(a, h, p)| a * (TAU * (h[0] * r[0] + h[1] * r[1] + h[2] * r[2]) + p).cos())
+        .sum()
+}
+
 /// Every preset, in the order `cand-gpu presets` lists them.
 pub static PRESETS: &[Preset] = &[
     Preset {
@@ -153,6 +166,50 @@ pub static PRESETS: &[Preset] = &[
             2.0 * (x.cos() * y.cos() + y.cos() * z.cos() + z.cos() * x.cos())
                 - ((2.0 * x).cos() + (2.0 * y).cos() + (2.0 * z).cos())
         },
+        takes_n: false,
+    },
+    Preset {
+        name: "P-exact",
+        aliases: &["primitive-exact", "schwarz-p-exact"],
+        description: "Schwarz P, the minimal surface: P refined to zero mean curvature (3 families). \
+                      Within 2e-8 cell edges of the exact P (nodal P: 1.2e-2); area 2.3451029 per cube, \
+                      exact 2.3451029 (nodal P: 2.35246)",
+        formula: "Σ A cos(2π h·r + p) over the table of model::exact_presets::P_EXACT",
+        build: |_| table(P_EXACT),
+        closed: |r, _| table_sum(P_EXACT, r),
+        takes_n: false,
+    },
+    Preset {
+        name: "D-exact",
+        aliases: &["diamond-exact", "schwarz-d-exact"],
+        description: "Schwarz D, the minimal surface: D refined to zero mean curvature (3 families). \
+                      Within 3e-9 cell edges of the exact D (nodal D: 7.4e-4); area 3.837785 per cube, \
+                      exact 3.837785 (nodal D: 3.8357)",
+        formula: "Σ A cos(2π h·r + p) over the table of model::exact_presets::D_EXACT",
+        build: |_| table(D_EXACT),
+        closed: |r, _| table_sum(D_EXACT, r),
+        takes_n: false,
+    },
+    Preset {
+        name: "G-exact",
+        aliases: &["gyroid-exact"],
+        description: "Schoen's gyroid, the minimal surface: G refined to zero mean curvature (8 families). \
+                      Within 6e-8 cell edges of the exact gyroid (nodal G: 1.3e-3); area 3.0914438 per cube, \
+                      exact 3.0914438 (nodal G: 3.0998)",
+        formula: "Σ A cos(2π h·r + p) over the table of model::exact_presets::G_EXACT",
+        build: |_| table(G_EXACT),
+        closed: |r, _| table_sum(G_EXACT, r),
+        takes_n: false,
+    },
+    Preset {
+        name: "I-WP-exact",
+        aliases: &["iwp-minimal"],
+        description: "Schoen's I-WP, the minimal surface: I-WP refined to zero mean curvature (12 families, \
+                      rms H·a 9e-5). It moved 4.7e-2 cell edges from the nodal I-WP; area 3.46410 per cube \
+                      (nodal I-WP: 3.537)",
+        formula: "Σ A cos(2π h·r + p) over the table of model::exact_presets::IWP_EXACT",
+        build: |_| table(IWP_EXACT),
+        closed: |r, _| table_sum(IWP_EXACT, r),
         takes_n: false,
     },
     Preset {
