@@ -643,12 +643,12 @@ pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, Refi
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::exact::weierstrass::{Oracle, Tpms};
     use crate::model::presets::find;
 
     fn refine_preset(name: &str, families: usize) -> Refined {
         let seed = find(name).unwrap().0.surface(1);
-        let resolution = std::env::var("REFINE_RES").ok().map(|v| v.parse().unwrap());
-        refine(&seed, &Options { families, resolution, ..Options::default() }).unwrap()
+        refine(&seed, &Options { families, ..Options::default() }).unwrap()
     }
 
     #[test]
@@ -678,81 +678,66 @@ mod tests {
         }
     }
 
+    fn exact_points(t: Tpms) -> Vec<[f64; 3]> {
+        Oracle::new(t).patch(1500).iter().map(|p| p.position).collect()
+    }
+
+    /// The default 5 families; the brief's target is 1e-7, and it comes within about 1e-10.
     #[test]
-    fn refining_the_nodal_p_reaches_a_minimal_surface() {
-        let r = refine_preset("P", 5);
-        eprintln!(
-            "P: {} functions, {} terms, {} iterations, rms H {:e}, max H {:e}, moved {:e}, area {}",
-            r.coefficients.len(),
-            r.surface.terms.len(),
-            r.iterations,
-            r.quality.rms_h,
-            r.quality.max_h,
-            r.moved,
-            r.quality.area
-        );
-        assert!(r.quality.rms_h < 1e-4);
+    fn refining_the_nodal_p_comes_within_1e_7_of_the_exact_p() {
+        let r = refine_preset("P", DEFAULT_FAMILIES);
+        let d = distance_to(&r.surface, &exact_points(Tpms::P));
+        assert!(d <= 1e-7, "{d:e}");
+        assert!(r.quality.rms_h <= 1e-7, "{:e}", r.quality.rms_h);
+        // The nodal P is 1.2e-2 from the exact P: that is how far the refinement moves it.
+        assert!((r.moved - 1.19e-2).abs() < 1e-4, "{:e}", r.moved);
     }
 
     #[test]
-    #[ignore]
-    fn area_convergence() {
-        use crate::exact::weierstrass::{Oracle, Tpms};
-        for (t, name) in [(Tpms::P, "P"), (Tpms::D, "D"), (Tpms::G, "G")] {
-            let exact = Oracle::new(t).area_per_cube();
-            let r = refine_preset(name, 6);
-            for (n, w) in [(0, 0.0)] {
-                let t0 = std::time::Instant::now();
-                let a = area(&r.surface);
-                eprintln!("{name} n={n} w={w}: {a:.9} exact {exact:.9} err {:.2e} ({:.2}s)", a - exact, t0.elapsed().as_secs_f64());
-            }
-        }
+    fn refining_the_nodal_gyroid_comes_within_1e_6_of_the_exact_gyroid() {
+        let r = refine_preset("G", DEFAULT_FAMILIES);
+        let d = distance_to(&r.surface, &exact_points(Tpms::G));
+        assert!(d <= 1e-6, "{d:e}");
+        assert!(r.quality.rms_h <= 2e-4, "{:e}", r.quality.rms_h);
     }
 
+    /// Far from the zero set, the refined φ has the seed's sign: the sign of H is kept.
     #[test]
-    #[ignore]
-    fn oracle_sanity() {
-        use crate::exact::weierstrass::{Oracle, Tpms};
-        for (t, name) in [(Tpms::P, "P"), (Tpms::D, "D"), (Tpms::G, "G")] {
-            let pts = Oracle::new(t).patch(24);
-            let nodal = find(name).unwrap().0.surface(1);
-            let d = distance_to(&nodal, &pts.iter().map(|p| p.position).collect::<Vec<_>>());
-            let first = |s: &PeriodicSurface| pts.iter().map(|p| (s.eval(p.position) / dot(s.gradient(p.position), s.gradient(p.position)).sqrt()).abs()).fold(0.0, f64::max);
-            eprintln!("{name}: {} points, nodal distance {d:.3e} first-order {:.3e} {:?}", pts.len(), first(&nodal), &pts[..3]);
-        }
-    }
-
-    #[test]
-    #[ignore]
-    fn explore() {
+    fn the_refined_surface_keeps_the_seeds_sides() {
         for name in ["P", "D", "G", "I-WP"] {
-            let only = std::env::var("REFINE_ONLY").unwrap_or_default();
-            if !only.is_empty() && only != name {
-                continue;
-            }
-            let fams: Vec<usize> = std::env::var("REFINE_FAMILIES").map_or((3..=10).collect(), |s| s.split(',').map(|x| x.parse().unwrap()).collect());
-            for families in fams {
-                let t = std::time::Instant::now();
-                let r = refine_preset(name, families);
-                let secs = t.elapsed().as_secs_f64();
-                use crate::exact::weierstrass::{Oracle, Tpms};
-                let tpms = match name { "P" => Some(Tpms::P), "D" => Some(Tpms::D), "G" => Some(Tpms::G), _ => None };
-                let exact = tpms.map_or(f64::NAN, |t| {
-                    let pts: Vec<[f64; 3]> = Oracle::new(t).patch(24).iter().map(|p| p.position).collect();
-                    distance_to(&r.surface, &pts)
-                });
-                eprintln!(
-                    "{name} f={families}: exact {exact:.3e} {} fns, {} terms, {} it, {} pts, rms H {:.3e}, max H {:.3e}, moved {:.3e}, area {:.6} ({secs:.2}s)",
-                    r.coefficients.len(),
-                    r.surface.terms.len(),
-                    r.iterations,
-                    r.fitted_points,
-                    r.quality.rms_h,
-                    r.quality.max_h,
-                    r.moved,
-                    r.quality.area,
-                );
+            let seed = find(name).unwrap().0.surface(1);
+            let r = refine(&seed, &Options { families: 3, ..Options::default() }).unwrap();
+            for (x, side) in sentinels(&seed, 16) {
+                assert_eq!(r.surface.eval(x) > 0.0, side, "{name} at {x:?}");
             }
         }
+    }
+
+    #[test]
+    fn every_basis_function_has_the_symmetry_and_its_character() {
+        for name in ["P", "D", "G", "I-WP"] {
+            let symmetry = symmetry::find(&find(name).unwrap().0.surface(1));
+            let basis = basis::build(&symmetry, 6).unwrap();
+            for f in &basis.functions {
+                for x in symmetry::random_points(7, 8) {
+                    for op in &symmetry.ops {
+                        let d = f.eval(op.apply(x)) - op.sign as f64 * f.eval(x);
+                        assert!(d.abs() < 1e-12, "{name} {f:?} {op:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn seeds_that_cannot_be_refined_are_refused() {
+        let p = find("P").unwrap().0.surface(1);
+        let with = |families| refine(&p, &Options { families, ..Options::default() }).unwrap_err();
+        assert_eq!(with(0), RefineError::Basis(BasisError::NoFamilies));
+        assert_eq!(with(1000), RefineError::Basis(BasisError::TooManyFamilies(1000)));
+        let x2 = find("X2").unwrap().0.surface(1);
+        assert!(matches!(refine(&x2, &Options::default()), Err(RefineError::NotCellPeriodic(_))));
+        let positive = p.clone().with_level(-4.0);
+        assert_eq!(refine(&positive, &Options::default()).unwrap_err(), RefineError::NoZeroSet);
     }
 }
