@@ -324,7 +324,7 @@ mod tests {
         }
     }
 
-    /// 2√3 to the rounding of the area's quadrature; not the often quoted 3.4646.
+    /// 3.464102 per cube (the often quoted 3.4646 is further off than the quadrature allows).
     #[test]
     fn the_exact_iwp_has_area_3_464102_per_cube() {
         let a = area(&preset("I-WP-exact"));

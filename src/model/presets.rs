@@ -171,9 +171,9 @@ pub static PRESETS: &[Preset] = &[
     Preset {
         name: "P-exact",
         aliases: &["primitive-exact", "schwarz-p-exact"],
-        description: "Schwarz P, the minimal surface: P refined to zero mean curvature (3 families). \
-                      Within 2e-8 cell edges of the exact P (nodal P: 1.2e-2); area 2.3451029 per cube, \
-                      exact 2.3451029 (nodal P: 2.35246)",
+        description: "Schwarz P, the minimal surface: P refined to zero mean curvature (3 families, rms H·a 5e-6). \
+                      Within 2e-8 cell edges of the exact P (nodal P: 1.2e-2); area per cube off by 2e-8 \
+                      (nodal P: +7.5e-3 of 2.3451029)",
         formula: "Σ A cos(2π h·r + p) over the table of model::exact_presets::P_EXACT",
         build: |_| table(P_EXACT),
         closed: |r, _| table_sum(P_EXACT, r),
@@ -182,9 +182,9 @@ pub static PRESETS: &[Preset] = &[
     Preset {
         name: "D-exact",
         aliases: &["diamond-exact", "schwarz-d-exact"],
-        description: "Schwarz D, the minimal surface: D refined to zero mean curvature (3 families). \
-                      Within 3e-9 cell edges of the exact D (nodal D: 7.4e-4); area 3.837785 per cube, \
-                      exact 3.837785 (nodal D: 3.8357)",
+        description: "Schwarz D, the minimal surface: D refined to zero mean curvature (3 families, rms H·a 2e-6). \
+                      Within 3e-9 cell edges of the exact D (nodal D: 7.5e-4); area per cube off by under 1e-6 \
+                      (nodal D: +2.6e-4 of 3.8377847)",
         formula: "Σ A cos(2π h·r + p) over the table of model::exact_presets::D_EXACT",
         build: |_| table(D_EXACT),
         closed: |r, _| table_sum(D_EXACT, r),
@@ -193,9 +193,9 @@ pub static PRESETS: &[Preset] = &[
     Preset {
         name: "G-exact",
         aliases: &["gyroid-exact"],
-        description: "Schoen's gyroid, the minimal surface: G refined to zero mean curvature (8 families). \
-                      Within 6e-8 cell edges of the exact gyroid (nodal G: 1.3e-3); area 3.0914438 per cube, \
-                      exact 3.0914438 (nodal G: 3.0998)",
+        description: "Schoen's gyroid, the minimal surface: G refined to zero mean curvature (8 families, rms H·a \
+                      2e-5). Within 6e-8 cell edges of the exact gyroid (nodal G: 1.3e-3); area per cube off by \
+                      1e-7 (nodal G: +2.0e-4 of 3.0914438)",
         formula: "Σ A cos(2π h·r + p) over the table of model::exact_presets::G_EXACT",
         build: |_| table(G_EXACT),
         closed: |r, _| table_sum(G_EXACT, r),
@@ -205,8 +205,8 @@ pub static PRESETS: &[Preset] = &[
         name: "I-WP-exact",
         aliases: &["iwp-minimal"],
         description: "Schoen's I-WP, the minimal surface: I-WP refined to zero mean curvature (12 families, \
-                      rms H·a 9e-5). It moved 4.7e-2 cell edges from the nodal I-WP; area 3.46410 per cube \
-                      (nodal I-WP: 3.537)",
+                      rms H·a 9e-5), 4.7e-2 cell edges from the nodal I-WP; area 3.464105 per cube \
+                      (nodal I-WP: 3.553561, +2.6%)",
         formula: "Σ A cos(2π h·r + p) over the table of model::exact_presets::IWP_EXACT",
         build: |_| table(IWP_EXACT),
         closed: |r, _| table_sum(IWP_EXACT, r),
@@ -484,6 +484,22 @@ mod tests {
         assert_eq!(count("X1"), 4);
         assert_eq!(count("rod"), 5);
         assert_eq!(count("sphere"), 7);
+    }
+
+    #[test]
+    fn no_two_presets_share_a_name() {
+        // A preset may spell its own name twice ("I-WP" and "iwp"); two presets may not share one.
+        let mut seen = std::collections::HashMap::new();
+        for p in PRESETS {
+            for n in std::iter::once(&p.name).chain(p.aliases) {
+                let owner = *seen.entry(normalise(n)).or_insert(p.name);
+                assert_eq!(owner, p.name, "{n} of {} is {owner}'s", p.name);
+            }
+        }
+        assert_eq!(find("P-exact").unwrap().0.name, "P-exact");
+        assert_eq!(find("gyroid exact").unwrap().0.name, "G-exact");
+        assert_eq!(find("iwp-exact").unwrap().0.name, "I-WP-exact");
+        assert_eq!(find("P").unwrap().0.name, "P");
     }
 
     #[test]
