@@ -274,7 +274,11 @@ fn render_quiet_prints_nothing_and_verbose_prints_stages() {
 fn refine_writes_a_model_that_loads_and_refuses_what_it_cannot_refine() {
     let dir = tempfile::tempdir().unwrap();
     let seed = dir.path().join("p.toml");
-    std::fs::write(&seed, "[surfaces]\nS = { preset = \"P\" }\n[model]\nphi = \"S\"\ncell = [2.0, 2.0, 2.0]\n").unwrap();
+    std::fs::write(
+        &seed,
+        "[surfaces]\nS = { preset = \"P\" }\n[model]\nphi = \"S\"\ncell = [2.0, 2.0, 2.0]\n",
+    )
+    .unwrap();
     let out = dir.path().join("refined.toml");
     let (s, o) = (seed.to_str().unwrap(), out.to_str().unwrap());
     let r = cand(&["refine", s, "--minimal", "--families", "3", "-o", o]);
@@ -288,14 +292,27 @@ fn refine_writes_a_model_that_loads_and_refuses_what_it_cannot_refine() {
     assert!(q.rms_h < 1e-4, "{}", q.rms_h);
 
     let union = dir.path().join("union.toml");
-    std::fs::write(&union, "[surfaces]\nA = { preset = \"P\" }\nB = { preset = \"G\" }\n[model]\nphi = \"min(A, B)\"\n").unwrap();
+    std::fs::write(
+        &union,
+        "[surfaces]\nA = { preset = \"P\" }\nB = { preset = \"G\" }\n[model]\nphi = \"min(A, B)\"\n",
+    )
+    .unwrap();
     let bad = dir.path().join("bad.toml");
     let b = bad.to_str().unwrap();
     for (args, says) in [
         (vec!["refine", s, "-o", b], "--minimal"),
-        (vec!["refine", s, "--minimal", "--families", "0", "-o", b], "--families 0"),
-        (vec!["refine", s, "--minimal", "--families", "100000", "-o", b], "at most"),
-        (vec!["refine", union.to_str().unwrap(), "--minimal", "-o", b], "not a cosine sum"),
+        (
+            vec!["refine", s, "--minimal", "--families", "0", "-o", b],
+            "--families 0",
+        ),
+        (
+            vec!["refine", s, "--minimal", "--families", "100000", "-o", b],
+            "at most",
+        ),
+        (
+            vec!["refine", union.to_str().unwrap(), "--minimal", "-o", b],
+            "not a cosine sum",
+        ),
         (vec!["refine", s, "--minimal", "-o", s], "same file"),
     ] {
         let r = cand(&args);
@@ -303,6 +320,9 @@ fn refine_writes_a_model_that_loads_and_refuses_what_it_cannot_refine() {
         assert!(text(&r).contains(says), "{args:?}: {}", text(&r));
         assert!(!bad.exists(), "{args:?} left {b}");
     }
-    let listed: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let listed: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(listed.len(), 3, "{listed:?}");
 }

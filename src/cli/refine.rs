@@ -8,13 +8,15 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Example: cand-gpu refine examples/gyroid.toml --minimal -o gyroid-exact.toml\n\n\
+#[command(
+    after_help = "Example: cand-gpu refine examples/gyroid.toml --minimal -o gyroid-exact.toml\n\n\
     The seed must be one cell-periodic cosine sum (a preset such as P, D, G or I-WP, or a sum of \
     surfaces) in a cubic cell. Its space group (the operations x -> Rx + t that map phi to +phi or \
     -phi) is found by testing, and the coefficients of the cosines that group allows are fitted so \
     that the mean curvature of phi = 0 is as near zero as they can make it. The result keeps the \
     seed's symmetry, position, orientation and sign; the built-in presets P-exact, D-exact, G-exact \
-    and I-WP-exact were made this way.")]
+    and I-WP-exact were made this way."
+)]
 pub struct Args {
     /// The seed: a model file (TOML) whose phi is a cosine sum, e.g. a nodal preset.
     pub file: PathBuf,
@@ -72,8 +74,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let started = std::time::Instant::now();
-    let refined = refine::refine(&seed, &Options { families: args.families, ..Options::default() })
-        .with_context(|| format!("cannot refine `{}`", args.file.display()))?;
+    let refined = refine::refine(
+        &seed,
+        &Options {
+            families: args.families,
+            ..Options::default()
+        },
+    )
+    .with_context(|| format!("cannot refine `{}`", args.file.display()))?;
     let seconds = started.elapsed().as_secs_f64();
     let text = model_text(&refined, &args.file, args.families, c);
     let mut file = AtomicFile::create(&args.output)?;

@@ -103,7 +103,16 @@ pub enum BasisError {
 /// coefficients that vanish by symmetry come out as zeros, not as 1e-17.
 fn root_of_unity(k: i32) -> (f64, f64) {
     const S: f64 = FRAC_1_SQRT_2;
-    const TABLE: [(f64, f64); 8] = [(1.0, 0.0), (S, S), (0.0, 1.0), (-S, S), (-1.0, 0.0), (-S, -S), (0.0, -1.0), (S, -S)];
+    const TABLE: [(f64, f64); 8] = [
+        (1.0, 0.0),
+        (S, S),
+        (0.0, 1.0),
+        (-S, S),
+        (-1.0, 0.0),
+        (-S, -S),
+        (0.0, -1.0),
+        (S, -S),
+    ];
     debug_assert_eq!(TRANSLATION_GRID, 8);
     TABLE[k.rem_euclid(8) as usize]
 }
@@ -149,7 +158,11 @@ fn families_of_norm(n: i32) -> Vec<[i32; 3]> {
 fn family_functions(symmetry: &Symmetry, h: [i32; 3]) -> Vec<Vec<Wave>> {
     let members = orbit(h);
     let waves: Vec<[i32; 3]> = members.iter().copied().filter(|&m| is_canonical(m)).collect();
-    let index = |m: [i32; 3]| waves.binary_search(&m).expect("the orbit is closed under the point group");
+    let index = |m: [i32; 3]| {
+        waves
+            .binary_search(&m)
+            .expect("the orbit is closed under the point group")
+    };
     let mut kept: Vec<Vec<f64>> = Vec::new();
     let mut residuals: Vec<Vec<f64>> = Vec::new();
     for &h in &members {
@@ -164,7 +177,11 @@ fn family_functions(symmetry: &Symmetry, h: [i32; 3]) -> Vec<Vec<Wave>> {
             let (kr, ki) = (op.sign as f64 * c, op.sign as f64 * s);
             // Re(κ e^{iθ}) = Re κ cos θ − Im κ sin θ and Im(κ e^{iθ}) = Im κ cos θ + Re κ sin θ;
             // at m = −m', sin θ_m = −sin θ_m' flips the sines.
-            let (k, flip) = if is_canonical(m) { (index(m), 1.0) } else { (index(m.map(|x| -x)), -1.0) };
+            let (k, flip) = if is_canonical(m) {
+                (index(m), 1.0)
+            } else {
+                (index(m.map(|x| -x)), -1.0)
+            };
             re[2 * k] += kr;
             re[2 * k + 1] -= flip * ki;
             im[2 * k] += ki;
@@ -198,7 +215,11 @@ fn family_functions(symmetry: &Symmetry, h: [i32; 3]) -> Vec<Vec<Wave>> {
             waves
                 .iter()
                 .enumerate()
-                .map(|(k, &m)| Wave { m, cos: v[2 * k], sin: v[2 * k + 1] })
+                .map(|(k, &m)| Wave {
+                    m,
+                    cos: v[2 * k],
+                    sin: v[2 * k + 1],
+                })
                 .filter(|w| w.cos != 0.0 || w.sin != 0.0)
                 .collect()
         })
@@ -234,10 +255,24 @@ pub fn check_families(families: usize) -> Result<(), BasisError> {
 /// [`BasisError`] for 0 or more than [`MAX_FAMILIES`] families, or a basis past [`MAX_WAVES`].
 pub fn build(symmetry: &Symmetry, families: usize) -> Result<Basis, BasisError> {
     check_families(families)?;
-    let mut basis = Basis { families: Vec::new(), functions: Vec::new() };
+    let mut basis = Basis {
+        families: Vec::new(),
+        functions: Vec::new(),
+    };
     if symmetry.allows_constant() {
-        basis.families.push(Family { h: [0; 3], norm2: 0, functions: 1 });
-        basis.functions.push(Function { family: 0, waves: vec![Wave { m: [0; 3], cos: 1.0, sin: 0.0 }] });
+        basis.families.push(Family {
+            h: [0; 3],
+            norm2: 0,
+            functions: 1,
+        });
+        basis.functions.push(Function {
+            family: 0,
+            waves: vec![Wave {
+                m: [0; 3],
+                cos: 1.0,
+                sin: 0.0,
+            }],
+        });
     }
     let mut found = 0;
     let mut waves = 0;
@@ -252,8 +287,14 @@ pub fn build(symmetry: &Symmetry, families: usize) -> Result<Basis, BasisError> 
             if waves > MAX_WAVES {
                 return Err(BasisError::TooManyWaves { families, waves });
             }
-            basis.families.push(Family { h, norm2: n, functions: functions.len() });
-            basis.functions.extend(functions.into_iter().map(|waves| Function { family, waves }));
+            basis.families.push(Family {
+                h,
+                norm2: n,
+                functions: functions.len(),
+            });
+            basis
+                .functions
+                .extend(functions.into_iter().map(|waves| Function { family, waves }));
             found += 1;
             if found == families {
                 return Ok(basis);
@@ -325,12 +366,19 @@ impl Basis {
         }
         let mut c = vec![0.0; self.functions.len()];
         for family in 0..self.families.len() {
-            let idx: Vec<usize> = (0..self.functions.len()).filter(|&j| self.functions[j].family == family).collect();
+            let idx: Vec<usize> = (0..self.functions.len())
+                .filter(|&j| self.functions[j].family == family)
+                .collect();
             let n = idx.len();
             let dot = |f: &Function, g: &Function| -> f64 {
                 f.waves
                     .iter()
-                    .map(|w| g.waves.iter().find(|v| v.m == w.m).map_or(0.0, |v| w.cos * v.cos + w.sin * v.sin))
+                    .map(|w| {
+                        g.waves
+                            .iter()
+                            .find(|v| v.m == w.m)
+                            .map_or(0.0, |v| w.cos * v.cos + w.sin * v.sin)
+                    })
                     .sum()
             };
             let gram = nalgebra::DMatrix::from_fn(n, n, |a, b| dot(&self.functions[idx[a]], &self.functions[idx[b]]));

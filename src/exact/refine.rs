@@ -51,7 +51,11 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Self {
-        Options { families: DEFAULT_FAMILIES, max_iterations: 60, resolution: None }
+        Options {
+            families: DEFAULT_FAMILIES,
+            max_iterations: 60,
+            resolution: None,
+        }
     }
 }
 
@@ -234,15 +238,17 @@ fn project_with(jet: impl Fn([f64; 3]) -> Jet, x0: [f64; 3]) -> Option<[f64; 3]>
     for _ in 0..40 {
         let j = jet(x);
         let g2 = dot(j.g, j.g);
-        if !(g2 > 0.0) || !j.f.is_finite() {
+        if g2.is_nan() || g2 <= 0.0 || !j.f.is_finite() {
             return None;
         }
         let s = j.f / g2;
-        for a in 0..3 {
-            x[a] -= s * j.g[a];
-        }
+        x.iter_mut().zip(j.g).for_each(|(x, g)| *x -= s * g);
         let step = s.abs() * g2.sqrt();
-        if dot([x[0] - x0[0], x[1] - x0[1], x[2] - x0[2]], [x[0] - x0[0], x[1] - x0[1], x[2] - x0[2]]) > 0.01 {
+        if dot(
+            [x[0] - x0[0], x[1] - x0[1], x[2] - x0[2]],
+            [x[0] - x0[0], x[1] - x0[1], x[2] - x0[2]],
+        ) > 0.01
+        {
             return None;
         }
         if step < 1e-15 {
@@ -254,7 +260,11 @@ fn project_with(jet: impl Fn([f64; 3]) -> Jet, x0: [f64; 3]) -> Option<[f64; 3]>
 
 /// The analytic jet of a periodic surface.
 fn surface_jet(s: &PeriodicSurface, x: [f64; 3]) -> Jet {
-    Jet { f: s.eval(x), g: s.gradient(x), m: s.hessian(x) }
+    Jet {
+        f: s.eval(x),
+        g: s.gradient(x),
+        m: s.hessian(x),
+    }
 }
 
 /// Where the zero set of `s` crosses the edges of the n³ grid offset by `offset`/n, by linear
@@ -301,8 +311,9 @@ fn surface_points(s: &PeriodicSurface, n: usize, offset: [f64; 3]) -> Vec<([f64;
         .collect()
 }
 
-/// Grid points per cell edge for the quality measure: finer than the fit's, on another grid.
-const QUALITY_OFFSET: [f64; 3] = [0.3183098861837907, 0.1415926535897932, 0.4142135623730950];
+/// The offset of the quality measure's grid, in grid steps, so that its points are not those of
+/// a fit on a grid through the origin.
+const QUALITY_OFFSET: [f64; 3] = [0.37, 0.21, 0.43];
 
 /// The mean curvature of the zero set of `s` at points spread over it by area, from an n³
 /// grid offset from the origin (so that its points are not those of a fit on a grid through
@@ -335,13 +346,19 @@ pub fn quality(s: &PeriodicSurface, n: usize) -> Quality {
 /// approximations: their critical values are far from 0).
 pub fn smoothed_area(s: &PeriodicSurface, n: usize, width: f64) -> f64 {
     let points = surface_points(s, n.min(48), QUALITY_OFFSET);
-    let g2: f64 = points.iter().map(|&(x, w)| w * dot(s.gradient(x), s.gradient(x))).sum::<f64>()
+    let g2: f64 = points
+        .iter()
+        .map(|&(x, w)| w * dot(s.gradient(x), s.gradient(x)))
+        .sum::<f64>()
         / points.iter().map(|p| p.1).sum::<f64>();
     let eps = width * g2.sqrt();
     // Per-axis phases e^{i k_a x_a}: the sum over terms then costs a few products per sample.
     let axis = |t: &crate::model::surface::Term, a: usize| -> Vec<(f64, f64)> {
         let k = t.wave_vector()[a];
-        (0..n).map(|i| (k * i as f64 / n as f64).sin_cos()).map(|(s, c)| (c, s)).collect()
+        (0..n)
+            .map(|i| (k * i as f64 / n as f64).sin_cos())
+            .map(|(s, c)| (c, s))
+            .collect()
     };
     let tables: Vec<[Vec<(f64, f64)>; 3]> = s.terms.iter().map(|t| [axis(t, 0), axis(t, 1), axis(t, 2)]).collect();
     let mul = |a: (f64, f64), b: (f64, f64)| (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0);
@@ -400,7 +417,11 @@ pub fn distance(a: &PeriodicSurface, b: &PeriodicSurface, n: usize) -> f64 {
         surface_points(from, n, QUALITY_OFFSET)
             .into_par_iter()
             .map(|(x, _)| match project_with(|y| surface_jet(to, y), x) {
-                Some(y) => dot([y[0] - x[0], y[1] - x[1], y[2] - x[2]], [y[0] - x[0], y[1] - x[1], y[2] - x[2]]).sqrt(),
+                Some(y) => dot(
+                    [y[0] - x[0], y[1] - x[1], y[2] - x[2]],
+                    [y[0] - x[0], y[1] - x[1], y[2] - x[2]],
+                )
+                .sqrt(),
                 None => f64::INFINITY,
             })
             .reduce(|| 0.0, f64::max)
@@ -413,7 +434,11 @@ pub fn distance_to(s: &PeriodicSurface, points: &[[f64; 3]]) -> f64 {
     points
         .par_iter()
         .map(|&x| match project_with(|y| surface_jet(s, y), x) {
-            Some(y) => dot([y[0] - x[0], y[1] - x[1], y[2] - x[2]], [y[0] - x[0], y[1] - x[1], y[2] - x[2]]).sqrt(),
+            Some(y) => dot(
+                [y[0] - x[0], y[1] - x[1], y[2] - x[2]],
+                [y[0] - x[0], y[1] - x[1], y[2] - x[2]],
+            )
+            .sqrt(),
             None => f64::INFINITY,
         })
         .reduce(|| 0.0, f64::max)
@@ -452,7 +477,10 @@ fn residuals(field: &Field, c: &[f64], points: &[[f64; 3]], weights: &[f64]) -> 
 
 /// Every point put back on the zero set of the coefficients `c`; `None` if one cannot be.
 fn project_all(field: &Field, c: &[f64], points: &[[f64; 3]]) -> Option<Vec<[f64; 3]>> {
-    points.par_iter().map(|&x| project_with(|y| field.jet(c, y), x)).collect()
+    points
+        .par_iter()
+        .map(|&x| project_with(|y| field.jet(c, y), x))
+        .collect()
 }
 
 /// The Jacobian of the residuals in the free coefficients (row per point).
@@ -498,14 +526,14 @@ fn solve(
     cutoff: f64,
 ) -> (Vec<f64>, usize, usize) {
     let (mut points, weights): (Vec<[f64; 3]>, Vec<f64>) = seeded.iter().copied().unzip();
-    let mut r = residuals(&field, &c, &points, &weights);
+    let mut r = residuals(field, &c, &points, &weights);
     let mut cost = norm2(&r);
     let mut mu_rel: f64 = 1e-3;
     let mut iterations = 0;
     let mut stalls = 0;
     while iterations < max_iterations && !free.is_empty() {
         iterations += 1;
-        let mut jac = jacobian(&field, &c, &free, &points, &weights);
+        let mut jac = jacobian(field, &c, free, &points, &weights);
         // Marquardt's scaling: columns of unit norm, so that the damping treats every
         // coefficient alike whatever its family's size.
         let scale: Vec<f64> = (0..free.len())
@@ -522,7 +550,10 @@ fn solve(
             jac.column_mut(j).scale_mut(1.0 / s);
         }
         let svd = jac.svd(true, true);
-        let (u, vt) = (svd.u.as_ref().expect("asked for U"), svd.v_t.as_ref().expect("asked for Vᵀ"));
+        let (u, vt) = (
+            svd.u.as_ref().expect("asked for U"),
+            svd.v_t.as_ref().expect("asked for Vᵀ"),
+        );
         let ur = u.transpose() * DVector::from_column_slice(&r);
         let smax = svd.singular_values.max();
         let mut accepted = None;
@@ -542,9 +573,11 @@ fn solve(
             for (i, &j) in free.iter().enumerate() {
                 trial[j] += step[i] / scale[i];
             }
-            let kept_sides = guards.par_iter().all(|&(x, side)| (field.jet(&trial, x).f > 0.0) == side);
-            if let Some(moved) = project_all(&field, &trial, &points).filter(|_| kept_sides) {
-                let rt = residuals(&field, &trial, &moved, &weights);
+            let kept_sides = guards
+                .par_iter()
+                .all(|&(x, side)| (field.jet(&trial, x).f > 0.0) == side);
+            if let Some(moved) = project_all(field, &trial, &points).filter(|_| kept_sides) {
+                let rt = residuals(field, &trial, &moved, &weights);
                 let ct = norm2(&rt);
                 if ct < cost {
                     accepted = Some((trial, moved, rt, ct));
@@ -578,15 +611,29 @@ fn solve(
 /// that breaks up.
 pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, RefineError> {
     if !seed.is_cell_periodic() {
-        return Err(RefineError::NotCellPeriodic(PeriodicSurface::repeat_fix(seed.periodic_factor())));
+        return Err(RefineError::NotCellPeriodic(PeriodicSurface::repeat_fix(
+            seed.periodic_factor(),
+        )));
     }
     let symmetry = symmetry::find(seed);
     let basis = basis::build(&symmetry, options.families)?;
     let field = Field::new(&basis);
     let c = basis.project(seed);
     // The leading coefficient, by the size of its contribution (|c_j|·‖f_j‖), is held fixed.
-    let size = |j: usize| c[j].abs() * norm2(&basis.functions[j].waves.iter().flat_map(|w| [w.cos, w.sin]).collect::<Vec<_>>()).sqrt();
-    let lead = (0..c.len()).max_by(|&a, &b| size(a).total_cmp(&size(b))).filter(|&j| size(j) > 0.0);
+    let size = |j: usize| {
+        c[j].abs()
+            * norm2(
+                &basis.functions[j]
+                    .waves
+                    .iter()
+                    .flat_map(|w| [w.cos, w.sin])
+                    .collect::<Vec<_>>(),
+            )
+            .sqrt()
+    };
+    let lead = (0..c.len())
+        .max_by(|&a, &b| size(a).total_cmp(&size(b)))
+        .filter(|&j| size(j) > 0.0);
     let Some(lead) = lead else {
         return Err(RefineError::NoSeedTerms(options.families));
     };
@@ -612,11 +659,19 @@ pub fn refine(seed: &PeriodicSurface, options: &Options) -> Result<Refined, Refi
     // bases from wandering. Both are tried, and the better surface that kept its pieces wins.
     let mut best: Option<Refined> = None;
     for cutoff in SINGULAR_CUTOFFS {
-        let (c, iterations, fitted_points) =
-            solve(&field, c.clone(), &free, &seeded, &guards, options.max_iterations, cutoff);
+        let (c, iterations, fitted_points) = solve(
+            &field,
+            c.clone(),
+            &free,
+            &seeded,
+            &guards,
+            options.max_iterations,
+            cutoff,
+        );
         let surface = basis.surface(&c);
         let quality = quality(&surface, nq);
-        if !(quality.rms_h <= seed_quality.rms_h) || best.as_ref().is_some_and(|b| b.quality.rms_h <= quality.rms_h) {
+        let worse = quality.rms_h.is_nan() || quality.rms_h > seed_quality.rms_h;
+        if worse || best.as_ref().is_some_and(|b| b.quality.rms_h <= quality.rms_h) {
             continue;
         }
         // Every point of either zero set must reach the other: a piece of one that the
@@ -648,7 +703,14 @@ mod tests {
 
     fn refine_preset(name: &str, families: usize) -> Refined {
         let seed = find(name).unwrap().0.surface(1);
-        refine(&seed, &Options { families, ..Options::default() }).unwrap()
+        refine(
+            &seed,
+            &Options {
+                families,
+                ..Options::default()
+            },
+        )
+        .unwrap()
     }
 
     #[test]
@@ -660,7 +722,11 @@ mod tests {
         for (j, x) in c.iter_mut().enumerate() {
             *x += 0.01 * (j as f64 + 1.0);
         }
-        let points: Vec<[f64; 3]> = surface_points(&basis.surface(&c), 12, [0.0; 3]).into_iter().map(|p| p.0).take(20).collect();
+        let points: Vec<[f64; 3]> = surface_points(&basis.surface(&c), 12, [0.0; 3])
+            .into_iter()
+            .map(|p| p.0)
+            .take(20)
+            .collect();
         let weights = vec![1.0; points.len()];
         let free: Vec<usize> = (0..c.len()).collect();
         let jac = jacobian(&field, &c, &free, &points, &weights);
@@ -673,7 +739,11 @@ mod tests {
             let rp = residuals(&field, &cp, &pp, &weights);
             for p in 0..points.len() {
                 let fd = (rp[p] - r0[p]) / e;
-                assert!((fd - jac[(p, i)]).abs() < 1e-3 * (1.0 + fd.abs()), "{p} {j}: {fd} vs {}", jac[(p, i)]);
+                assert!(
+                    (fd - jac[(p, i)]).abs() < 1e-3 * (1.0 + fd.abs()),
+                    "{p} {j}: {fd} vs {}",
+                    jac[(p, i)]
+                );
             }
         }
     }
@@ -706,7 +776,14 @@ mod tests {
     fn the_refined_surface_keeps_the_seeds_sides() {
         for name in ["P", "D", "G", "I-WP"] {
             let seed = find(name).unwrap().0.surface(1);
-            let r = refine(&seed, &Options { families: 3, ..Options::default() }).unwrap();
+            let r = refine(
+                &seed,
+                &Options {
+                    families: 3,
+                    ..Options::default()
+                },
+            )
+            .unwrap();
             for (x, side) in sentinels(&seed, 16) {
                 assert_eq!(r.surface.eval(x) > 0.0, side, "{name} at {x:?}");
             }
@@ -732,12 +809,27 @@ mod tests {
     #[test]
     fn seeds_that_cannot_be_refined_are_refused() {
         let p = find("P").unwrap().0.surface(1);
-        let with = |families| refine(&p, &Options { families, ..Options::default() }).unwrap_err();
+        let with = |families| {
+            refine(
+                &p,
+                &Options {
+                    families,
+                    ..Options::default()
+                },
+            )
+            .unwrap_err()
+        };
         assert_eq!(with(0), RefineError::Basis(BasisError::NoFamilies));
         assert_eq!(with(1000), RefineError::Basis(BasisError::TooManyFamilies(1000)));
         let x2 = find("X2").unwrap().0.surface(1);
-        assert!(matches!(refine(&x2, &Options::default()), Err(RefineError::NotCellPeriodic(_))));
+        assert!(matches!(
+            refine(&x2, &Options::default()),
+            Err(RefineError::NotCellPeriodic(_))
+        ));
         let positive = p.clone().with_level(-4.0);
-        assert_eq!(refine(&positive, &Options::default()).unwrap_err(), RefineError::NoZeroSet);
+        assert_eq!(
+            refine(&positive, &Options::default()).unwrap_err(),
+            RefineError::NoZeroSet
+        );
     }
 }

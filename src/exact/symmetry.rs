@@ -46,7 +46,10 @@ impl Operation {
     /// h·t in units of 1/[`TRANSLATION_GRID`] of a turn, reduced to 0..8: the phase that the
     /// translation adds to e^{2πi h·x} is 2π·(this)/8.
     pub fn phase_eighths(&self, h: [i32; 3]) -> i32 {
-        (0..3).map(|a| h[a] * self.t[a]).sum::<i32>().rem_euclid(TRANSLATION_GRID)
+        (0..3)
+            .map(|a| h[a] * self.t[a])
+            .sum::<i32>()
+            .rem_euclid(TRANSLATION_GRID)
     }
 }
 
@@ -149,7 +152,14 @@ mod tests {
     #[test]
     fn the_identity_comes_first() {
         let s = symmetry("G");
-        assert_eq!(s.ops[0], Operation { r: [[1, 0, 0], [0, 1, 0], [0, 0, 1]], t: [0; 3], sign: 1 });
+        assert_eq!(
+            s.ops[0],
+            Operation {
+                r: [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                t: [0; 3],
+                sign: 1
+            }
+        );
     }
 
     /// Pm-3m with the body-centring translation changing the sign: 48 × 2 operations.

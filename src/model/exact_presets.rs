@@ -8,6 +8,10 @@
 //! positive factor that leaves the zero set alone changes them), so the tests hold the
 //! geometry (mean curvature, distance to the exact surface, area), never the numbers.
 
+// The tables are numbers as refine printed them; a phase that is π/4, π/2 or π to the last bit
+// prints as such, and is kept as printed, so that the tables stay what refine wrote.
+#![allow(clippy::approx_constant)]
+
 /// One row (A, h, p) of a table: A cos(2π h·r + p).
 pub type Row = (f64, [f64; 3], f64);
 
@@ -346,7 +350,11 @@ mod tests {
             let (d, dn, exact_area) = match t {
                 Some(t) => {
                     let pts = exact_points(t);
-                    (distance_to(&s, &pts), distance_to(&n, &pts), Oracle::new(t).area_per_cube())
+                    (
+                        distance_to(&s, &pts),
+                        distance_to(&n, &pts),
+                        Oracle::new(t).area_per_cube(),
+                    )
                 }
                 None => (f64::NAN, f64::NAN, f64::NAN),
             };
