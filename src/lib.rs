@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! cand-gpu: the periodic surface model of computer-aided nano design, on the GPU.
 //!
 //! A [`Model`] (periodic surfaces and the operations of the paper's §3.2, usually read from
@@ -18,7 +19,7 @@ pub mod budget;
 pub mod cpu;
 pub mod error;
 pub mod exact;
-pub mod fft;
+pub use spectral::fft;
 pub mod field;
 pub mod gpu;
 pub mod grid;

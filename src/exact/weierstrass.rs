@@ -24,8 +24,10 @@
 //! The roots of τ⁸ − 14τ⁴ + 1 are τ_c iᵏ and iᵏ/τ_c with τ_c = √(2 − √3) = (√6 − √2)/2: on the
 //! real and imaginary axes. Their normals are the ⟨111⟩ directions (the flat points, where the
 //! Gauss map branches), so in the τ-frame the cube axes are z and (1, ±1, 0)/√2: the τ-frame is
-//! the cube frame turned by 45° about z. (With τ⁸ + 14τ⁴ + 1 the roots lie on the diagonals,
-//! the frame is not turned, and θ_P and θ_D swap.)
+//! the cube frame turned by 45° about z. (Some sources write τ⁸ + 14τ⁴ + 1, which τ ↦ e^{iπ/4}τ
+//! turns into this one: there the roots lie on the diagonals and the frame is not turned, but Φ dτ
+//! picks up a factor i, so every Bonnet angle moves by 90°: P and D swap, and G is at
+//! 90° − θ_G = 51.985…° up to sign.)
 //!
 //! The period lattice is computed from the integrals, not imposed: every loop around two branch
 //! points a, b is a closed cycle, with period 2 Re e^{iθ} ∫_a^b Φ. After the 45° turn these
@@ -69,18 +71,27 @@
 //! A genus-3 unit has total curvature 2πχ = −8π, so its Gauss map covers the sphere twice, that
 //! is 2 × 48 = 96 images of the triangle. The primitive cell holds one genus-3 unit, so a cube of
 //! edge 1 holds 96 patches for P, 4 × 96 = 384 for D (fcc, four primitive cells per cube) and
-//! 2 × 96 = 192 for G (bcc, two).
+//! 2 × 96 = 192 for G (bcc, two). For the gyroid only half of these are images of the patch under
+//! its symmetries; the other half are images of the mirror patch over τ̄ ([`Oracle::cube_points`]).
+//!
+//! # How far the nodal forms are
+//!
+//! Over the patch (2016 points), the largest distance from the exact surface to the nodal form,
+//! by Newton projection onto φ = 0 (first order |φ|/|∇φ| in brackets), in cell units:
+//! P 1.191e-2 (1.175e-2), D 7.524e-4 (7.522e-4), G 1.345e-3 (1.345e-3); the normals agree with
+//! ∇φ/|∇φ| to a dot product of at least 0.9915 (P), 0.99984 (D) and 0.99984 (G).
 //!
 //! # Numerics
 //!
 //! R has a |τ − τ_c|^{−1/2} singularity at the flat point. Writing
 //! τ⁸ − 14τ⁴ + 1 = (τ_c − τ) · S(τ) · (7 + 4√3 − τ⁴), S = (τ_c + τ)(τ_c² + τ²), and integrating from
 //! τ_c along the straight segment with τ' = τ_c + (τ − τ_c)s², the integrand becomes
-//! −2√(τ_c − τ) · Φ_reg(τ_c + (τ − τ_c)s²), analytic on s ∈ [0, 1]: the other roots are at least
-//! 0.73 away from the patch, which puts the nearest singularity of the s-integrand outside a
-//! Bernstein ellipse of parameter ≈ 3. Gauss–Legendre with [`NODES`] nodes reaches rounding
-//! (about 1e-16 in cell units); the tests compare 24 and 64 nodes and a second path through
-//! τ = 0. The principal square roots of (τ_c − τ), S and 7 + 4√3 − τ⁴ give one continuous branch of
+//! −2√(τ_c − τ) · Φ_reg(τ_c + (τ − τ_c)s²), with Φ_reg = √(τ_c − τ) Φ, analytic on s ∈ [0, 1]. The
+//! other roots keep clear of these paths (the nearest, iτ_c, is 0.37 from the corner τ_b), which
+//! leaves the nearest singularity of the s-integrand outside a Bernstein ellipse of parameter
+//! about 3 for every τ of the patch, so Gauss–Legendre with [`NODES`] nodes reaches rounding:
+//! the tests hold 24 and 64 nodes within 1e-14 in cell units, and a second path, straight from
+//! τ = 0 with a composite rule, within 1e-12. The principal square roots of (τ_c − τ), S and 7 + 4√3 − τ⁴ give one continuous branch of
 //! R on the patch (with R(0) = 1): their arguments stay in (−π/2, 0], [0, π) and near 0.
 //!
 //! The period integrals between two branch points a, b use τ = a + (b − a)(1 − cos πv)/2, which
@@ -445,6 +456,62 @@ fn real_gcd(mut a: f64, mut b: f64, tol: f64) -> f64 {
     a
 }
 
+/// An affine symmetry r ↦ A r + b of a nodal form, with φ(A r + b) = side · φ(r).
+struct Symmetry {
+    a: [[f64; 3]; 3],
+    b: [f64; 3],
+    side: f64,
+}
+
+impl Symmetry {
+    /// The image of a point, reduced into [0, 1)³, its normal still pointing where φ grows.
+    fn apply(&self, p: SurfacePoint) -> SurfacePoint {
+        let r = matvec(&self.a, p.position);
+        SurfacePoint {
+            position: [0, 1, 2].map(|k| (r[k] + self.b[k]).rem_euclid(1.0)),
+            normal: matvec(&self.a, p.normal).map(|x| self.side * x),
+        }
+    }
+}
+
+/// The symmetries of the nodal preset of the surface modulo the unit cube: signed permutations
+/// with translations in eighths that map φ to ±φ at a few generic points.
+fn symmetries(surface: Tpms) -> Vec<Symmetry> {
+    let phi = crate::model::presets::find(surface.preset_name())
+        .expect("the TPMS presets exist")
+        .0
+        .surface(1);
+    let probes = [
+        [0.1234, 0.3456, 0.7891],
+        [0.6543, 0.2109, 0.0987],
+        [0.4321, 0.8765, 0.5555],
+    ];
+    let values = probes.map(|r| phi.eval(r));
+    let perms = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
+    let mut out = Vec::new();
+    for p in perms {
+        for signs in 0..8 {
+            let mut a = [[0.0; 3]; 3];
+            for r in 0..3 {
+                a[r][p[r]] = if signs >> r & 1 == 1 { -1.0 } else { 1.0 };
+            }
+            for t in 0..512 {
+                let b = [t % 8, t / 8 % 8, t / 64].map(|k| k as f64 / 8.0);
+                for side in [1.0, -1.0] {
+                    let fits = probes.iter().zip(&values).all(|(&r, &v)| {
+                        let q = matvec(&a, r);
+                        (phi.eval([0, 1, 2].map(|k| q[k] + b[k])) - side * v).abs() < 1e-12
+                    });
+                    if fits {
+                        out.push(Symmetry { a, b, side });
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
 impl Oracle {
     /// Compute the period lattice, the scale and the frame of one surface (about a millisecond).
     ///
@@ -572,9 +639,10 @@ impl Oracle {
 
     /// The point with Gauss-map coordinate τ, for τ in the closed patch: the triangle with
     /// corners 0, [`tau_b`] and [`tau_c`] bounded by [0, τ_c], [0, τ_b] and the great-circle arc
-    /// from τ_b to τ_c (the image of [`Oracle::patch_tau`]). The integral runs from τ_c along a
-    /// straight segment, so it also continues analytically a little beyond the patch, but only
-    /// the patch is tested. Finite everywhere, the flat point τ_c included.
+    /// from τ_b to τ_c (the image of [`Oracle::patch_tau`]), or in its mirror image τ̄ (the
+    /// mirror patch, which [`Oracle::cube_points`] uses). The integral runs from τ_c along a
+    /// straight segment; elsewhere it continues analytically for a while, but only these two
+    /// triangles are tested. Finite everywhere, the flat point τ_c included.
     pub fn point(&self, tau: Complex) -> SurfacePoint {
         self.point_with(tau, &self.nodes, &self.weights)
     }
@@ -655,6 +723,70 @@ impl Oracle {
             }
         }
         sum * self.scale * self.scale
+    }
+
+    /// The patch copied over the cube [0, 1)³ by the symmetries of the surface: `n` points per
+    /// patch ([`Oracle::patch`]), each copy r ↦ A r + b reduced modulo 1, with the normal turned
+    /// by ±A so that it still points where the nodal φ grows. Points that two copies share (on
+    /// their common edges) are kept once.
+    ///
+    /// The symmetries are those of the nodal preset, φ(A r + b) = ±φ(r), with A a signed
+    /// permutation and b in eighths, found by trying them: the exact surface has the space group
+    /// of its nodal form (side-swapping operations included: Im-3m for P, Pn-3m of cell edge ½ for D,
+    /// Ia-3d for G). For the
+    /// gyroid every symmetry turns normals by a proper rotation (the side-swapping ones are
+    /// improper), so they reach only 24 of the 48 triangles of normals: the other half of the
+    /// surface is the image of the mirror patch τ ↦ τ̄, which is added for all three surfaces
+    /// (for P and D it only repeats copies). [`Oracle::cube_copies`] counts the copies.
+    pub fn cube_points(&self, n: usize) -> Vec<SurfacePoint> {
+        self.copies(n).2
+    }
+
+    /// The number of distinct copies of the patch that [`Oracle::cube_points`] lays over the cube;
+    /// it equals [`Oracle::patches_per_cube`].
+    pub fn cube_copies(&self) -> usize {
+        self.copies(3).1
+    }
+
+    /// (copies of the direct patch, copies of both, the points).
+    fn copies(&self, n: usize) -> (usize, usize, Vec<SurfacePoint>) {
+        let ops = symmetries(self.surface);
+        let mut m = 1;
+        while (m + 1) * (m + 2) / 2 < n {
+            m += 1;
+        }
+        let mut taus = Vec::new();
+        for i in 0..=m {
+            for j in 0..=i {
+                taus.push(Oracle::patch_tau(i as f64 / m as f64, j as f64 / m as f64));
+            }
+        }
+        let direct: Vec<SurfacePoint> = taus.iter().map(|&t| self.point(t)).collect();
+        let mirror: Vec<SurfacePoint> = taus.iter().map(|&t| self.point(t.conj())).collect();
+        // An interior point tells the copies apart.
+        let marks = [Oracle::patch_tau(0.6, 0.3), Oracle::patch_tau(0.6, 0.3).conj()].map(|t| self.point(t));
+        let key = |r: [f64; 3]| r.map(|x| ((x.rem_euclid(1.0) * 1e9).round() as i64).rem_euclid(1_000_000_000));
+        let mut copies = std::collections::HashSet::new();
+        let mut seen = std::collections::HashSet::new();
+        let mut out = Vec::new();
+        let mut direct_copies = 0;
+        for (patch, mark) in [(&direct, marks[0]), (&mirror, marks[1])] {
+            for op in &ops {
+                if !copies.insert(key(op.apply(mark).position)) {
+                    continue;
+                }
+                for p in patch {
+                    let q = op.apply(*p);
+                    if seen.insert(key(q.position)) {
+                        out.push(q);
+                    }
+                }
+            }
+            if direct_copies == 0 {
+                direct_copies = copies.len();
+            }
+        }
+        (direct_copies, copies.len(), out)
     }
 
     /// The holomorphic form e^{iθ}Φ(τ), rotated and scaled into the nodal frame: d(position) =
@@ -773,6 +905,24 @@ mod tests {
             assert!((low / o.patch_area() - 1.0).abs() < 1e-12, "{s:?}");
         }
         assert_eq!([96, 384, 192], ALL.map(|s| Oracle::new(s).patches_per_cube()));
+    }
+
+    /// The symmetry copies tile the cube: as many as the count from the Gauss map, and all on
+    /// the nodal surface with matching normals.
+    #[test]
+    fn the_cube_copies_are_as_many_as_the_patches_per_cube() {
+        let want = [(Tpms::P, 1.2e-2), (Tpms::D, 7.5e-4), (Tpms::G, 1.3e-3)];
+        for (s, far_want) in want {
+            let o = Oracle::new(s);
+            assert_eq!(o.cube_copies(), o.patches_per_cube(), "{s:?}");
+            // The gyroid's symmetries turn normals only by rotations: half the copies.
+            let (direct, both, _) = o.copies(3);
+            assert_eq!(direct, if s == Tpms::G { both / 2 } else { both }, "{s:?}");
+            let points = o.cube_points(10);
+            let (far, worst) = against_nodal(&points, &nodal(s));
+            assert!(far < 1.2 * far_want && worst > 0.99, "{s:?}: {far:e}, {worst}");
+            assert!(points.iter().all(|p| p.position.iter().all(|x| (0.0..1.0).contains(x))));
+        }
     }
 
     /// Φ is isotropic, the metric is |Φ||dτ|/√2, the normal is X_u × X_v, and form() is the

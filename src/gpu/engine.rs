@@ -8,9 +8,10 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use super::error::GpuError;
-use super::eval::{GpuEvaluator, Scratch};
+use super::eval::GpuEvaluator;
 use super::layout::Dispatch;
 use super::plan::KernelConfig;
+use super::pool::Scratch;
 use crate::grid::Domain;
 use crate::model::{Expr, PeriodicSurface};
 
@@ -141,6 +142,18 @@ fn enumerate() -> (wgpu::Instance, Vec<wgpu::Adapter>, Vec<(wgpu::AdapterInfo, b
         })
         .collect();
     (instance, adapters, infos)
+}
+
+/// The adapter [`Engine::new`] would open for `options`, found without opening a device:
+/// enumerating adapters costs a fraction of a device's start, so a caller can decide
+/// whether the GPU is worth starting.
+///
+/// # Errors
+/// As [`Engine::new`]: [`GpuError::NoAdapter`], [`GpuError::AdapterNotFound`].
+pub fn probe(options: &EngineOptions) -> Result<wgpu::AdapterInfo, GpuError> {
+    let (_instance, _adapters, infos) = enumerate();
+    let chosen = choose(&infos, options.adapter.as_deref())?;
+    Ok(infos[chosen].0.clone())
 }
 
 impl Engine {

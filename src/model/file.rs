@@ -22,6 +22,8 @@
 //! into one crystal: e.g. two classes of loci on one surface, each its own element (and so its
 //! own size when rendered).
 
+pub use super::elements::is_element;
+
 use super::diagnostic::{Diagnostic, ModelError};
 use super::expr::{Binary, Expr};
 use super::limits::{MAX_DIAGNOSTICS, MAX_FILE_BYTES, MAX_FILE_NODES, MAX_NAMES_LISTED};
@@ -47,21 +49,30 @@ pub enum FociField {
 pub enum AtomsSpec {
     /// Foci of the field (§5): an element at the maxima and/or at the minima.
     Foci {
+        /// The field whose extrema are the sites.
         field: FociField,
+        /// The element at the maxima, if any.
         max: Option<String>,
+        /// The element at the minima, if any.
         min: Option<String>,
     },
     /// Loci by intersection of three surfaces with their levels (§4.1, Eq. 6).
     Intersect {
+        /// The three surfaces, as indices into the model's surfaces.
         surfaces: [usize; 3],
+        /// The level each meets.
         levels: [f64; 3],
+        /// The element placed.
         species: String,
     },
     /// Loci by modulation (§4.2): the curves where `surfaces[0]` (the main surface) meets
     /// `surfaces[1]` (the modulating one), and atoms where `surfaces[2]` cuts them.
     Modulation {
+        /// The main, modulating and cutting surfaces.
         surfaces: [usize; 3],
+        /// The level of each.
         levels: [f64; 3],
+        /// The element placed.
         species: String,
     },
     /// Several sets of sites in one crystal, from `[[atoms]]` tables (each one of the other
@@ -74,6 +85,7 @@ pub enum AtomsSpec {
 pub struct Model {
     /// Names of the periodic surfaces; `Expr::Surface(i)` is `surfaces[i]`.
     pub names: Vec<String>,
+    /// The periodic surfaces, in the order of `names`.
     pub surfaces: Vec<PeriodicSurface>,
     /// The model's field before its level is subtracted.
     pub phi: Expr,
@@ -81,6 +93,7 @@ pub struct Model {
     pub level: f64,
     /// Physical lengths of one cell along x, y, z (Å for atoms, mm for printed parts).
     pub cell: [f64; 3],
+    /// How atoms are placed, from `[atoms]` or `[[atoms]]`.
     pub atoms: Option<AtomsSpec>,
 }
 
@@ -1093,21 +1106,8 @@ fn value_offsets(literal: &str, value: &str) -> Option<Vec<usize>> {
     Some(raw)
 }
 
-/// The chemical elements' symbols, H to Og.
-pub const ELEMENTS: &[&str] = &[
-    "H", "He", "Li", "Be", "B", "C", "N", "O", "F", "Ne", "Na", "Mg", "Al", "Si", "P", "S", "Cl", "Ar", "K", "Ca",
-    "Sc", "Ti", "V", "Cr", "Mn", "Fe", "Co", "Ni", "Cu", "Zn", "Ga", "Ge", "As", "Se", "Br", "Kr", "Rb", "Sr", "Y",
-    "Zr", "Nb", "Mo", "Tc", "Ru", "Rh", "Pd", "Ag", "Cd", "In", "Sn", "Sb", "Te", "I", "Xe", "Cs", "Ba", "La", "Ce",
-    "Pr", "Nd", "Pm", "Sm", "Eu", "Gd", "Tb", "Dy", "Ho", "Er", "Tm", "Yb", "Lu", "Hf", "Ta", "W", "Re", "Os", "Ir",
-    "Pt", "Au", "Hg", "Tl", "Pb", "Bi", "Po", "At", "Rn", "Fr", "Ra", "Ac", "Th", "Pa", "U", "Np", "Pu", "Am", "Cm",
-    "Bk", "Cf", "Es", "Fm", "Md", "No", "Lr", "Rf", "Db", "Sg", "Bh", "Hs", "Mt", "Ds", "Rg", "Cn", "Nh", "Fl", "Mc",
-    "Lv", "Ts", "Og",
-];
-
-/// Whether `s` is an element symbol.
-pub fn is_element(s: &str) -> bool {
-    ELEMENTS.contains(&s)
-}
+/// The chemical elements' symbols, H to Og ([`super::elements::SYMBOLS`]).
+pub const ELEMENTS: &[&str] = &super::elements::SYMBOLS;
 
 #[cfg(test)]
 mod tests {
