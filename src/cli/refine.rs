@@ -26,8 +26,10 @@ pub struct Args {
     pub minimal: bool,
     /// How many families of cosines to fit in: a family is the set of frequencies h that the
     /// cube's symmetries make of one (h, k, l), counted in order of h² + k² + l² among those
-    /// the seed's symmetry allows. More families come nearer the exact surface and cost more
-    /// cosines: 5 take P within 1e-10 cell edges (34 cosines), G within 3e-7 (58).
+    /// the seed's symmetry allows. More families cost more cosines and mostly come nearer the
+    /// exact surface: 5 take P within 1e-10 cell edges of it (34 cosines), G within 3e-7 (58);
+    /// the presets P-exact, D-exact, G-exact and I-WP-exact used 3, 3, 8 and 12. Where a count
+    /// does not converge, refine says so and writes nothing: try another.
     #[arg(long, default_value_t = DEFAULT_FAMILIES, value_name = "N")]
     pub families: usize,
     /// The model file to write (TOML): a name ending in .toml.
