@@ -392,7 +392,9 @@ mod tests {
 
     fn sampled(phi: &str, cell: f64, res: u32) -> Sampled {
         let text = format!(
-            "[surfaces]\nP = {{ preset = \"P\" }}\nG = {{ preset = \"G\" }}\nD = {{ preset = \"D\" }}\n[model]\nphi = \"{phi}\"\ncell = [{cell}, {cell}, {cell}]\n"
+            "[surfaces]\nP = {{ preset = \"P\" }}\nG = {{ preset = \"G\" }}\nD = {{ preset = \"D\" }}\n\
+             PX = {{ preset = \"P-exact\" }}\nDX = {{ preset = \"D-exact\" }}\nGX = {{ preset = \"G-exact\" }}\nIX = {{ preset = \"I-WP-exact\" }}\n\
+             [model]\nphi = \"{phi}\"\ncell = [{cell}, {cell}, {cell}]\n"
         );
         let model = Model::from_toml(&text, "test").unwrap();
         Sampled::new(&model, Domain::cube(1, res).unwrap()).unwrap()
@@ -512,6 +514,33 @@ mod tests {
                         "{a:?} vs {b:?}"
                     );
                 }
+            }
+        }
+    }
+
+    /// The refined presets are minimal surfaces to the targets: their smooth areas within
+    /// 2·10⁻⁶ of the Weierstrass oracle's closed forms (I-WP: 3.46410 ± 10⁻⁵, from fits), rms
+    /// mean curvature under 10⁻⁴ cell edges⁻¹, and P-exact's Gauss–Bonnet χ −4.
+    #[test]
+    fn the_exact_presets_reach_their_areas_and_zero_mean_curvature() {
+        use crate::exact::weierstrass::{Oracle, Tpms};
+        let sampled = |name: &str| sampled(name, 1.0, 16);
+        for (name, area, tolerance) in [
+            ("PX", Oracle::new(Tpms::P).area_per_cube(), 2e-6),
+            ("DX", Oracle::new(Tpms::D).area_per_cube(), 2e-6),
+            ("GX", Oracle::new(Tpms::G).area_per_cube(), 2e-6),
+            ("IX", 3.46410, 1e-5 / 3.46410),
+        ] {
+            let s = sampled(name).smooth(0.0, Rule::Subdivided).unwrap();
+            assert!(
+                (s.area - area).abs() <= tolerance * area,
+                "{name}: area {} vs {area}",
+                s.area
+            );
+            assert!(s.area_error.unwrap() < 1e-7 * area, "{name}: {:?}", s.area_error);
+            assert!(s.rms_mean_curvature <= 1e-4, "{name}: rms H {}", s.rms_mean_curvature);
+            if name == "PX" {
+                assert!((s.gauss_bonnet_chi + 4.0).abs() < 0.01, "{}", s.gauss_bonnet_chi);
             }
         }
     }

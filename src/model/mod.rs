@@ -4,6 +4,7 @@
 
 pub mod diagnostic;
 pub mod elements;
+pub mod exact_presets;
 pub mod expr;
 pub mod file;
 pub mod limits;
