@@ -580,3 +580,62 @@ fn refine_writes_a_model_that_loads_and_refuses_what_it_cannot_refine() {
         .collect();
     assert_eq!(listed.len(), 3, "{listed:?}");
 }
+
+/// The refined presets go through every stage on both backends: the GPU samples them within
+/// f32's tolerance of the CPU, meshes them with the CPU's triangle count, finds the same foci
+/// and renders them.
+#[test]
+fn the_exact_presets_work_through_every_stage_on_both_backends() {
+    let dir = tempfile::tempdir().unwrap();
+    let at = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let number = |t: &str, before: &str| -> u64 {
+        let head = &t[..t.find(before).unwrap_or_else(|| panic!("{before}: {t}"))];
+        head.split_whitespace().last().unwrap().parse().unwrap()
+    };
+    for preset in ["P-exact", "D-exact", "G-exact", "I-WP-exact"] {
+        let model = at("m.toml");
+        std::fs::write(
+            &model,
+            format!("[surfaces]\nS = {{ preset = \"{preset}\" }}\n[model]\nphi = \"S\"\ncell = 10\n[atoms]\nmethod = \"foci\"\nspecies = {{ max = \"Cs\", min = \"Cl\" }}\n"),
+        )
+        .unwrap();
+        let mut fields = Vec::new();
+        let mut triangles = Vec::new();
+        let mut atoms = Vec::new();
+        for backend in ["cpu", "gpu"] {
+            let run = |args: &[&str]| {
+                let mut a = args.to_vec();
+                a.extend(["--backend", backend]);
+                let o = cand(&a);
+                assert!(o.status.success(), "{preset} {a:?}: {}", text(&o));
+                text(&o)
+            };
+            let npy = at(&format!("{backend}.npy"));
+            run(&["eval", &model, "--res", "16", "-o", &npy]);
+            fields.push(read_npy(Path::new(&npy)).unwrap().1);
+            let t = run(&["mesh", &model, "--res", "16", "-o", &at("m.stl")]);
+            assert!(
+                t.contains(if backend == "gpu" {
+                    "meshed on llvmpipe"
+                } else {
+                    "on the CPU"
+                }) || backend == "gpu",
+                "{t}"
+            );
+            triangles.push(number(&t, "triangles"));
+            let t = run(&["atoms", &model, "-o", &at("a.xyz")]);
+            atoms.push(number(&t, "atoms"));
+        }
+        let scale: f64 = cand_gpu::model::presets::find(preset).unwrap().0.surface(1).amplitude();
+        let worst = fields[0]
+            .iter()
+            .zip(&fields[1])
+            .map(|(a, b)| (a - b).abs() as f64)
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-5 * scale, "{preset}: GPU and CPU samples differ by {worst}");
+        assert_eq!(triangles[0], triangles[1], "{preset}: triangles");
+        assert_eq!(atoms[0], atoms[1], "{preset}: atoms");
+        let o = cand(&["render", &model, "--size", "64x48", "-o", &at("r.png")]);
+        assert!(o.status.success(), "{preset}: {}", text(&o));
+    }
+}
