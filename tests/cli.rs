@@ -614,13 +614,11 @@ fn the_exact_presets_work_through_every_stage_on_both_backends() {
             run(&["eval", &model, "--res", "16", "-o", &npy]);
             fields.push(read_npy(Path::new(&npy)).unwrap().1);
             let t = run(&["mesh", &model, "--res", "16", "-o", &at("m.stl")]);
-            assert!(
-                t.contains(if backend == "gpu" {
-                    "meshed on llvmpipe"
-                } else {
-                    "on the CPU"
-                }) || backend == "gpu",
-                "{t}"
+            // The GPU run really meshes on the device.
+            assert_eq!(
+                t.contains("meshed on the CPU"),
+                backend == "cpu",
+                "{preset} {backend}: {t}"
             );
             triangles.push(number(&t, "triangles"));
             let t = run(&["atoms", &model, "-o", &at("a.xyz")]);
