@@ -39,7 +39,7 @@ pub enum Command {
     Presets(presets::Args),
     /// Validate a model file: print a summary, or every error found.
     Check(check::Args),
-    /// Sample a model's field on a grid and write it (.npy, .vti, .cube, .raw).
+    /// Sample a model's field on a grid and write it (.npy, .vti, .cube, .raw), or at points (--at).
     Eval(eval::Args),
     /// Fit the K dominant Fourier terms of a sampled periodic field and write them as a model file.
     Fit(fit::Args),
