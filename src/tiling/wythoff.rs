@@ -640,6 +640,32 @@ mod tests {
         }
     }
 
+    /// The same points lie on the `-exact` presets to the presets' own accuracy, through the
+    /// evaluation `cand-gpu eval --at` runs (φ and ∇φ at points, f64): within 1e-7 cell edges.
+    #[test]
+    fn vertices_and_edge_points_lie_on_the_exact_presets() {
+        for (s, preset) in [(Tpms::P, "P-exact"), (Tpms::D, "D-exact"), (Tpms::G, "G-exact")] {
+            let m = SurfaceMap::new(s);
+            let surfaces = [crate::model::presets::find(preset).unwrap().0.surface(1)];
+            for name in ["{6,4}", "{4,6}"] {
+                let t = Wythoff::by_name(name).unwrap().map(&m, 5);
+                let points: Vec<[f64; 3]> = t
+                    .vertices
+                    .iter()
+                    .chain(t.edges.iter().flat_map(|e| e.points.iter()))
+                    .map(|p| p.position)
+                    .collect();
+                let v =
+                    crate::cpu::points::eval_points(&crate::model::Expr::Surface(0), &surfaces, &points, true).unwrap();
+                let worst = v
+                    .chunks(4)
+                    .map(|p| p[0].abs() / (p[1] * p[1] + p[2] * p[2] + p[3] * p[3]).sqrt())
+                    .fold(0.0, f64::max);
+                assert!(worst <= 1e-7, "{preset} {name}: {worst:e}");
+            }
+        }
+    }
+
     #[test]
     fn space_groups_of_the_vertices() {
         // Sodalite (Im-3m) and the flat points of P, a primitive cubic net of half the cube
