@@ -25,6 +25,7 @@ pub mod grid;
 pub mod mesh;
 pub mod model;
 pub mod output;
+pub mod parts;
 pub mod render;
 pub mod spectral;
 pub mod stream;

@@ -45,12 +45,27 @@ impl TileSource for crate::gpu::GpuEvaluator {
 /// The first evaluation or write error; the sink is then dropped and its file removed.
 pub fn stream(
     source: &dyn TileSource,
-    mut sink: Box<dyn FieldSink>,
+    sink: Box<dyn FieldSink>,
     max_samples: u64,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<(), Error> {
     let plan = TilePlan::new(source.domain(), max_samples, sink.slab_axis());
-    let total = plan.domain.len();
+    stream_tiles(source, sink, &plan.tiles, progress)
+}
+
+/// Samples `tiles` of the domain of `source` into `sink`, as [`stream`] does for a whole plan:
+/// for a sink that writes part of a field ([`crate::field::zarr`]), which takes just the
+/// tiles it expects.
+///
+/// # Errors
+/// As [`stream`].
+pub fn stream_tiles(
+    source: &dyn TileSource,
+    mut sink: Box<dyn FieldSink>,
+    tiles: &[Tile],
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<(), Error> {
+    let total: u64 = tiles.iter().map(Tile::len).sum();
     let (to_writer, from_eval) = mpsc::sync_channel::<(Tile, Vec<f32>)>(1);
     let (to_eval, spare) = mpsc::channel::<Vec<f32>>();
     std::thread::scope(|scope| {
@@ -71,7 +86,7 @@ pub fn stream(
         });
         let mut done = 0;
         let mut eval_result = Ok(());
-        for tile in &plan.tiles {
+        for tile in tiles {
             let mut buf = spare.try_recv().unwrap_or_default();
             buf.resize(tile.len() as usize, 0.0);
             if let Err(e) = source.eval_tile(tile, &mut buf) {

@@ -18,10 +18,21 @@ pub struct Args {
     /// Samples per cell edge: `64`, or one per axis, `64,64,32`.
     #[arg(long, value_parser = triple, default_value = "64", value_name = "N|N1,N2,N3")]
     pub res: [u32; 3],
-    /// Output file; the format follows the extension: .npy, .vti (ParaView), .cube (VESTA, VMD), .raw.
+    /// Output file; the format follows the extension: .npy, .vti (ParaView), .cube (VESTA, VMD),
+    /// .raw, or .zarr (a Zarr v3 store, a directory: Python's zarr, dask and xarray read it).
     #[arg(long, short)]
     pub output: PathBuf,
-    /// Largest tile held in memory at once, in MiB of float32 samples.
+    /// Zarr only: compute part I of N (numbered from 1, e.g. 3/8), a slab of whole shards, and
+    /// write just its shards. Every part must get the same model, --cells, --res and
+    /// --tile-mib; `cand-gpu parts` prints the commands. Rerunning a part rewrites the same bytes.
+    #[arg(long, value_name = "I/N")]
+    pub part: Option<String>,
+    /// Zarr only: write the store's metadata (zarr.json) and no samples, before the parts run
+    /// (each part also writes it when it is missing, with the same bytes).
+    #[arg(long, conflicts_with = "part")]
+    pub init: bool,
+    /// Largest tile held in memory at once, in MiB of float32 samples. For .zarr it also sets the
+    /// shard: one tile is one shard file.
     #[arg(long, default_value_t = 64, value_name = "MIB")]
     pub tile_mib: u64,
     #[command(flatten)]
@@ -29,6 +40,15 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if cand_gpu::field::zarr::is_zarr(&args.output) {
+        return super::eval_zarr::run(args);
+    }
+    if args.part.is_some() || args.init {
+        anyhow::bail!(
+            "--part and --init write a Zarr store, and `{}` is not one: give -o a path ending in .zarr, or leave --part and --init out",
+            args.output.display()
+        );
+    }
     let start = Instant::now();
     check_paths(&[("the model file", &args.file)], &[("-o", &args.output)])?;
     FieldFormat::from_path(&args.output)?;

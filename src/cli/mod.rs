@@ -8,10 +8,13 @@ mod bench;
 mod bench_mesh;
 mod bench_render;
 mod check;
+mod check_store;
 mod eval;
+mod eval_zarr;
 mod fit;
 mod info;
 mod mesh;
+mod parts;
 mod presets;
 mod progress;
 mod render;
@@ -37,8 +40,12 @@ pub enum Command {
     Presets(presets::Args),
     /// Validate a model file: print a summary, or every error found.
     Check(check::Args),
-    /// Sample a model's field on a grid and write it (.npy, .vti, .cube, .raw).
+    /// Sample a model's field on a grid and write it (.npy, .vti, .cube, .raw, .zarr).
     Eval(eval::Args),
+    /// Print the commands that compute a Zarr field in N parts (one `eval --part I/N` a line).
+    Parts(parts::Args),
+    /// Check that a Zarr store is complete; list missing shards and the parts to rerun.
+    CheckStore(check_store::Args),
     /// Fit the K dominant Fourier terms of a sampled periodic field and write them as a model file.
     Fit(fit::Args),
     /// Place atoms at a model's foci or loci, replicate them and write the supercell.
@@ -65,6 +72,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Check(a) => check::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Fit(a) => fit::run(a),
+        Command::Parts(a) => parts::run(a),
+        Command::CheckStore(a) => check_store::run(a),
         Command::Atoms(a) => atoms::run(a),
         Command::Mesh(a) => mesh::run(a),
         Command::Analyze(a) => analyze::run(a),

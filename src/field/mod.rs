@@ -10,6 +10,8 @@
 //! - `.vti`: VTK XML ImageData, one Float32 point array `phi` ([`vti`]).
 //! - `.cube`: Gaussian cube text, lengths in Bohr ([`cube`]).
 //! - `.raw`: bare little-endian f32 in C order ([`raw`]).
+//! - `.zarr`: a Zarr v3 store (a directory), float32 C order `(nx, ny, nz)`, written shard by
+//!   shard and in parts ([`zarr`]; not a [`FieldFormat`]: `eval` opens it itself).
 //!
 //! Binary values are written as they are, NaN and infinities included.
 //!
@@ -21,6 +23,7 @@ pub mod cube;
 pub mod npy;
 pub mod raw;
 pub mod vti;
+pub mod zarr;
 
 pub use cube::{read_cube, CubeField};
 pub use npy::read_npy;
