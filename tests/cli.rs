@@ -267,3 +267,119 @@ fn render_quiet_prints_nothing_and_verbose_prints_stages() {
     // No progress line is drawn when stderr is not a terminal.
     assert!(!t.contains('\u{1b}'), "escape codes on a non-terminal: {t:?}");
 }
+
+/// A Python with `dask[distributed]`, `zarr` and `numpy`: a virtual environment under the
+/// target directory, made once and kept between runs. `None` (after a loud note) only where no
+/// `python3` exists; a failure to make the environment or install into it is a failure.
+fn dask_python() -> Option<std::path::PathBuf> {
+    use std::io::Write as _;
+    if Command::new("python3").arg("--version").output().is_err() {
+        let _ = writeln!(
+            std::io::stderr(),
+            "\n!!!!!!!! SKIPPING THE DASK TEST: no python3 on PATH\n!!!!!!!! install Python 3 with venv and pip (Debian: apt-get install python3 python3-venv python3-pip)\n"
+        );
+        return None;
+    }
+    let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dask-venv");
+    let python = venv.join("bin/python");
+    let ready = |p: &Path| {
+        Command::new(p)
+            .args(["-c", "import dask.distributed, dask.array, zarr, numpy"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !ready(&python) {
+        let o = Command::new("python3")
+            .args(["-m", "venv", "--clear"])
+            .arg(&venv)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "python3 -m venv failed (Debian: apt-get install python3-venv): {}",
+            text(&o)
+        );
+        let o = Command::new(&python)
+            .args(["-m", "pip", "install", "-q", "dask[distributed]", "zarr", "numpy"])
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "pip install dask[distributed] zarr numpy failed: {}",
+            text(&o)
+        );
+        assert!(ready(&python), "the packages were installed but do not import");
+    }
+    Some(python)
+}
+
+#[test]
+fn dask_computes_a_zarr_field_in_parts_and_survives_a_killed_worker() {
+    let Some(python) = dask_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let store = dir.path().join("gyroid.zarr");
+    let marker = dir.path().join("killed-once");
+    let run = |model: &Path, store: &Path, extra: &[&str]| {
+        Command::new(&python)
+            .arg(root.join("examples/distributed/dask_field.py"))
+            .arg(model)
+            .args([
+                "--res",
+                "256",
+                "--parts",
+                "8",
+                "--tile-mib",
+                "2",
+                "--workers",
+                "2",
+                "-o",
+            ])
+            .arg(store)
+            .args(extra)
+            .env("CAND_GPU", env!("CARGO_BIN_EXE_cand-gpu"))
+            .env("CAND_ADAPTER", "")
+            .output()
+            .unwrap()
+    };
+    let started = std::time::Instant::now();
+    let o = run(
+        &root.join("examples/gyroid.toml"),
+        &store,
+        &["--kill-part", "3", "--marker", marker.to_str().unwrap()],
+    );
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(marker.exists(), "the worker of part 3 was killed once");
+    assert!(t.contains("random samples agree with numpy's gyroid"), "{t}");
+    eprintln!(
+        "dask: 256³ in 8 parts on 2 workers, a worker killed: {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
+    // Complete and correct, read by the crate's own reader, with no temporary file left.
+    let (shape, values) = cand_gpu::field::zarr::read_zarr(&store).unwrap();
+    assert_eq!(shape, [256; 3]);
+    let g = |i: usize| {
+        let (x, y, z) = (i / 65536, i / 256 % 256, i % 256);
+        let [x, y, z] = [x, y, z].map(|n| std::f64::consts::TAU * n as f64 / 256.0);
+        x.sin() * y.cos() + y.sin() * z.cos() + z.sin() * x.cos()
+    };
+    for i in (0..values.len()).step_by(9973) {
+        assert!(
+            (values[i] as f64 - g(i)).abs() < 1e-5,
+            "sample {i}: {} vs {}",
+            values[i],
+            g(i)
+        );
+    }
+    let report = cand_gpu::field::zarr::inspect(&store).unwrap();
+    assert!(report.missing.is_empty() && report.leftovers.is_empty(), "{report:?}");
+
+    // A part that fails is named, with its reason, and the run exits non-zero.
+    let bad = dir.path().join("pole.toml");
+    std::fs::write(&bad, "[surfaces]\nG = { preset = \"G\" }\n[model]\nphi = \"G / 0\"\n").unwrap();
+    let o = run(&bad, &dir.path().join("pole.zarr"), &["--no-check"]);
+    let t = text(&o);
+    assert!(!o.status.success(), "{t}");
+    assert!(t.contains("part 1 failed (exit 1)") && t.contains("not finite"), "{t}");
+}

@@ -492,6 +492,12 @@ fn describe_mismatch(theirs: &Value, ours: &Value) -> String {
             }
         })
         .collect();
+    // The codecs repeat the chunk shape: named only when nothing else explains the difference.
+    let diffs: Vec<String> = if diffs.len() > 1 {
+        diffs.into_iter().filter(|d| !d.starts_with("codecs")).collect()
+    } else {
+        diffs
+    };
     if diffs.is_empty() {
         format!("{METADATA} differs from this job's")
     } else {

@@ -10,6 +10,7 @@ mod depth;
 mod outputs;
 mod props;
 mod resources;
+mod zarr;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
