@@ -51,7 +51,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let start = Instant::now();
     check_paths(&[("the model file", &args.file)], &[("-o", &args.output)])?;
-    FieldFormat::from_path(&args.output)?;
+    FieldFormat::from_path(&args.output).map_err(|e| anyhow::anyhow!("{e}, or .zarr (a Zarr v3 store)"))?;
     let model = Model::load(&args.file)?;
     let domain = Domain::new(args.cells, args.res)?;
     let tile_samples = budget::samples_in_mib(args.tile_mib, 4);
