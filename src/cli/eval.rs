@@ -32,11 +32,22 @@ pub struct Args {
     /// with respect to cell units.
     #[arg(long)]
     pub gradient: bool,
-    /// Output file; the format follows the extension: .npy, .vti (ParaView), .cube (VESTA, VMD), .raw.
-    /// With --at: a .npy file.
+    /// Output file; the format follows the extension: .npy, .vti (ParaView), .cube (VESTA, VMD),
+    /// .raw, or .zarr (a Zarr v3 store, a directory: Python's zarr and dask read it). With --at:
+    /// a .npy file.
     #[arg(long, short)]
     pub output: PathBuf,
-    /// Largest tile held in memory at once, in MiB of float32 samples.
+    /// Zarr only: compute part I of N (numbered from 1, e.g. 3/8), a slab of whole shards, and
+    /// write just its shards. Every part must get the same model, --cells, --res and
+    /// --tile-mib; `cand-gpu parts` prints the commands. Rerunning a part rewrites the same bytes.
+    #[arg(long, value_name = "I/N")]
+    pub part: Option<String>,
+    /// Zarr only: write the store's metadata (zarr.json) and no samples, before the parts run
+    /// (each part also writes it when it is missing, with the same bytes).
+    #[arg(long, conflicts_with = "part")]
+    pub init: bool,
+    /// Largest tile held in memory at once, in MiB of float32 samples. For .zarr it also sets the
+    /// shard: one tile is one shard file.
     #[arg(long, default_value_t = 64, value_name = "MIB")]
     pub tile_mib: u64,
     #[command(flatten)]
@@ -62,9 +73,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.gradient {
         bail!("--gradient needs --at POINTS.npy: on a grid eval writes φ only (for its gradient, sample a finer grid and difference it)");
     }
+    if cand_gpu::field::zarr::is_zarr(&args.output) {
+        return super::eval_zarr::run(args);
+    }
+    if args.part.is_some() || args.init {
+        anyhow::bail!(
+            "--part and --init write a Zarr store, and `{}` is not one: give -o a path ending in .zarr, or leave --part and --init out",
+            args.output.display()
+        );
+    }
     let start = Instant::now();
     check_paths(&[("the model file", &args.file)], &[("-o", &args.output)])?;
-    FieldFormat::from_path(&args.output)?;
+    FieldFormat::from_path(&args.output).map_err(|e| anyhow::anyhow!("{e}, or .zarr (a Zarr v3 store)"))?;
     let model = Model::load(&args.file)?;
     let domain = Domain::new(args.cells.unwrap_or([1; 3]), args.res.unwrap_or([64; 3]))?;
     let tile_samples = budget::samples_in_mib(args.tile_mib, 4);
@@ -107,6 +127,9 @@ fn run_at(args: Args, at: &Path) -> anyhow::Result<()> {
             "--at evaluates at the points of {}, so there is no grid: leave out --cells and --res (or leave out --at to sample a grid)",
             at.display()
         );
+    }
+    if args.part.is_some() || args.init {
+        bail!("--part and --init split a grid into a Zarr store's parts; with --at there is no grid: leave them out");
     }
     if FieldFormat::from_path(&args.output).ok() != Some(FieldFormat::Npy) {
         bail!(

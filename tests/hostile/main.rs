@@ -11,6 +11,7 @@ mod outputs;
 mod points;
 mod props;
 mod resources;
+mod zarr;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
