@@ -237,14 +237,24 @@ fn volume_fractions_and_their_bisection_on_the_gpu_match_the_cpu() {
         let level = sampled.level_for_fraction_on(&marcher, 0.5).expect("a level");
         assert!(level.abs() < 0.05, "{what}: half the volume at level {level}");
         let f = rng.range(0.1, 0.9);
-        let (cpu, gpu) = (
-            sampled.level_for_fraction(f).expect("a CPU level"),
-            sampled.level_for_fraction_on(&marcher, f).expect("a GPU level"),
-        );
-        assert!(
-            (cpu - gpu).abs() < 1e-4,
-            "{what}: fraction {f}: CPU level {cpu}, GPU {gpu}"
-        );
+        // On a coarse grid many samples share a value, so the fraction can jump past f at one
+        // level: then both backends must refuse it alike (a FractionGap), not disagree.
+        match (
+            sampled.level_for_fraction(f),
+            sampled.level_for_fraction_on(&marcher, f),
+        ) {
+            (Ok(cpu), Ok(gpu)) => assert!(
+                (cpu - gpu).abs() < 1e-4,
+                "{what}: fraction {f}: CPU level {cpu}, GPU {gpu}"
+            ),
+            (Err(cpu), Err(gpu)) => {
+                let gap = |e: &cand_gpu::Error| {
+                    matches!(e, cand_gpu::Error::Mesh(cand_gpu::mesh::MeshError::FractionGap { .. }))
+                };
+                assert!(gap(&cpu) && gap(&gpu), "{what}: fraction {f}: CPU {cpu}, GPU {gpu}");
+            }
+            (cpu, gpu) => panic!("{what}: fraction {f}: CPU {cpu:?}, GPU {gpu:?}"),
+        }
     }
 }
 
