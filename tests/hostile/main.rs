@@ -57,6 +57,25 @@ pub fn listing(dir: &Path) -> Vec<String> {
     v
 }
 
+/// Makes a FIFO at `path` (false where `mkfifo` cannot): a reader that opens it would wait for
+/// a writer, so a writer comes after 10 s (without blocking: no reader, no wait), and a binary
+/// that opened it after all fails its test on the message instead of hanging it.
+pub fn fifo(path: &Path) -> bool {
+    if !Command::new("mkfifo").arg(path).status().is_ok_and(|s| s.success()) {
+        return false;
+    }
+    let unblock = path.to_path_buf();
+    std::thread::spawn(move || {
+        use std::os::unix::fs::OpenOptionsExt;
+        std::thread::sleep(std::time::Duration::from_secs(10));
+        let _ = std::fs::OpenOptions::new()
+            .write(true)
+            .custom_flags(0o4000)
+            .open(unblock);
+    });
+    true
+}
+
 /// Writes `text` to `dir/name` and returns its path.
 pub fn write(dir: &Path, name: &str, text: impl AsRef<[u8]>) -> PathBuf {
     let p = dir.join(name);

@@ -202,21 +202,7 @@ fn the_plan_and_the_points_file_kind_are_checked_first() {
         &["`eval --at`", "--max-memory", "split the points file"],
     );
     // A FIFO has no size to check a header against: refused without waiting for a writer.
-    let fifo = dir.path().join("fifo.npy");
-    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
-    if made.is_ok_and(|s| s.success()) {
-        // Should the binary open the FIFO after all, a writer unblocks it after a while (and
-        // the test fails on the message) instead of the test hanging.
-        let unblock = fifo.clone();
-        std::thread::spawn(move || {
-            use std::os::unix::fs::OpenOptionsExt;
-            std::thread::sleep(std::time::Duration::from_secs(10));
-            // O_NONBLOCK: no reader, no wait.
-            let _ = std::fs::OpenOptions::new()
-                .write(true)
-                .custom_flags(0o4000)
-                .open(unblock);
-        });
+    if super::fifo(&dir.path().join("fifo.npy")) {
         let o = cand_in(dir.path(), &["eval", "m.toml", "--at", "fifo.npy", "-o", "out/v.npy"]);
         assert_refused(&o, &["fifo.npy", "not a regular file"]);
         assert!(listing(&dir.path().join("out")).is_empty());

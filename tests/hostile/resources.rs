@@ -317,25 +317,9 @@ fn a_field_file_that_claims_a_huge_grid_is_read_as_what_it_holds() {
 #[test]
 fn fit_refuses_a_fifo_without_waiting_for_a_writer() {
     let (dir, out) = setup(GYROID);
-    let fifo = dir.path().join("f.npy");
-    if !std::process::Command::new("mkfifo")
-        .arg(&fifo)
-        .status()
-        .is_ok_and(|s| s.success())
-    {
+    if !super::fifo(&dir.path().join("f.npy")) {
         return;
     }
-    // Should the binary open the FIFO after all, a writer unblocks it after a while (and the
-    // test fails on the message) instead of the test hanging.
-    let unblock = fifo.clone();
-    std::thread::spawn(move || {
-        use std::os::unix::fs::OpenOptionsExt;
-        std::thread::sleep(std::time::Duration::from_secs(10));
-        let _ = std::fs::OpenOptions::new()
-            .write(true)
-            .custom_flags(0o4000)
-            .open(unblock);
-    });
     let o = cand_in(dir.path(), &["fit", "f.npy", "--terms", "2", "-o", "out/fit.toml"]);
     assert_refused(&o, &["f.npy", "not a regular file"]);
     assert_eq!(listing(&out), Vec::<String>::new());
