@@ -474,42 +474,24 @@ impl Symmetry {
     }
 }
 
-/// The symmetries of the nodal preset of the surface modulo the unit cube: signed permutations
-/// with translations in eighths that map φ to ±φ at a few generic points.
+/// The symmetries of the nodal preset of the surface modulo the unit cube (signed
+/// permutations with translations in eighths that map φ to ±φ), as [`super::symmetry::find`]
+/// finds them.
 fn symmetries(surface: Tpms) -> Vec<Symmetry> {
     let phi = crate::model::presets::find(surface.preset_name())
         .expect("the TPMS presets exist")
         .0
         .surface(1);
-    let probes = [
-        [0.1234, 0.3456, 0.7891],
-        [0.6543, 0.2109, 0.0987],
-        [0.4321, 0.8765, 0.5555],
-    ];
-    let values = probes.map(|r| phi.eval(r));
-    let perms = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
-    let mut out = Vec::new();
-    for p in perms {
-        for signs in 0..8 {
-            let mut a = [[0.0; 3]; 3];
-            for r in 0..3 {
-                a[r][p[r]] = if signs >> r & 1 == 1 { -1.0 } else { 1.0 };
-            }
-            for t in 0..512 {
-                let b = [t % 8, t / 8 % 8, t / 64].map(|k| k as f64 / 8.0);
-                for side in [1.0, -1.0] {
-                    let fits = probes.iter().zip(&values).all(|(&r, &v)| {
-                        let q = matvec(&a, r);
-                        (phi.eval([0, 1, 2].map(|k| q[k] + b[k])) - side * v).abs() < 1e-12
-                    });
-                    if fits {
-                        out.push(Symmetry { a, b, side });
-                    }
-                }
-            }
-        }
-    }
-    out
+    let grid = super::symmetry::TRANSLATION_GRID as f64;
+    super::symmetry::find(&phi)
+        .ops
+        .iter()
+        .map(|op| Symmetry {
+            a: op.r.map(|row| row.map(f64::from)),
+            b: op.t.map(|t| t as f64 / grid),
+            side: op.sign as f64,
+        })
+        .collect()
 }
 
 impl Oracle {

@@ -933,26 +933,18 @@ pub(crate) mod tests {
         }
     }
 
-    /// The symmetries of the nodal form modulo the cube: signed permutations, translations in
-    /// eighths.
+    /// The symmetries of the nodal form modulo the cube (signed permutations, translations in
+    /// eighths), as [`crate::exact::symmetry::find`] finds them.
     pub(crate) fn nodal_ops(s: Tpms) -> Vec<Isometry> {
-        let perms = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
-        let mut out = Vec::new();
-        for p in perms {
-            for signs in 0..8 {
-                let mut a = [[0.0; 3]; 3];
-                for r in 0..3 {
-                    a[r][p[r]] = if signs >> r & 1 == 1 { -1.0 } else { 1.0 };
-                }
-                for t in 0..512 {
-                    let b = [t % 8, t / 8 % 8, t / 64].map(|k| k as f64 / 8.0);
-                    let iso = Isometry { a, b };
-                    if is_nodal_symmetry(s, &iso) {
-                        out.push(iso);
-                    }
-                }
-            }
-        }
-        out
+        let phi = presets::find(s.preset_name()).unwrap().0.surface(1);
+        let grid = crate::exact::symmetry::TRANSLATION_GRID as f64;
+        crate::exact::symmetry::find(&phi)
+            .ops
+            .iter()
+            .map(|op| Isometry {
+                a: op.r.map(|row| row.map(f64::from)),
+                b: op.t.map(|t| t as f64 / grid),
+            })
+            .collect()
     }
 }
