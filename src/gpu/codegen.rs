@@ -495,11 +495,12 @@ impl Gen<'_> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::model::presets::PRESETS;
 
-    fn cfgs() -> [KernelConfig; 2] {
+    /// The two kernel forms: lavapipe's (serial rows, 4 blocks per lane) and a hardware GPU's.
+    pub(crate) fn cfgs() -> [KernelConfig; 2] {
         let cpu = KernelConfig::lavapipe();
         let gpu = KernelConfig {
             workgroup: 64,
@@ -512,19 +513,21 @@ mod tests {
         [cpu, gpu]
     }
 
-    fn surfaces() -> Vec<PeriodicSurface> {
+    /// G, I-WP, D and P: the surfaces the test expressions refer to.
+    pub(crate) fn surfaces() -> Vec<PeriodicSurface> {
         ["G", "I-WP", "D", "P"]
             .iter()
             .map(|n| crate::model::presets::find(n).unwrap().0.surface(1))
             .collect()
     }
 
-    fn s(i: usize) -> Expr {
+    /// Surface `i` of [`surfaces`].
+    pub(crate) fn s(i: usize) -> Expr {
         Expr::Surface(i)
     }
 
     /// One expression per operation.
-    fn every_operation() -> Vec<Expr> {
+    pub(crate) fn every_operation() -> Vec<Expr> {
         let b = |op, x, y| Expr::binary(op, x, y);
         let mut v = vec![
             Expr::Num(0.5),
@@ -536,6 +539,7 @@ mod tests {
             Expr::Pow(Box::new(s(0)), 3),
             Expr::Pow(Box::new(s(0)), -2),
             Expr::Pow(Box::new(s(0)), 0),
+            Expr::Pow(Box::new(s(0)), 1),
             Expr::Extremum(Extremum::Min, vec![s(0), s(1), s(2)]),
             Expr::Extremum(Extremum::Max, vec![s(3), Expr::Num(0.2)]),
             Expr::Extremum(Extremum::Max, vec![s(3)]),

@@ -559,59 +559,12 @@ impl GpuPoints {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::gpu::codegen::tests::{every_operation, s, surfaces};
     use crate::model::presets::PRESETS;
     use std::mem::{offset_of, size_of};
 
     fn cfg() -> KernelConfig {
         KernelConfig::lavapipe()
-    }
-
-    fn s(i: usize) -> Expr {
-        Expr::Surface(i)
-    }
-
-    fn surfaces() -> Vec<PeriodicSurface> {
-        ["G", "I-WP", "D", "P"]
-            .iter()
-            .map(|n| crate::model::presets::find(n).unwrap().0.surface(1))
-            .collect()
-    }
-
-    /// One expression per operation.
-    fn every_operation() -> Vec<Expr> {
-        let b = |op, x, y| Expr::binary(op, x, y);
-        let mut v = vec![
-            Expr::Num(0.5),
-            Expr::Coord(0),
-            Expr::Coord(2),
-            Expr::Neg(Box::new(s(0))),
-            Expr::Abs(Box::new(s(1))),
-            Expr::Pow(Box::new(s(0)), 3),
-            Expr::Pow(Box::new(s(0)), -2),
-            Expr::Pow(Box::new(s(0)), 0),
-            Expr::Pow(Box::new(s(0)), 1),
-            Expr::Extremum(Extremum::Min, vec![s(0), s(1), s(2)]),
-            Expr::Extremum(Extremum::Max, vec![s(3), Expr::Num(0.2)]),
-            Expr::Extremum(Extremum::Max, vec![s(3)]),
-            Expr::Intersection(vec![s(0), s(1)], vec![0.1, -0.2]),
-            Expr::Modulate(Box::new(s(0)), Box::new(s(2)), 4.0),
-        ];
-        for op in [
-            Binary::Add,
-            Binary::Sub,
-            Binary::Mul,
-            Binary::Div,
-            Binary::UnionMin,
-            Binary::UnionMax,
-            Binary::DifferenceMin,
-            Binary::DifferenceMax,
-            Binary::Xor,
-            Binary::Sheet,
-        ] {
-            v.push(b(op, s(0), s(1)));
-        }
-        v.push(b(Binary::Add, Expr::Coord(0), b(Binary::Mul, Expr::Coord(2), s(3))));
-        v
     }
 
     #[test]

@@ -12,7 +12,6 @@ use std::mem::{offset_of, size_of};
 use naga::proc::Layouter;
 use naga::valid::{Capabilities, ValidationFlags, Validator};
 
-use super::plan::KernelConfig;
 use crate::render::shaders::{self as render_shaders, Stage, Variant};
 use crate::render::uniforms as ru;
 
@@ -139,25 +138,11 @@ impl Checked {
     }
 }
 
-/// The two kernel forms: lavapipe's (serial rows, 4 blocks per lane) and a hardware GPU's.
-fn kernel_forms() -> [KernelConfig; 2] {
-    let cpu = KernelConfig::lavapipe();
-    let gpu = KernelConfig {
-        workgroup: 64,
-        blocks: 1,
-        uniform_align: 256,
-        storage_align: 256,
-        cpu_threads: 0,
-        ..cpu.clone()
-    };
-    [cpu, gpu]
-}
-
 #[test]
 fn the_evaluation_kernel_validates_and_matches_dispatch_in_both_forms() {
     use super::layout::Dispatch as D;
     let u32s = |o: usize| (o, 4);
-    for cfg in kernel_forms() {
+    for cfg in super::codegen::tests::cfgs() {
         let surfaces: Vec<_> = ["G", "P"]
             .iter()
             .map(|n| crate::model::presets::find(n).unwrap().0.surface(1))
@@ -205,7 +190,7 @@ fn the_evaluation_kernel_validates_and_matches_dispatch_in_both_forms() {
 #[test]
 fn the_foci_kernels_validate_and_match_their_structs() {
     use super::foci::{RawCandidate as C, SearchParams as S, COUNT_BYTES};
-    for cfg in kernel_forms() {
+    for cfg in super::codegen::tests::cfgs() {
         let wg = cfg.workgroup;
         let search = |m: &mut Checked| {
             m.check(
@@ -249,7 +234,7 @@ fn the_foci_kernels_validate_and_match_their_structs() {
 fn the_supercell_kernel_validates_and_matches_its_structs() {
     use super::supercell::{kernel_source, room, BasisSite as B, CellParams as P, KindRange as K, RawAtom as A};
     assert_eq!((room(0), room(5)), (4, 8));
-    for cfg in kernel_forms() {
+    for cfg in super::codegen::tests::cfgs() {
         for (kinds, sites) in [(4, 4), (4, 8), (8, 64), (64, 256)] {
             let src = kernel_source(cfg.workgroup, kinds, sites);
             let mut m = Checked::default(&format!("supercell, {kinds} kinds, {sites} sites"), &src);
