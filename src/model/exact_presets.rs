@@ -335,8 +335,11 @@ mod tests {
         assert!((a - 3.464102).abs() <= 1e-5, "{a}");
     }
 
+    /// Not a check (the tests above hold the targets): prints the numbers of `cand-gpu presets`
+    /// and BENCHMARKS.md for each table, so they can be remeasured after a table changes:
+    /// `cargo test --release --lib exact_presets::tests::measure -- --ignored --nocapture`.
     #[test]
-    #[ignore]
+    #[ignore = "prints the presets' measurements; run by hand (see its doc)"]
     fn measure() {
         for (name, nodal, t) in [
             ("P-exact", "P", Some(Tpms::P)),
