@@ -67,7 +67,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => args.level,
     };
-    let a = sampled.measure(level)?;
+    // One mesh of the level serves the mesh's measures and the smooth surface's.
+    let rule = if args.precise { Rule::Subdivided } else { Rule::Single };
+    let (a, smooth) = sampled.measure_and_smooth(level, rule)?;
     let unit = if model.cell == [1.0; 3] {
         "cell units"
     } else {
@@ -82,8 +84,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     writeln!(out, "  surface / volume of φ ≥ level  {:.6}", a.area_to_volume_above)?;
     writeln!(out, "  surface / volume of domain     {:.6}", a.specific_area)?;
     let cells: u64 = domain.cells.iter().map(|&c| c as u64).product();
-    let rule = if args.precise { Rule::Subdivided } else { Rule::Single };
-    let smooth = sampled.smooth(level, rule);
     match &smooth {
         Ok(s) => {
             if let Some(err) = s.area_error {

@@ -166,11 +166,38 @@ impl Sampled {
     /// [`MeshError::Level`] for a level that is not finite, [`MeshError::NoCrossing`] for one
     /// outside the samples' range (there is no surface to measure).
     pub fn measure(&self, level: f64) -> Result<Analysis, Error> {
-        let (lowest, highest) = self.range();
-        if level.is_finite() && !(lowest <= level && level <= highest) {
-            return Err(MeshError::NoCrossing { level, lowest, highest }.into());
-        }
-        let (tm, walls) = self.walls(level)?;
+        Ok(self.measure_walls(level, &self.walls(level)?))
+    }
+
+    /// Area, mean curvature and the Gauss–Bonnet integral of the smooth surface at `level`,
+    /// with the surface's mesh as the parameter domain of the quadrature ([`curved`]). Totals
+    /// over the domain, in the cell's units.
+    ///
+    /// # Errors
+    /// As [`measure`](Self::measure), and [`curved::CurvedError`] for a surface that is not
+    /// smooth.
+    pub fn smooth(&self, level: f64, rule: curved::Rule) -> Result<curved::SurfaceIntegrals, Error> {
+        self.smooth_walls(level, &self.walls(level)?, rule)
+    }
+
+    /// [`measure`](Self::measure) and [`smooth`](Self::smooth) from one mesh of the level.
+    ///
+    /// # Errors
+    /// As [`measure`](Self::measure); the smooth surface's own errors come in the pair.
+    #[allow(clippy::type_complexity)]
+    pub fn measure_and_smooth(
+        &self,
+        level: f64,
+        rule: curved::Rule,
+    ) -> Result<(Analysis, Result<curved::SurfaceIntegrals, Error>), Error> {
+        let walls = self.walls(level)?;
+        Ok((
+            self.measure_walls(level, &walls),
+            self.smooth_walls(level, &walls, rule),
+        ))
+    }
+
+    fn measure_walls(&self, level: f64, (tm, walls): &(TileMesh, Vec<[u32; 3]>)) -> Analysis {
         let at = |t: &[u32; 3]| t.map(|i| tm.positions[i as usize].map(f64::from));
         let volume: f64 = tm.triangles.iter().map(|t| signed_volume(at(t))).sum();
         let area: f64 = walls.iter().map(|t| triangle_area(at(t))).sum();
@@ -178,8 +205,8 @@ impl Sampled {
         let cells: f64 = domain.cells.iter().map(|&c| c as f64).product();
         let total = self.box_volume();
         let below = volume / total;
-        let topology = self.periodic.then(|| topology(&walls, &tm.keys, domain.shape()));
-        Ok(Analysis {
+        let topology = self.periodic.then(|| topology(walls, &tm.keys, domain.shape()));
+        Analysis {
             domain,
             cell: self.mesher.params().cell,
             level,
@@ -190,11 +217,33 @@ impl Sampled {
             area_to_volume_below: area / volume,
             area_to_volume_above: area / (total - volume),
             topology,
-        })
+        }
+    }
+
+    fn smooth_walls(
+        &self,
+        level: f64,
+        (tm, walls): &(TileMesh, Vec<[u32; 3]>),
+        rule: curved::Rule,
+    ) -> Result<curved::SurfaceIntegrals, Error> {
+        let triangles: Vec<[[f64; 3]; 3]> = walls
+            .iter()
+            .map(|t| t.map(|i| tm.positions[i as usize].map(f64::from)))
+            .collect();
+        let field = curved::SurfaceField::new(&self.model, level);
+        Ok(curved::integrate(&field, &triangles, rule)?)
     }
 
     /// The solid's mesh at `level` and its wall triangles: the level surface.
+    ///
+    /// # Errors
+    /// [`MeshError::Level`] for a level that is not finite, [`MeshError::NoCrossing`] for one
+    /// outside the samples' range.
     fn walls(&self, level: f64) -> Result<(TileMesh, Vec<[u32; 3]>), Error> {
+        let (lowest, highest) = self.range();
+        if level.is_finite() && !(lowest <= level && level <= highest) {
+            return Err(MeshError::NoCrossing { level, lowest, highest }.into());
+        }
         let mut tm = TileMesh::default();
         self.extract(level, true, &mut tm)?;
         // Every cap triangle has a cap corner; no wall triangle has one.
@@ -206,27 +255,6 @@ impl Sampled {
             .copied()
             .collect();
         Ok((tm, walls))
-    }
-
-    /// Area, mean curvature and the Gauss–Bonnet integral of the smooth surface at `level`,
-    /// with the surface's mesh as the parameter domain of the quadrature ([`curved`]). Totals
-    /// over the domain, in the cell's units.
-    ///
-    /// # Errors
-    /// As [`measure`](Self::measure), and [`curved::CurvedError`] for a surface that is not
-    /// smooth.
-    pub fn smooth(&self, level: f64, rule: curved::Rule) -> Result<curved::SurfaceIntegrals, Error> {
-        let (lowest, highest) = self.range();
-        if level.is_finite() && !(lowest <= level && level <= highest) {
-            return Err(MeshError::NoCrossing { level, lowest, highest }.into());
-        }
-        let (tm, walls) = self.walls(level)?;
-        let triangles: Vec<[[f64; 3]; 3]> = walls
-            .iter()
-            .map(|t| t.map(|i| tm.positions[i as usize].map(f64::from)))
-            .collect();
-        let field = curved::SurfaceField::new(&self.model, level);
-        Ok(curved::integrate(&field, &triangles, rule)?)
     }
 
     /// The finite range of the samples.
