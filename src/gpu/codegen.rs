@@ -17,7 +17,7 @@
 use std::fmt::Write as _;
 
 use super::error::GpuError;
-use super::plan::{KernelConfig, ModelPlan};
+use super::plan::{KernelConfig, KernelForm, ModelPlan};
 use super::shaders;
 use crate::model::{Binary, Expr, Extremum, PeriodicSurface};
 
@@ -110,6 +110,7 @@ pub fn check_portable(expr: &Expr, surfaces: &[PeriodicSurface]) -> Result<(), G
         max_buffer: 256 << 20,
         max_groups_per_dim: 65535,
         cpu_threads: 0,
+        form: KernelForm::Hardware,
     };
     super::plan::rows_per_window(&worst, ModelPlan::new(&slots, surfaces).coef_vec4_per_row())?;
     Ok(())
@@ -508,6 +509,7 @@ pub(crate) mod tests {
             uniform_align: 256,
             storage_align: 256,
             cpu_threads: 0,
+            form: KernelForm::Hardware,
             ..cpu.clone()
         };
         [cpu, gpu]

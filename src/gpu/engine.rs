@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use super::error::GpuError;
 use super::layout::Dispatch;
-use super::plan::KernelConfig;
+use super::plan::{KernelConfig, KernelForm};
 use super::pool::Scratch;
 
 /// How long one wait for the device may take before it counts as hung.
@@ -303,6 +303,17 @@ impl Engine {
             i.uncaptured.clone(),
             Some(config),
         )
+    }
+
+    /// The same device with the marching-cubes, supercell and culling kernels in `form`
+    /// whatever the adapter's type: how tests hold the hardware form against the software
+    /// form on lavapipe, and how a user checks one against the other (`CAND_KERNEL_FORM`
+    /// does the same for a whole process). The new engine has its own pipeline cache.
+    pub fn with_kernel_form(&self, form: KernelForm) -> Engine {
+        self.with_kernel_config(KernelConfig {
+            form,
+            ..self.inner.config.clone()
+        })
     }
 
     /// The kernel configuration in use.

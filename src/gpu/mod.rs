@@ -65,5 +65,6 @@ pub use eval::GpuEvaluator;
 pub use field::GpuField;
 pub use foci::{GpuFoci, GpuFociError};
 pub use mc::{GpuMarcher, SlabField};
+pub use plan::{KernelConfig, KernelForm};
 pub use points::GpuPoints;
 pub use supercell::{GpuAtoms, GpuRanges, GpuSupercell};

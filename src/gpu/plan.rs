@@ -51,6 +51,38 @@ pub struct KernelConfig {
     pub max_groups_per_dim: u32,
     /// Threads of a CPU adapter (0 on GPUs): sets how many rows one workgroup walks.
     pub cpu_threads: u32,
+    /// The shape of the marching-cubes, supercell and culling kernels (see [`KernelForm`]).
+    pub form: KernelForm,
+}
+
+/// The shape of the kernels whose best form differs between CPU adapters and GPUs. Both forms
+/// compute the same output, bit for bit; they differ only in how work is spread over lanes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum KernelForm {
+    /// Shaped for CPU adapters such as lavapipe, which run the lanes of a workgroup one after
+    /// another: one invocation walks a whole row or run of items in serial.
+    #[default]
+    Software,
+    /// Shaped for hardware GPUs: one invocation per item across a workgroup, prefix sums and
+    /// compaction on the device, coalesced stores, no host round trip between passes.
+    Hardware,
+}
+
+impl KernelForm {
+    /// The form for an adapter of this type: [`Software`](Self::Software) on CPU adapters,
+    /// [`Hardware`](Self::Hardware) on every other, unless `CAND_KERNEL_FORM` (`software` or
+    /// `hardware`) forces one.
+    pub fn for_adapter(device_type: wgpu::DeviceType) -> KernelForm {
+        match std::env::var("CAND_KERNEL_FORM").ok().as_deref().map(str::trim) {
+            Some("software") => KernelForm::Software,
+            Some("hardware") => KernelForm::Hardware,
+            _ if device_type == wgpu::DeviceType::Cpu => KernelForm::Software,
+            _ => KernelForm::Hardware,
+        }
+    }
+
+    /// Both forms, for tests that hold them equal.
+    pub const ALL: [KernelForm; 2] = [KernelForm::Software, KernelForm::Hardware];
 }
 
 impl KernelConfig {
@@ -88,6 +120,7 @@ impl KernelConfig {
             max_buffer: limits.max_buffer_size,
             max_groups_per_dim: limits.max_compute_workgroups_per_dimension.max(1),
             cpu_threads: threads,
+            form: KernelForm::for_adapter(info.device_type),
         }
     }
 
@@ -485,6 +518,7 @@ impl KernelConfig {
             max_buffer: (1 << 31) - 1,
             max_groups_per_dim: 65535,
             cpu_threads: 2,
+            form: KernelForm::Software,
         }
     }
 }
@@ -501,6 +535,7 @@ mod tests {
             uniform_align: 256,
             storage_align: 256,
             cpu_threads: 0,
+            form: KernelForm::Hardware,
             ..KernelConfig::lavapipe()
         }
     }
