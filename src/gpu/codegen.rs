@@ -447,9 +447,11 @@ impl Gen<'_> {
             Expr::Binary(op, a, b) => {
                 let (a, b) = (self.emit(a), self.emit(b));
                 self.bind(match op {
-                    Binary::Add => format!("{a} + {b}"),
-                    Binary::Sub => format!("{a} - {b}"),
-                    Binary::Mul | Binary::Xor => format!("{a} * {b}"),
+                    // IEEE values where an operand is ±∞ or NaN, which a WGSL compiler may
+                    // assume never happens (wgsl/common.wgsl).
+                    Binary::Add => format!("add_ieee({a}, {b})"),
+                    Binary::Sub => format!("add_ieee({a}, -{b})"),
+                    Binary::Mul | Binary::Xor => format!("mul_ieee({a}, {b})"),
                     // WGSL promises nothing for x / 0 (some devices give 0): IEEE values
                     // there, as on the CPU (wgsl/common.wgsl).
                     Binary::Div => format!("div_ieee({a}, {b})"),

@@ -282,6 +282,25 @@ fn non_finite_samples_are_refused_alike_on_both_backends() {
             &["of 4913 samples are not finite numbers", "change `phi`"],
         );
     }
+    // ∞ − ∞, ∞ · 0 and NaN + x are NaN on both backends, and ∞ + x or ∞ · x stay infinite,
+    // though a WGSL compiler may assume no operand is ever ∞ or NaN and fold t − t to 0: the
+    // device decides on the bits. The poles of A / x lie on the plane x = 0: 16² samples.
+    for (phi, count) in [
+        ("(A / x) - (A / x)", "256 of 4096"),
+        ("(A / x) * 0", "256 of 4096"),
+        ("0 * (1 / (A - A))", "4096 of 4096"),
+        // ∞ + 1 stays ∞, so min(∞ + 1, 5) is 5 where A / x is +∞: only its −∞ and NaN
+        // samples are refused.
+        ("min((A / x) + 1, 5)", "48 of 4096"),
+        ("(1 / (A - A)) * 2 - (1 / (A - A))", "4096 of 4096"),
+    ] {
+        let dir = setup(&format!("{P}[model]\nphi = \"{phi}\"\n"));
+        refused_on_every_backend(
+            dir.path(),
+            &["eval", "m.toml", "--res", "16", "-o", "out/f.npy"],
+            &[&format!("{count} samples are not finite numbers"), "change `phi`"],
+        );
+    }
     // min, max and the union and difference operations built on them propagate NaN on both
     // backends, so the count sees it (f64::min would drop it; WGSL's min is undefined there).
     for phi in [
