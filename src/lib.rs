@@ -15,6 +15,7 @@
 //! ```
 
 pub mod atoms;
+pub mod backend;
 pub mod budget;
 pub mod cpu;
 pub mod error;

@@ -149,7 +149,7 @@ fn example_foci_sites_agree_between_gpu_and_cpu() {
     for (name, model) in &found {
         for res in [16, 24, 31, 32] {
             let (cpu, _) = build::crystal(model, res).unwrap();
-            let (gpu, _) = build::crystal_with(model, res, &|m, f, r| Ok(g.foci.foci(m, f, r)?)).unwrap();
+            let (gpu, _) = build::crystal_on(model, res, &g.engine).unwrap();
             assert_eq!(cpu.kinds, gpu.kinds, "{name} at {res}");
             assert_eq!(cpu.sites.len(), gpu.sites.len(), "{name} at {res}");
             for (c, d) in cpu.sites.iter().zip(&gpu.sites) {
@@ -348,7 +348,7 @@ fn a_gpu_shaped_engine_with_staging_readbacks_agrees_too() {
     seeded("a_gpu_shaped_engine_with_staging_readbacks_agrees_too", |rng| {
         for (name, model) in examples() {
             let (cpu, _) = build::crystal(&model, 24).unwrap();
-            let (gpu, _) = build::crystal_with(&model, 24, &|m, f, r| Ok(other.foci.foci(m, f, r)?)).unwrap();
+            let (gpu, _) = build::crystal_on(&model, 24, &other.engine).unwrap();
             assert_eq!(cpu.sites.len(), gpu.sites.len(), "{name}");
             for (c, d) in cpu.sites.iter().zip(&gpu.sites) {
                 assert!(

@@ -217,7 +217,6 @@ fn gpu_meshes_empty_full_and_whole_domain_fields() {
 #[test]
 fn volume_fractions_and_their_bisection_on_the_gpu_match_the_cpu() {
     let Some(engine) = engine() else { return };
-    let marcher = cand_gpu::gpu::GpuMarcher::new(engine).expect("a marcher");
     let seed = seed();
     let mut rng = Rng(seed);
     for name in ["P", "D", "G"] {
@@ -226,23 +225,23 @@ fn volume_fractions_and_their_bisection_on_the_gpu_match_the_cpu() {
         let model = Model::new(vec!["s".into()], vec![p.surface(n).shifted(shift)], Expr::Surface(0));
         let res = 10 + rng.below(14) as u32;
         let sampled = cand_gpu::mesh::Sampled::new(&model, Domain::cube(1, res).expect("a domain")).expect("samples");
+        let on_gpu = cand_gpu::mesh::Sampled::new(&model, Domain::cube(1, res).expect("a domain"))
+            .and_then(|s| s.with_backend(std::sync::Arc::new(engine.clone())))
+            .expect("samples");
         let what = format!("seed {seed}: {name} shifted {shift:.3?} at {res}³");
         for _ in 0..4 {
             let level = rng.range(-0.8, 0.8);
             let cpu = sampled.fraction_below(level).expect("a CPU fraction");
-            let gpu = sampled.fraction_below_on(&marcher, level).expect("a GPU fraction");
+            let gpu = on_gpu.fraction_below(level).expect("a GPU fraction");
             assert!((cpu - gpu).abs() < 1e-5, "{what}: level {level}: CPU {cpu}, GPU {gpu}");
         }
         // P, D and G split the cell in halves at level 0, so half the volume is at level ≈ 0.
-        let level = sampled.level_for_fraction_on(&marcher, 0.5).expect("a level");
+        let level = on_gpu.level_for_fraction(0.5).expect("a level");
         assert!(level.abs() < 0.05, "{what}: half the volume at level {level}");
         let f = rng.range(0.1, 0.9);
         // On a coarse grid many samples share a value, so the fraction can jump past f at one
         // level: then both backends must refuse it alike (a FractionGap), not disagree.
-        match (
-            sampled.level_for_fraction(f),
-            sampled.level_for_fraction_on(&marcher, f),
-        ) {
+        match (sampled.level_for_fraction(f), on_gpu.level_for_fraction(f)) {
             (Ok(cpu), Ok(gpu)) => assert!(
                 (cpu - gpu).abs() < 1e-4,
                 "{what}: fraction {f}: CPU level {cpu}, GPU {gpu}"

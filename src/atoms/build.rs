@@ -4,9 +4,10 @@
 use super::cell::{reduce, site_tolerance};
 use super::crystal::Crystal;
 use super::curves::{curves, cuts};
-use super::foci::{foci, Kind};
+use super::foci::Kind;
 use super::loci::intersect;
-pub use super::report::{BuildError, FociSearch, Report};
+pub use super::report::{BuildError, Report};
+use crate::backend::{Backend, Cpu};
 use crate::model::{AtomsSpec, Model};
 
 /// The crystal a model's `[atoms]` section describes, searched on `res` samples per cell edge,
@@ -15,29 +16,30 @@ use crate::model::{AtomsSpec, Model};
 /// # Errors
 /// [`BuildError`] when there is no `[atoms]` section or the search cannot run or finds nothing.
 pub fn crystal(model: &Model, res: u32) -> Result<(Crystal, Report), BuildError> {
-    crystal_with(model, res, &|m, f, r| Ok(foci(m, f, r)?))
+    crystal_on(model, res, &Cpu)
 }
 
-/// As [`crystal`], with the foci searched by `search` (for example
-/// [`crate::gpu::GpuFoci::foci`]); loci are searched on the CPU.
+/// As [`crystal`], with the foci of every set searched by `backend` ([`Backend::foci`]: on a
+/// GPU engine, the search grid and its candidates on the device); loci have no device kernel
+/// and are searched on the CPU.
 ///
 /// # Errors
-/// As [`crystal`], and the search's own errors.
-pub fn crystal_with(model: &Model, res: u32, search: &FociSearch) -> Result<(Crystal, Report), BuildError> {
-    let (searched, mut report) = unreduced(model, res, search)?;
+/// As [`crystal`], and the backend's own errors.
+pub fn crystal_on(model: &Model, res: u32, backend: &dyn Backend) -> Result<(Crystal, Report), BuildError> {
+    let (searched, mut report) = unreduced(model, res, backend)?;
     let (crystal, reduction) = reduce(&searched, site_tolerance(res, report.period));
     report.reduction = reduction;
     Ok((crystal, report))
 }
 
-/// As [`crystal_with`], in the cell of the functions' common period that was searched (sorted,
+/// As [`crystal_on`], in the cell of the functions' common period that was searched (sorted,
 /// not reduced; [`Report::period`] says how many model cells): what [`super::sets::merge`]
 /// combines.
-pub(crate) fn unreduced(model: &Model, res: u32, search: &FociSearch) -> Result<(Crystal, Report), BuildError> {
+pub(crate) fn unreduced(model: &Model, res: u32, backend: &dyn Backend) -> Result<(Crystal, Report), BuildError> {
     let mut report = Report::default();
     let crystal = match model.atoms.as_ref().ok_or(BuildError::NoAtoms)? {
         AtomsSpec::Foci { field, max, min } => {
-            let found = search(model, field, res)?;
+            let found = backend.foci(model, field, res)?;
             report.period = [1; 3];
             let mut c = Crystal::orthorhombic(model.cell);
             let mut per_class: Vec<(Kind, usize, f64, usize)> = Vec::new();
@@ -112,7 +114,7 @@ pub(crate) fn unreduced(model: &Model, res: u32, search: &FociSearch) -> Result<
             c
         }
         AtomsSpec::Sets(sets) => {
-            let (c, r) = super::sets::merge(model, sets, res, &|one| unreduced(one, res, search))?;
+            let (c, r) = super::sets::merge(model, sets, res, &|one| unreduced(one, res, backend))?;
             report = r;
             c
         }

@@ -1,13 +1,11 @@
-//! What building a crystal says: its errors ([`BuildError`]), its report to the user
-//! ([`Report`]) and the form of a foci search ([`FociSearch`]), shared by
-//! [`super::build`] and [`super::sets`].
+//! What building a crystal says: its errors ([`BuildError`]) and its report to the user
+//! ([`Report`]), shared by [`super::build`] and [`super::sets`].
 
 use super::cell::Reduction;
 use super::crystal::Crystal;
 use super::curves::Polyline;
-use super::foci::{FociError, Focus};
+use super::foci::FociError;
 use super::loci::LociError;
-use crate::model::{FociField, Model};
 
 /// Why a model gives no crystal.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -110,6 +108,3 @@ impl Report {
         line
     }
 }
-
-/// How a foci search runs: (model, field, samples per edge) to foci, on the CPU or a device.
-pub type FociSearch<'a> = dyn Fn(&Model, &FociField, u32) -> Result<Vec<Focus>, BuildError> + 'a;

@@ -84,6 +84,7 @@ fn lcm(a: u64, b: u64) -> u64 {
 mod tests {
     use super::*;
     use crate::atoms::build::crystal;
+    use crate::backend::Cpu;
 
     fn model(atoms: &str) -> Model {
         let text = format!(
@@ -114,21 +115,65 @@ mod tests {
         assert!(report.classes.iter().any(|l| l.starts_with("set 2:")), "{report:?}");
     }
 
-    /// Every foci set is searched by the search the caller gives (the GPU's, with
+    /// The CPU backend, counting its foci searches.
+    #[derive(Default)]
+    struct Counting(std::sync::atomic::AtomicUsize);
+
+    impl crate::backend::Backend for Counting {
+        fn name(&self) -> String {
+            "counting".into()
+        }
+        fn sampler(
+            &self,
+            expr: &crate::Expr,
+            surfaces: &[crate::PeriodicSurface],
+            domain: crate::Domain,
+        ) -> Result<Box<dyn crate::stream::TileSource>, crate::Error> {
+            Cpu.sampler(expr, surfaces, domain)
+        }
+        fn marcher<'a>(
+            &'a self,
+            field: crate::backend::MeshField<'a>,
+            params: crate::mesh::mc::Params,
+            max_samples: u64,
+        ) -> Result<Box<dyn crate::backend::SlabMarcher + 'a>, crate::Error> {
+            Cpu.marcher(field, params, max_samples)
+        }
+        fn volume(
+            &self,
+            values: &[f32],
+            params: &crate::mesh::mc::Params,
+            check: &mut dyn FnMut(crate::mesh::MeshCount) -> Result<(), crate::budget::BudgetError>,
+        ) -> Result<f64, crate::Error> {
+            Cpu.volume(values, params, check)
+        }
+        fn foci(
+            &self,
+            model: &Model,
+            field: &crate::model::FociField,
+            res: u32,
+        ) -> Result<Vec<crate::atoms::foci::Focus>, BuildError> {
+            self.0.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            Cpu.foci(model, field, res)
+        }
+        fn supercell<'a>(
+            &'a self,
+            cell: &'a crate::atoms::Supercell<'a>,
+        ) -> Result<crate::backend::Atoms<'a>, crate::Error> {
+            Cpu.supercell(cell)
+        }
+    }
+
+    /// Every foci set is searched by the backend the caller gives (the GPU engine, with
     /// `--backend gpu`), none by the CPU behind its back; the sites are the CPU search's.
     #[test]
-    fn foci_sets_are_searched_by_the_given_search() {
-        use crate::atoms::build::crystal_with;
-        use crate::atoms::foci::foci;
+    fn foci_sets_are_searched_by_the_given_backend() {
+        use crate::atoms::build::crystal_on;
         let sets = "[[atoms]]\nmethod = \"foci\"\nspecies = { max = \"Na\" }\n[[atoms]]\nmethod = \"foci\"\nfield = \"phi\"\nspecies = { max = \"Cl\" }\n";
         let m = model(sets);
-        let calls = std::sync::atomic::AtomicUsize::new(0);
-        let (c, _) = crystal_with(&m, 32, &|m, f, r| {
-            calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            Ok(foci(m, f, r)?)
-        })
-        .unwrap();
-        assert_eq!(calls.into_inner(), 2, "one search per foci set");
+        let counting = Counting::default();
+        let (c, _) = crystal_on(&m, 32, &counting).unwrap();
+        assert_eq!(counting.0.into_inner(), 2, "one search per foci set");
         assert_eq!(c, crystal(&m, 32).unwrap().0);
         assert_eq!(c.kinds.len(), 2, "{:?}", c.kinds);
     }
@@ -151,9 +196,8 @@ mod tests {
                     [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"CX\", \"CY\"]\nspecies = \"K\"\n\
                     [[atoms]]\nmethod = \"intersect\"\nsurfaces = [\"P\", \"CX2\", \"CY\"]\nspecies = \"Na\"\n";
         let m = Model::from_toml(text, "m.toml").unwrap();
-        let search = |m: &Model, f: &crate::model::FociField, r| Ok(crate::atoms::foci::foci(m, f, r)?);
         let (c, _) = merge(&m, m.atoms.as_ref().map(sets_of).unwrap(), 32, &|one| {
-            crate::atoms::build::unreduced(one, 32, &search)
+            crate::atoms::build::unreduced(one, 32, &Cpu)
         })
         .unwrap();
         assert_eq!([c.cell[0][0], c.cell[1][1], c.cell[2][2]], [20.0, 10.0, 10.0]);

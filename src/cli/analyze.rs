@@ -2,7 +2,6 @@
 
 use super::args::{triple, Common};
 use super::backend;
-use cand_gpu::gpu::GpuMarcher;
 use cand_gpu::mesh::curved::Rule;
 use cand_gpu::mesh::Sampled;
 use cand_gpu::{Domain, Model};
@@ -50,18 +49,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     cand_gpu::budget::analyze(&domain, volume_fraction).check(&limits)?;
     let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     // The mesh was estimated; it is counted exactly before it is made.
-    let sampled = Sampled::new(&model, domain)?.with_check(Box::new(move |m| {
+    // Every step of a bisection meshes the solid; on a GPU engine those meshes are made and
+    // measured on the device.
+    let on = backend::backend(&args.common, &model, domain.len())?;
+    let sampled = Sampled::on(&model, domain, on)?.with_check(Box::new(move |m| {
         cand_gpu::budget::analyze_counted(&domain, volume_fraction, m).check(&limits)
     }));
     let mut out = std::io::stdout().lock();
     let level = match args.volume_fraction {
         Some(f) => {
-            // Every step of the bisection meshes the solid; with --backend gpu (or a hardware
-            // GPU) those meshes are made and measured on the device.
-            let level = match backend::compute_engine(&args.common, &model, domain.len())? {
-                Some(engine) => sampled.level_for_fraction_on(&GpuMarcher::new(&engine)?, f)?,
-                None => sampled.level_for_fraction(f)?,
-            };
+            let level = sampled.level_for_fraction(f)?;
             writeln!(out, "level for a volume fraction of {f} below it: {level:.9}")?;
             level
         }

@@ -4,7 +4,7 @@ use super::args::{triple, Common};
 use anyhow::Context as _;
 use cand_gpu::atoms::write::AtomRanges;
 use cand_gpu::atoms::{bonds, build, symmetry, AtomFormat, Supercell};
-use cand_gpu::gpu::{GpuError, GpuFoci, GpuSupercell};
+use cand_gpu::backend::Atoms;
 use cand_gpu::output::check_paths;
 use cand_gpu::parts::PartId;
 use cand_gpu::{budget, Model};
@@ -149,14 +149,8 @@ fn run_part(args: Args, part: Option<PartId>) -> anyhow::Result<()> {
     budget::atom_search(&search_cost, run_cells, format).check(&limits)?;
     // Convolutions become cosine sums, so the search sees only pointwise fields.
     let model = cand_gpu::spectral::lower(&model)?;
-    let engine = super::backend::compute_engine(&args.common, &model, search_cost.samples)?;
-    let (mut crystal, report) = match &engine {
-        Some(e) => {
-            let search = GpuFoci::new(e)?;
-            build::crystal_with(&model, args.res, &|m, f, r| Ok(search.foci(m, f, r)?))?
-        }
-        None => build::crystal(&model, args.res)?,
-    };
+    let search = super::backend::backend(&args.common, &model, search_cost.samples)?;
+    let (mut crystal, report) = build::crystal_on(&model, args.res, search.as_ref())?;
     // Before the neighbour search and the supercell: bonds from the cutoff and the density of
     // sites, atoms from the basis and --cells.
     budget::atoms(&crystal, args.bonds, args.bridge.is_some(), run_cells, format).check(&limits)?;
@@ -214,30 +208,24 @@ fn run_part(args: Args, part: Option<PartId>) -> anyhow::Result<()> {
     // The supercell is a job of its own: a large one may want the GPU that a small search
     // did not start. A part decides by the whole supercell, as the run without --part does,
     // so that its atoms are computed where that run computes them.
-    let search_on_gpu = engine.is_some();
-    let engine = match engine {
-        Some(e) => Some(e),
-        None => super::backend::compute_engine(&args.common, &model, cell.len() as u64)?,
+    let search_on_gpu = search.engine().is_some();
+    let replicate = match search_on_gpu {
+        true => search,
+        false => super::backend::backend(&args.common, &model, cell.len())?,
     };
-    let kernel = match engine.as_ref().map(GpuSupercell::new).transpose()? {
-        Some(k) => match k.fits(&cell) {
-            Ok(()) => Some(k),
-            // A basis or an atom count beyond the kernel's limits (its uniform arrays, u32
-            // indices) is replicated by the CPU path, which has none; say so.
-            Err(e @ GpuError::TooLarge { .. }) => {
-                if !args.common.quiet {
-                    writeln!(err, "replicating on the CPU: {e}")?;
-                }
-                None
+    let mut kernel = match replicate.supercell(&cell)? {
+        Atoms::Batches(ranges) => Some(ranges),
+        Atoms::FromIndices { why } => {
+            if let (Some(why), false) = (why, args.common.quiet) {
+                writeln!(err, "replicating on the CPU: {why}")?;
             }
-            Err(e) => return Err(e.into()),
-        },
-        None => None,
+            None
+        }
     };
-    match (part, &kernel) {
+    match (part, &mut kernel) {
         (None, Some(k)) => {
-            let mut atoms = k.stream(&cell, 0)?;
-            cand_gpu::atoms::write::write_file_from(&args.output, Some(format), &cell, &comment, Some(&mut atoms))?
+            let mut atoms = k.range(0..cell.len())?;
+            cand_gpu::atoms::write::write_file_from(&args.output, Some(format), &cell, &comment, Some(&mut *atoms))?
         }
         (None, None) => cand_gpu::atoms::write::write_file(&args.output, Some(format), &cell, &comment)?,
         (Some(part), kernel) => {
@@ -248,8 +236,7 @@ fn run_part(args: Args, part: Option<PartId>) -> anyhow::Result<()> {
                 on(search_on_gpu),
                 on(kernel.is_some())
             );
-            let mut ranges = kernel.as_ref().map(|k| k.ranges(&cell, 0));
-            let source = ranges.as_mut().map(|r| r as &mut dyn AtomRanges);
+            let source = kernel.as_mut().map(|r| r.as_mut() as &mut dyn AtomRanges);
             let atoms =
                 cand_gpu::atoms::parts::write_part_file(&args.output, format, &cell, &comment, part, &made_by, source)?;
             if !args.common.quiet {
@@ -284,9 +271,7 @@ fn run_part(args: Args, part: Option<PartId>) -> anyhow::Result<()> {
             "  search {:.3} s, write {:.3} s, on {}",
             t_search.as_secs_f64(),
             (t0.elapsed() - t_search).as_secs_f64(),
-            engine
-                .as_ref()
-                .map_or("the CPU".to_string(), |e| e.adapter_info().name.clone())
+            replicate.name()
         )?;
     }
     Ok(())

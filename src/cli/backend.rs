@@ -1,26 +1,11 @@
 //! Choosing where a subcommand computes: `--backend auto|gpu|cpu` and `--adapter`.
 
 use super::args::{BackendArg, Common};
-use cand_gpu::gpu::{Engine, EngineOptions, GpuError, GpuEvaluator};
+use cand_gpu::backend::{Backend, Cpu};
+use cand_gpu::gpu::{Engine, EngineOptions, GpuError};
 use cand_gpu::stream::TileSource;
-use cand_gpu::{cpu, Domain, Model};
-
-/// A tile source and the name of what runs it.
-pub trait Named: TileSource {
-    fn name(&self) -> String;
-}
-
-impl Named for cpu::Evaluator {
-    fn name(&self) -> String {
-        "the CPU".into()
-    }
-}
-
-impl Named for GpuEvaluator {
-    fn name(&self) -> String {
-        self.engine().adapter_info().name.clone()
-    }
-}
+use cand_gpu::{Domain, Model};
+use std::sync::Arc;
 
 /// The adapter choice the options and the environment ask for.
 pub fn engine_options(common: &Common) -> EngineOptions {
@@ -96,12 +81,22 @@ pub fn compute_engine(common: &Common, model: &Model, work: u64) -> anyhow::Resu
     engine(common)
 }
 
-/// The evaluator `--backend` asks for (see [`compute_engine`]).
-pub fn evaluator(common: &Common, model: &Model, domain: Domain) -> anyhow::Result<Box<dyn Named>> {
+/// The backend `--backend` picks for a job of `work` samples or atoms of `model` (lowered),
+/// by the rule of [`compute_engine`]: the GPU engine, or the CPU reference.
+pub fn backend(common: &Common, model: &Model, work: u64) -> anyhow::Result<Arc<dyn Backend>> {
+    Ok(match compute_engine(common, model, work)? {
+        Some(engine) => Arc::new(engine),
+        None => Arc::new(Cpu),
+    })
+}
+
+/// The sampler `--backend` picks for `model` over `domain`, and the name of what runs it.
+pub fn evaluator(common: &Common, model: &Model, domain: Domain) -> anyhow::Result<(Box<dyn TileSource>, String)> {
     // Convolutions become cosine sums first, so that every backend samples cosine sums only.
     let model = &cand_gpu::spectral::lower(model)?;
-    match compute_engine(common, model, domain.len())? {
-        Some(engine) => Ok(Box::new(engine.evaluator(&model.field(), &model.surfaces, domain)?)),
-        None => Ok(Box::new(cpu::Evaluator::new(&model.field(), &model.surfaces, domain)?)),
-    }
+    let backend = backend(common, model, domain.len())?;
+    Ok((
+        backend.sampler(&model.field(), &model.surfaces, domain)?,
+        backend.name(),
+    ))
 }

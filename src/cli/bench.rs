@@ -221,8 +221,7 @@ fn atoms(cells: u32, runs: usize, common: &Common) -> anyhow::Result<()> {
         let gpu = match &engine {
             Some(e) => Some(time(runs, || {
                 let model = Model::load(&model_path)?;
-                let search = GpuFoci::new(e)?;
-                let (crystal, _) = build::crystal_with(&model, 32, &|m, f, r| Ok(search.foci(m, f, r)?))?;
+                let (crystal, _) = build::crystal_on(&model, 32, e)?;
                 let cell = Supercell::new(&crystal, reps);
                 let kernel = GpuSupercell::new(e)?;
                 let mut stream = kernel.stream(&cell, 0)?;

@@ -95,7 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cell: model.cell,
         comment: format!("cand-gpu eval {}", args.file.display()),
     };
-    let source = backend::evaluator(&args.common, &model, domain)?;
+    let (source, ran_on) = backend::evaluator(&args.common, &model, domain)?;
     let sink = create_sink(&args.output, &meta)?;
     let bar = super::progress::bar(&args.common, domain.len(), "sampling");
     stream::stream(source.as_ref(), sink, tile_samples, &mut |done, _| {
@@ -112,7 +112,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             s[1],
             s[2],
             start.elapsed().as_secs_f64(),
-            source.name()
+            ran_on
         );
     }
     Ok(())

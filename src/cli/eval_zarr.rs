@@ -90,7 +90,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => job.layout.slab_tiles(0..job.layout.slabs()),
     };
     parts::zarr_budget(&job.layout, &tiles, job.model_text.len() as u64).check(&limits)?;
-    let source = backend::evaluator(&args.common, &job.model, job.domain)?;
+    let (source, ran_on) = backend::evaluator(&args.common, &job.model, job.domain)?;
     let samples: u64 = tiles.iter().map(|t| t.len()).sum();
     let shards = tiles.len();
     let sink = job.store.sink(&tiles);
@@ -110,7 +110,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.output.display(),
             samples as f64 * 4.0 / (1 << 20) as f64,
             start.elapsed().as_secs_f64(),
-            source.name()
+            ran_on
         );
     }
     Ok(())

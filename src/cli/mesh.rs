@@ -135,10 +135,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         budget::mesh_counted(&domain, tile_samples, counts).check(&limits)
     }));
     // A part takes the backend the whole job would: the rule looks at the whole domain.
-    if let Some(engine) = backend::compute_engine(&args.common, &model, domain.len())? {
-        mesher = mesher.on_gpu(&engine)?;
-    }
-    let ran_on = mesher.gpu_adapter().unwrap_or_else(|| "the CPU".to_string());
+    mesher = mesher.on(backend::backend(&args.common, &model, domain.len())?)?;
+    let ran_on = mesher.backend().name();
     let meta = MeshMeta {
         comment: format!("mesh {}", args.file.display()),
         unit: args.unit,
@@ -166,7 +164,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let job = PartJob {
                 part,
                 job: parts::job_hash(&[&text, options.as_bytes(), meta.comment.as_bytes()]),
-                backend: mesher.gpu_adapter().unwrap_or_else(|| "cpu".to_string()),
+                backend: match mesher.backend().engine() {
+                    Some(engine) => engine.adapter_info().name.clone(),
+                    None => "cpu".to_string(),
+                },
             };
             create_part_sink(&args.output, &meta, job)?
         }

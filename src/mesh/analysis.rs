@@ -23,11 +23,12 @@
 use super::curved;
 use super::mc::{self, MeshCount, Scratch, Slab, TileMesh};
 use super::{signed_volume, triangle_area, Key, MeshError, MeshKind, MeshOptions, Mesher, Side};
-use crate::gpu::{GpuMarcher, SlabField};
+use crate::backend::{Backend, Cpu};
 use crate::grid::Domain;
 use crate::model::Model;
 use crate::Error;
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// The measurements of one level.
 #[derive(Clone, Debug, PartialEq)]
@@ -87,16 +88,27 @@ pub struct Sampled {
 }
 
 impl Sampled {
-    /// Samples `model` over `domain` (all `(shape + 1)³` lattice points at once).
+    /// Samples `model` over `domain` (all `(shape + 1)³` lattice points at once) on the CPU
+    /// reference backend.
     ///
     /// # Errors
     /// What [`Mesher::new`] rejects, sampling errors, and [`Error::NonFinite`] when a sample
     /// is ±∞ or NaN (volumes and areas would be meaningless).
     pub fn new(model: &Model, domain: Domain) -> Result<Self, Error> {
+        Sampled::on(model, domain, Arc::new(Cpu))
+    }
+
+    /// As [`new`](Self::new), with the samples and the volumes of
+    /// [`fraction_below`](Self::fraction_below) computed by `backend` (areas, curvatures and
+    /// topology are measured on the host from the samples, whatever the backend).
+    ///
+    /// # Errors
+    /// As [`new`](Self::new), and the backend's own errors.
+    pub fn on(model: &Model, domain: Domain, backend: Arc<dyn Backend>) -> Result<Self, Error> {
         let mut options = MeshOptions::new(MeshKind::Solid(Side::Below));
         options.normals = false;
         options.keys = true;
-        let mesher = Mesher::new(model, domain, options)?;
+        let mesher = Mesher::new(model, domain, options)?.on(backend)?;
         let values = mesher.sample(0, domain.shape()[0] as usize + 1)?;
         let count = crate::stream::count_non_finite(&values);
         if count > 0 {
@@ -112,6 +124,17 @@ impl Sampled {
             periodic: super::sample::is_periodic(model),
             check: None,
         })
+    }
+
+    /// These samples, with the volumes of [`fraction_below`](Self::fraction_below) (and so
+    /// the bisection of [`level_for_fraction`](Self::level_for_fraction)) summed by `backend`
+    /// from now on: one set of samples measured on two backends.
+    ///
+    /// # Errors
+    /// The backend's own errors.
+    pub fn with_backend(mut self, backend: Arc<dyn Backend>) -> Result<Self, Error> {
+        self.mesher = self.mesher.on(backend)?;
+        Ok(self)
     }
 
     /// Checks the exact size of every mesh made on the host ([`measure`](Self::measure),
@@ -145,18 +168,20 @@ impl Sampled {
         (0..3).map(|a| d.cells[a] as f64 * c[a]).product()
     }
 
-    /// The volume fraction of φ ≤ level.
+    /// The volume fraction of φ ≤ level, its volume summed by the backend
+    /// ([`Backend::volume`]): on a GPU engine, where the triangles are made.
     ///
     /// # Errors
-    /// [`MeshError::Level`] for a level that is not finite.
+    /// [`MeshError::Level`] for a level that is not finite; the backend's errors.
     pub fn fraction_below(&self, level: f64) -> Result<f64, Error> {
-        let mut tm = TileMesh::default();
-        self.extract(level, false, &mut tm)?;
-        let v: f64 = tm
-            .triangles
-            .iter()
-            .map(|t| signed_volume(t.map(|i| tm.positions[i as usize].map(f64::from))))
-            .sum();
+        if !level.is_finite() {
+            return Err(MeshError::Level { got: level }.into());
+        }
+        let mut params = self.mesher.params();
+        params.level = level;
+        params.keys = false;
+        let mut check = |m: MeshCount| self.check.as_ref().map_or(Ok(()), |c| c(m));
+        let v = self.mesher.backend().volume(&self.values, &params, &mut check)?;
         Ok(v / self.box_volume())
     }
 
@@ -293,41 +318,6 @@ impl Sampled {
         }
         out.push(self.range());
         out
-    }
-
-    /// The volume fraction of φ ≤ level with marching cubes on the device: the same meshes
-    /// as [`fraction_below`](Self::fraction_below), their volumes summed where they are made.
-    ///
-    /// # Errors
-    /// [`MeshError::Level`] for a level that is not finite; device errors.
-    pub fn fraction_below_on(&self, marcher: &GpuMarcher, level: f64) -> Result<f64, Error> {
-        if !level.is_finite() {
-            return Err(MeshError::Level { got: level }.into());
-        }
-        let mut params = self.mesher.params();
-        params.level = level;
-        params.keys = false;
-        let shape = params.shape;
-        let plane = ((shape[1] + 1) * (shape[2] + 1)) as usize;
-        let step = marcher.max_planes(shape).saturating_sub(1).max(1);
-        let mut volume = 0.0;
-        for x0 in (0..shape[0]).step_by(step as usize) {
-            let planes = ((x0 + step).min(shape[0]) - x0 + 1) as usize;
-            let values = &self.values[x0 as usize * plane..(x0 as usize + planes) * plane];
-            volume += marcher.volume(SlabField::Host(values), x0, planes, &params)?;
-        }
-        Ok(volume / self.box_volume())
-    }
-
-    /// [`level_for_fraction`](Self::level_for_fraction) with every step of the bisection on
-    /// the device ([`fraction_below_on`](Self::fraction_below_on)).
-    ///
-    /// # Errors
-    /// As [`level_for_fraction`](Self::level_for_fraction); device errors.
-    pub fn level_for_fraction_on(&self, marcher: &GpuMarcher, fraction: f64) -> Result<f64, Error> {
-        bisect(&self.brackets(fraction), fraction, |level| {
-            self.fraction_below_on(marcher, level)
-        })
     }
 }
 

@@ -178,6 +178,16 @@ fn total(counts: &[PlaneCount]) -> MeshCount {
     })
 }
 
+/// The sum of [`crate::mesh::signed_volume`] over the triangles of `mesh`, in f64: the volume
+/// of the solid a capped mesh bounds.
+pub fn volume_of(mesh: &TileMesh) -> f64 {
+    let at = |i: u32| mesh.positions[i as usize].map(f64::from);
+    mesh.triangles
+        .iter()
+        .map(|t| crate::mesh::signed_volume(t.map(at)))
+        .sum()
+}
+
 /// Meshes `slab` into `out` (replacing its contents).
 ///
 /// # Errors

@@ -1,16 +1,15 @@
 //! Meshing a model slab by slab into a [`MeshSink`]: sample, extract, hand over, repeat.
 
-use super::mc::{self, Gradient, MeshCount, Scratch, Slab, TileMesh};
+use super::mc::{self, Gradient, MeshCount, TileMesh};
 use super::sample::{check_source, is_periodic, Normals, Planes, SheetSource};
 use super::{Mesh, MeshError, MeshInfo, MeshKind, MeshOptions, MeshSink, MeshTile, Side};
-use crate::cpu::Evaluator;
-use crate::gpu::{Engine, GpuEvaluator, GpuMarcher, SlabField};
+use crate::backend::{Backend, Cpu, MeshField};
 use crate::grid::Domain;
 use crate::model::Model;
 use crate::stream::TileSource;
 use crate::Error;
 use std::ops::Range;
-use std::sync::mpsc;
+use std::sync::{mpsc, Arc};
 
 pub use crate::budget::MESH_BYTES_PER_SAMPLE;
 
@@ -37,25 +36,21 @@ pub struct Mesher {
     cell: [f64; 3],
     options: MeshOptions,
     wrap: bool,
-    source: Box<dyn TileSource>,
+    /// A field computed on the host (a sheet's distance, or one given by
+    /// [`with_source`](Mesher::with_source)); `None`: the model's own field, which the backend
+    /// samples where it meshes.
+    host: Option<Box<dyn TileSource>>,
     normals: Normals,
     model: Model,
-    gpu: Option<Gpu>,
+    backend: Arc<dyn Backend>,
     check: Option<MeshCheck>,
     /// The planes of cubes meshed: all of them, or a part's.
     planes: Range<u64>,
 }
 
-/// Marching cubes on the device, and the field's evaluator there (none for a sheet, whose
-/// distance field is sampled on the host and uploaded).
-struct Gpu {
-    marcher: GpuMarcher,
-    evaluator: Option<GpuEvaluator>,
-}
-
 impl Mesher {
-    /// Plans the mesh of `model` over `domain`, sampled by the CPU reference evaluator.
-    /// Convolutions are first lowered to cosine sums ([`crate::spectral::lower`]).
+    /// Plans the mesh of `model` over `domain`, on the CPU reference backend until
+    /// [`on`](Self::on) says otherwise. Convolutions are first lowered to cosine sums ([`crate::spectral::lower`]).
     ///
     /// # Errors
     /// [`MeshError::Thickness`] for a sheet thickness that is not positive and finite,
@@ -72,52 +67,55 @@ impl Mesher {
         let model = &crate::spectral::lower(model)?;
         let wrap = is_periodic(model);
         let sampled = if wrap { domain } else { extended(domain)? };
-        let (source, normals): (Box<dyn TileSource>, Normals) = match options.kind {
+        let (host, normals): (Option<Box<dyn TileSource>>, Normals) = match options.kind {
             MeshKind::Sheet(t) => {
                 let source = SheetSource::new(model, sampled, options.level, t)?;
-                (Box::new(source), Normals::new(model, 1.0, Some(options.level)))
+                (Some(Box::new(source)), Normals::new(model, 1.0, Some(options.level)))
             }
-            MeshKind::Surface | MeshKind::Solid(Side::Below) => (
-                Box::new(Evaluator::new(&model.field(), &model.surfaces, sampled)?),
-                Normals::new(model, 1.0, None),
-            ),
-            MeshKind::Solid(Side::Above) => (
-                Box::new(Evaluator::new(&model.field(), &model.surfaces, sampled)?),
-                Normals::new(model, -1.0, None),
-            ),
+            MeshKind::Surface | MeshKind::Solid(Side::Below) => (None, Normals::new(model, 1.0, None)),
+            MeshKind::Solid(Side::Above) => (None, Normals::new(model, -1.0, None)),
         };
+        // What the samplers refuse is refused here, before any output exists.
+        if host.is_none() {
+            Cpu.sampler(&model.field(), &model.surfaces, sampled)?;
+        }
         Ok(Mesher {
             domain,
             cell: model.cell,
             options,
             wrap,
-            source,
+            host,
             normals,
             model: model.clone(),
-            gpu: None,
+            backend: Arc::new(Cpu),
             check: None,
             planes: 0..domain.shape()[0],
         })
     }
 
-    /// Runs marching cubes on `engine`'s device, fused with sampling there: the field of a
-    /// surface or solid is evaluated on the device and never comes to the host; a sheet's
-    /// distance field is sampled on the host (its source) and uploaded. The mesh is the one
-    /// the CPU path makes: the same vertices in the same order, positions within 1e-5 cell
-    /// units, the same triangles. Slabs are as thick as the device's bindings allow (and, for
-    /// a sheet, as the sample budget allows). For surfaces and solids the device samples the
-    /// model itself, so a source given by [`with_source`](Self::with_source) is not used.
+    /// Samples and meshes on `backend` ([`Backend::marcher`]). On a GPU engine the field of
+    /// a surface or solid is evaluated on the device and never comes to the host; a sheet's
+    /// distance field, or a source given by [`with_source`](Self::with_source), is sampled on
+    /// the host and uploaded. Every backend makes the mesh the CPU reference makes: the same
+    /// vertices in the same order, positions within 1e-5 cell units, the same triangles.
     ///
     /// # Errors
-    /// Device errors, and expressions the GPU engine cannot sample.
-    pub fn on_gpu(mut self, engine: &Engine) -> Result<Self, Error> {
-        let marcher = GpuMarcher::new(engine)?;
-        let evaluator = match self.options.kind {
-            MeshKind::Sheet(_) => None,
-            _ => Some(engine.evaluator(&self.model.field(), &self.model.surfaces, self.source_domain())?),
-        };
-        self.gpu = Some(Gpu { marcher, evaluator });
+    /// Expressions the backend cannot sample (found by preparing its sampler once), device
+    /// errors.
+    pub fn on(mut self, backend: Arc<dyn Backend>) -> Result<Self, Error> {
+        if self.host.is_none() {
+            backend.sampler(&self.model.field(), &self.model.surfaces, self.source_domain())?;
+        }
+        self.backend = backend;
         Ok(self)
+    }
+
+    /// [`on`](Self::on) the GPU `engine`.
+    ///
+    /// # Errors
+    /// As [`on`](Self::on).
+    pub fn on_gpu(self, engine: &crate::gpu::Engine) -> Result<Self, Error> {
+        self.on(Arc::new(engine.clone()))
     }
 
     /// Checks every slab's exact mesh size before it is allocated: after the slab is sampled and
@@ -128,11 +126,9 @@ impl Mesher {
         self
     }
 
-    /// The adapter marching cubes runs on, when [`on_gpu`](Self::on_gpu) was asked for.
-    pub fn gpu_adapter(&self) -> Option<String> {
-        self.gpu
-            .as_ref()
-            .map(|g| g.marcher.engine().adapter_info().name.clone())
+    /// The backend that samples and meshes.
+    pub fn backend(&self) -> &dyn Backend {
+        self.backend.as_ref()
     }
 
     /// The domain a replacement source must sample (see [`with_source`](Self::with_source)):
@@ -146,14 +142,15 @@ impl Mesher {
         }
     }
 
-    /// Samples the field from `source` instead (the GPU engine, say). It must give the field the
-    /// mesh is taken of: `model.field()` for surfaces and solids, the sheet's distance for sheets.
+    /// Samples the field from `source` instead, on the host (a field read from a file, say),
+    /// whatever the backend: it must give the field the mesh is taken of, `model.field()` for
+    /// surfaces and solids, the sheet's distance for sheets.
     ///
     /// # Errors
     /// [`MeshError::SourceDomain`] when its domain does not cover [`source_domain`](Self::source_domain).
     pub fn with_source(mut self, source: Box<dyn TileSource>) -> Result<Self, Error> {
         check_source(source.as_ref(), self.domain.shape(), self.wrap)?;
-        self.source = source;
+        self.host = Some(source);
         Ok(self)
     }
 
@@ -221,37 +218,23 @@ impl Mesher {
     pub fn sample(&self, x: u64, planes: usize) -> Result<Vec<f32>, Error> {
         let shape = self.domain.shape();
         let mut out = vec![0.0; planes * plane_len(shape)];
-        self.lattice_planes().fill(x, planes, &mut out, &mut Vec::new())?;
-        Ok(out)
-    }
-
-    fn lattice_planes(&self) -> Planes<'_> {
+        let sampler;
+        let source = match &self.host {
+            Some(s) => s.as_ref(),
+            None => {
+                sampler = self
+                    .backend
+                    .sampler(&self.model.field(), &self.model.surfaces, self.source_domain())?;
+                sampler.as_ref()
+            }
+        };
         Planes {
-            source: self.source.as_ref(),
-            shape: self.domain.shape(),
+            source,
+            shape,
             wrap: self.wrap,
         }
-    }
-
-    /// Cubes along x per slab, from the sample budget.
-    fn slab_cubes(&self) -> u64 {
-        let shape = self.domain.shape();
-        let budget = (self.options.tile_samples / plane_len(shape) as u64)
-            .saturating_sub(1)
-            .clamp(1, shape[0]);
-        match &self.gpu {
-            None => budget,
-            Some(g) => {
-                let device = g.marcher.max_planes(shape).saturating_sub(1).clamp(1, shape[0]);
-                // Sampled on the device, host memory holds only the slab's mesh; uploaded
-                // samples (a sheet) are held on the host too, within the budget.
-                if g.evaluator.is_some() {
-                    device
-                } else {
-                    device.min(budget)
-                }
-            }
-        }
+        .fill(x, planes, &mut out, &mut Vec::new())?;
+        Ok(out)
     }
 
     /// Meshes the domain (or its [`planes`](Self::planes)) into `sink`, slab after slab;
@@ -262,9 +245,23 @@ impl Mesher {
     pub fn run(&self, sink: &mut dyn MeshSink, progress: &mut dyn FnMut(u64, u64)) -> Result<(), Error> {
         let shape = self.domain.shape();
         let plane = plane_len(shape);
-        let step = self.slab_cubes();
         let params = self.params();
         let gradient = self.gradient();
+        let expr = self.model.field();
+        let field = match &self.host {
+            Some(source) => MeshField::Host {
+                source: source.as_ref(),
+                wrap: self.wrap,
+            },
+            None => MeshField::Model {
+                expr: &expr,
+                surfaces: &self.model.surfaces,
+                domain: self.source_domain(),
+                wrap: self.wrap,
+            },
+        };
+        let mut marcher = self.backend.marcher(field, params, self.options.tile_samples)?;
+        let step = marcher.cubes_per_slab().max(1);
         sink.begin(&MeshInfo {
             domain: self.domain,
             cell: self.cell,
@@ -292,12 +289,8 @@ impl Mesher {
                 Ok(())
             });
             let mut result = Ok(());
-            let mut values: Vec<f32> = Vec::new();
-            let mut tmp = Vec::new();
-            let mut scratch = Scratch::default();
             let mut first = 0u64;
             let (mut largest, mut total) = (MeshCount::default(), MeshCount::default());
-            let source = self.lattice_planes();
             let Range { start: p0, end: p1 } = self.planes;
             for x0 in (p0..p1).step_by(step as usize) {
                 let x1 = (x0 + step).min(p1);
@@ -316,59 +309,7 @@ impl Mesher {
                         })
                     }
                 };
-                let meshed = match &self.gpu {
-                    Some(Gpu {
-                        marcher,
-                        evaluator: Some(evaluator),
-                    }) => {
-                        let field = SlabField::Device {
-                            evaluator,
-                            wrap: self.wrap,
-                        };
-                        marcher
-                            .extract_checked(field, x0, planes, &params, gradient, &mut tm, &mut check)
-                            .map_err(Error::from)
-                    }
-                    gpu => {
-                        // The plane shared with the previous slab is carried over, not sampled again.
-                        let carried = if x0 == p0 { 0 } else { 1 };
-                        if carried == 1 {
-                            let last = values.len() - plane;
-                            values.copy_within(last.., 0);
-                        }
-                        values.resize(planes * plane, 0.0);
-                        source
-                            .fill(
-                                x0 + carried as u64,
-                                planes - carried,
-                                &mut values[carried * plane..],
-                                &mut tmp,
-                            )
-                            .and_then(|()| match gpu {
-                                Some(g) => g
-                                    .marcher
-                                    .extract_checked(
-                                        SlabField::Host(&values),
-                                        x0,
-                                        planes,
-                                        &params,
-                                        gradient,
-                                        &mut tm,
-                                        &mut check,
-                                    )
-                                    .map_err(Error::from),
-                                None => {
-                                    let slab = Slab {
-                                        values: &values,
-                                        x0,
-                                        planes,
-                                    };
-                                    mc::extract_checked(&slab, &params, gradient, &mut scratch, &mut tm, &mut check)
-                                        .map_err(Error::from)
-                                }
-                            })
-                    }
-                };
+                let meshed = marcher.mesh(x0, x1, gradient, &mut tm, &mut check);
                 if let Err(e) = meshed {
                     result = Err(e);
                     break;

@@ -34,7 +34,7 @@ pub mod curved;
 pub mod mc;
 mod mesher;
 pub mod parts;
-mod sample;
+pub(crate) mod sample;
 pub mod tables;
 pub mod write;
 

@@ -190,13 +190,14 @@ fn a_volume_fraction_that_cannot_be_reached_says_so_and_a_reachable_one_is_reach
         let f: f64 = line.split_whitespace().last().unwrap().parse().unwrap();
         assert!((f - 0.5).abs() < 1e-3, "{b}: {t}");
     }
-    // A^-2 itself has poles on the surface: samples there overflow, and are counted.
+    // A^-2 itself has poles on the surface: samples there overflow, and are counted. Each
+    // backend counts its own samples: f32 cosine sums cancel to zero at more lattice points
+    // than the CPU's f64 does, so only the CPU's count is pinned.
     let dir = setup(&format!("{P}[model]\nphi = \"A^-2\"\n"));
-    refused_on_every_backend(
-        dir.path(),
-        &["analyze", "m.toml", "--volume-fraction", "0.5", "--res", "32"],
-        &["36 of 35937 samples are not finite numbers"],
-    );
+    let args = ["analyze", "m.toml", "--volume-fraction", "0.5", "--res", "32"];
+    refused_on_every_backend(dir.path(), &args, &["of 35937 samples are not finite numbers"]);
+    let o = cand_in(dir.path(), &[&args[..], &["--backend", "cpu"]].concat());
+    assert_refused(&o, &["36 of 35937 samples are not finite numbers"]);
 }
 
 #[test]
