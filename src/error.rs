@@ -24,18 +24,18 @@ pub enum Error {
     /// The GPU engine failed or refused.
     #[error(transparent)]
     Gpu(#[from] crate::gpu::GpuError),
+    /// A foci search that cannot run or finds nothing.
+    #[error(transparent)]
+    Foci(#[from] crate::cpu::foci::FociError),
     /// Meshing failed.
     #[error(transparent)]
-    Mesh(#[from] crate::mesh::MeshError),
+    Mesh(#[from] crate::cpu::mc::MeshError),
     /// A surface whose curvature or precise area is not defined.
     #[error(transparent)]
-    Curved(#[from] crate::mesh::curved::CurvedError),
+    Curved(#[from] crate::exact::curved::CurvedError),
     /// A convolution could not be lowered.
     #[error(transparent)]
     Spectral(#[from] crate::spectral::SpectralError),
-    /// Rendering failed.
-    #[error(transparent)]
-    Render(#[from] crate::render::RenderError),
     /// A job over its memory or disk limit.
     #[error(transparent)]
     Budget(#[from] crate::budget::BudgetError),
@@ -74,4 +74,13 @@ pub enum Error {
     /// A bug in cand-gpu itself.
     #[error("internal error: {0} (please report it)")]
     Internal(String),
+}
+
+impl From<crate::gpu::GpuFociError> for Error {
+    fn from(e: crate::gpu::GpuFociError) -> Self {
+        match e {
+            crate::gpu::GpuFociError::Search(e) => Error::Foci(e),
+            crate::gpu::GpuFociError::Gpu(e) => Error::Gpu(e),
+        }
+    }
 }

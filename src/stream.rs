@@ -116,20 +116,7 @@ pub fn stream_tiles(
     })
 }
 
-/// The samples of `values` that are ±∞ or NaN.
-pub fn count_non_finite(values: &[f32]) -> u64 {
-    // All exponent bits set: ±∞ or NaN. A bit test summed in u32 over chunks vectorises; a
-    // filtered count of `is_finite` runs a sample at a time.
-    const EXPONENT: u32 = 0x7f80_0000;
-    values
-        .chunks(1 << 20)
-        .map(|c| {
-            c.iter()
-                .map(|v| u32::from(v.to_bits() & EXPONENT == EXPONENT))
-                .sum::<u32>() as u64
-        })
-        .sum()
-}
+pub use crate::cpu::count_non_finite;
 
 #[cfg(test)]
 mod tests {

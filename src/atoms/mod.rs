@@ -3,18 +3,18 @@
 pub mod bonds;
 pub mod build;
 pub mod cell;
-pub mod crystal;
+pub use crate::crystal;
 pub mod curves;
 pub mod elements;
-pub mod foci;
+pub use crate::cpu::foci;
 pub mod format;
-pub mod isolation;
-mod linalg;
+pub use crate::cpu::isolation;
+use crate::cpu::linalg;
 pub mod loci;
 pub mod parts;
 pub mod report;
 pub mod sets;
-pub mod symmetry;
+pub use crate::crystal::symmetry;
 pub mod write;
 pub mod write_curves;
 

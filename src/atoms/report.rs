@@ -25,6 +25,9 @@ pub enum BuildError {
     #[error(transparent)]
     /// The device search failed.
     Gpu(#[from] crate::gpu::GpuError),
+    #[error(transparent)]
+    /// A backend's stage failed otherwise.
+    Backend(std::sync::Arc<crate::Error>),
     #[error("the search found no sites: raise --res, or check the levels and surfaces in [atoms]")]
     /// The search found no sites.
     Empty,
@@ -49,6 +52,18 @@ impl From<crate::gpu::GpuFociError> for BuildError {
         match e {
             crate::gpu::GpuFociError::Search(e) => BuildError::Foci(e),
             crate::gpu::GpuFociError::Gpu(e) => BuildError::Gpu(e),
+        }
+    }
+}
+
+impl From<crate::Error> for BuildError {
+    /// A backend's error, as the build's own where it has one.
+    fn from(e: crate::Error) -> Self {
+        match e {
+            crate::Error::Foci(e) => BuildError::Foci(e),
+            crate::Error::Eval(e) => BuildError::Eval(e),
+            crate::Error::Gpu(e) => BuildError::Gpu(e),
+            other => BuildError::Backend(std::sync::Arc::new(other)),
         }
     }
 }

@@ -152,7 +152,7 @@ mod tests {
             model: &Model,
             field: &crate::model::FociField,
             res: u32,
-        ) -> Result<Vec<crate::atoms::foci::Focus>, BuildError> {
+        ) -> Result<Vec<crate::cpu::foci::Focus>, crate::Error> {
             self.0.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             Cpu.foci(model, field, res)
         }

@@ -1,16 +1,15 @@
 //! The GPU engine as a [`Backend`]: the model's field sampled on the device and meshed there,
 //! the foci search's grid and candidates on the device, supercells from atom indices there.
 
-use super::cpu::{plane_len, HostPlanes, Source};
+use super::planes::{plane_len, HostPlanes, Source};
 use super::{slab_planes, Atoms, Backend, MeshField, SlabMarcher};
-use crate::atoms::foci::Focus;
-use crate::atoms::report::BuildError;
-use crate::atoms::write::{AtomBatches, AtomRanges};
-use crate::atoms::Supercell;
 use crate::budget::BudgetError;
+use crate::cpu::foci::Focus;
+use crate::cpu::mc::{Gradient, MeshCount, Params, TileMesh};
+use crate::crystal::Supercell;
+use crate::crystal::{AtomBatches, AtomRanges};
 use crate::gpu::{Engine, GpuError, GpuEvaluator, GpuFoci, GpuMarcher, GpuSupercell, SlabField};
 use crate::grid::Domain;
-use crate::mesh::mc::{Gradient, MeshCount, Params, TileMesh};
 use crate::model::{Expr, FociField, Model, PeriodicSurface};
 use crate::stream::TileSource;
 use crate::Error;
@@ -87,7 +86,7 @@ impl Backend for Engine {
         Ok(volume)
     }
 
-    fn foci(&self, model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, BuildError> {
+    fn foci(&self, model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, Error> {
         Ok(GpuFoci::new(self)?.foci(model, field, res)?)
     }
 

@@ -7,9 +7,9 @@
 //! | stage | parameters | CPU reference | GPU engine |
 //! | --- | --- | --- | --- |
 //! | sampling into host memory | `Expr`, surfaces, [`Domain`] | [`crate::cpu::Evaluator`] | [`crate::gpu::GpuEvaluator`] |
-//! | meshing a slab | [`MeshField`], [`Params`] | [`crate::mesh::mc`] | [`crate::gpu::GpuMarcher`] |
-//! | a solid's volume | lattice planes, [`Params`] | [`crate::mesh::mc::volume`] | [`crate::gpu::GpuMarcher::volume`] |
-//! | foci | `Model`, [`FociField`], res | [`crate::atoms::foci::foci`] | [`crate::gpu::GpuFoci`] |
+//! | meshing a slab | [`MeshField`], [`Params`] | [`crate::cpu::mc`] | [`crate::gpu::GpuMarcher`] |
+//! | a solid's volume | lattice planes, [`Params`] | [`crate::cpu::mc::volume`] | [`crate::gpu::GpuMarcher::volume`] |
+//! | foci | `Model`, [`FociField`], res | [`crate::cpu::foci::foci`] | [`crate::gpu::GpuFoci`] |
 //! | supercell batches | [`Supercell`] | [`Supercell::atom`] | [`crate::gpu::GpuSupercell`] |
 //!
 //! Loci (intersections and modulation curves) have no device kernel; every backend finds them
@@ -21,16 +21,17 @@
 
 mod cpu;
 mod gpu;
+mod planes;
 
 pub use cpu::Cpu;
+pub(crate) use planes::Planes;
 
-use crate::atoms::foci::Focus;
-use crate::atoms::report::BuildError;
-use crate::atoms::write::AtomRanges;
-use crate::atoms::Supercell;
 use crate::budget::BudgetError;
+use crate::cpu::foci::Focus;
+use crate::cpu::mc::{Gradient, MeshCount, Params, TileMesh};
+use crate::crystal::AtomRanges;
+use crate::crystal::Supercell;
 use crate::grid::Domain;
-use crate::mesh::mc::{Gradient, MeshCount, Params, TileMesh};
 use crate::model::{Expr, FociField, Model, PeriodicSurface};
 use crate::stream::TileSource;
 use crate::Error;
@@ -54,7 +55,7 @@ pub trait Backend: Send + Sync {
     fn sampler(&self, expr: &Expr, surfaces: &[PeriodicSurface], domain: Domain) -> Result<Box<dyn TileSource>, Error>;
 
     /// A marcher of the slabs of `field`: marching cubes over lattice planes, the vertices in
-    /// key order and the triangles in cube order that [`crate::mesh::mc`] defines. `params`
+    /// key order and the triangles in cube order that [`crate::cpu::mc`] defines. `params`
     /// is every slab's; `max_samples` bounds the samples a slab holds in host memory (a
     /// marcher whose field stays on a device may take thicker slabs, as its bindings allow).
     ///
@@ -68,7 +69,7 @@ pub trait Backend: Send + Sync {
     ) -> Result<Box<dyn SlabMarcher + 'a>, Error>;
 
     /// The signed volume of the solid `params` describes over lattice planes
-    /// `0 ..= params.shape[0]` held in `values` (the sum of [`crate::mesh::signed_volume`]
+    /// `0 ..= params.shape[0]` held in `values` (the sum of [`crate::cpu::mc::signed_volume`]
     /// over the triangles of its mesh). `check` is told the exact counts before a mesh is made
     /// in host memory, as [`SlabMarcher::mesh`]'s is; a backend that sums where the triangles
     /// are made keeps none and has nothing to check.
@@ -86,8 +87,9 @@ pub trait Backend: Send + Sync {
     /// `res` samples per cell edge and refined to f64.
     ///
     /// # Errors
-    /// [`BuildError`] when the search cannot run, and device errors.
-    fn foci(&self, model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, BuildError>;
+    /// [`Error::Foci`] when the search cannot run (a constant field, non-finite samples, no
+    /// isolated extremum), and device errors.
+    fn foci(&self, model: &Model, field: &FociField, res: u32) -> Result<Vec<Focus>, Error>;
 
     /// Where the atoms of `cell` are computed: batches from this backend, or
     /// [`Atoms::FromIndices`] when the writers should compute each atom from its index

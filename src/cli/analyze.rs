@@ -46,14 +46,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let domain = Domain::new(args.cells, args.res)?;
     let volume_fraction = args.volume_fraction.is_some();
     let limits = args.common.limits(&[]);
-    cand_gpu::budget::analyze(&domain, volume_fraction).check(&limits)?;
+    cand_gpu::estimate::analyze(&domain, volume_fraction).check(&limits)?;
     let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     // The mesh was estimated; it is counted exactly before it is made.
     // Every step of a bisection meshes the solid; on a GPU engine those meshes are made and
     // measured on the device.
     let on = backend::backend(&args.common, &model, domain.len())?;
     let sampled = Sampled::on(&model, domain, on)?.with_check(Box::new(move |m| {
-        cand_gpu::budget::analyze_counted(&domain, volume_fraction, m).check(&limits)
+        cand_gpu::estimate::analyze_counted(&domain, volume_fraction, m).check(&limits)
     }));
     let mut out = std::io::stdout().lock();
     let level = match args.volume_fraction {

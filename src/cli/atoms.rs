@@ -5,6 +5,7 @@ use anyhow::Context as _;
 use cand_gpu::atoms::write::AtomRanges;
 use cand_gpu::atoms::{bonds, build, symmetry, AtomFormat, Supercell};
 use cand_gpu::backend::Atoms;
+use cand_gpu::estimate;
 use cand_gpu::output::check_paths;
 use cand_gpu::parts::PartId;
 use cand_gpu::{budget, Model};
@@ -145,15 +146,15 @@ fn run_part(args: Args, part: Option<PartId>) -> anyhow::Result<()> {
     let model = Model::load(&args.file)?;
     // The search's grid spans the functions' common period (up to 8 cells an axis), read from
     // the surfaces' terms before anything is sampled.
-    let search_cost = budget::search_cost(&model, args.res)?;
-    budget::atom_search(&search_cost, run_cells, format).check(&limits)?;
+    let search_cost = estimate::search_cost(&model, args.res)?;
+    estimate::atom_search(&search_cost, run_cells, format).check(&limits)?;
     // Convolutions become cosine sums, so the search sees only pointwise fields.
     let model = cand_gpu::spectral::lower(&model)?;
     let search = super::backend::backend(&args.common, &model, search_cost.samples)?;
     let (mut crystal, report) = build::crystal_on(&model, args.res, search.as_ref())?;
     // Before the neighbour search and the supercell: bonds from the cutoff and the density of
     // sites, atoms from the basis and --cells.
-    budget::atoms(&crystal, args.bonds, args.bridge.is_some(), run_cells, format).check(&limits)?;
+    estimate::atoms(&crystal, args.bonds, args.bridge.is_some(), run_cells, format).check(&limits)?;
     let mut err = std::io::stderr().lock();
     if !args.common.quiet {
         for line in &report.classes {

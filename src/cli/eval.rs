@@ -4,6 +4,7 @@
 use super::args::{triple, BackendArg, Common};
 use super::backend;
 use anyhow::bail;
+use cand_gpu::estimate;
 use cand_gpu::field::points::{write_values, PointsFile};
 use cand_gpu::field::{create_sink, FieldFormat, FieldMeta};
 use cand_gpu::gpu::{GpuError, GpuPoints};
@@ -88,7 +89,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let model = Model::load(&args.file)?;
     let domain = Domain::new(args.cells.unwrap_or([1; 3]), args.res.unwrap_or([64; 3]))?;
     let tile_samples = budget::samples_in_mib(args.tile_mib, 4);
-    budget::eval(&domain, tile_samples, FieldFormat::from_path(&args.output)?)
+    estimate::eval(&domain, tile_samples, FieldFormat::from_path(&args.output)?)
         .check(&args.common.limits(&[&args.output]))?;
     let meta = FieldMeta {
         domain,
@@ -144,7 +145,7 @@ fn run_at(args: Args, at: &Path) -> anyhow::Result<()> {
     let model = Model::load(&args.file)?;
     let file = PointsFile::open(at)?;
     let per_point = cpu::points::values_per_point(args.gradient);
-    budget::eval_points(file.len() as u64, per_point as u64).check(&args.common.limits(&[&args.output]))?;
+    estimate::eval_points(file.len() as u64, per_point as u64).check(&args.common.limits(&[&args.output]))?;
     let points = file.read()?;
     let (values, name) = evaluate(&args.common, &model, &points, args.gradient)?;
     if let Some((row, count)) = cpu::points::first_non_finite(&values, per_point) {

@@ -49,7 +49,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
             _ => meta.len() / 4,
         };
-        cand_gpu::budget::fit(samples, meta.len()).check(&args.limits.limits(&[&args.output]))?;
+        cand_gpu::estimate::fit(samples, meta.len()).check(&args.limits.limits(&[&args.output]))?;
     }
     let (shape, values, extent) = read(&args.field)?;
     let cells = args.cells.map(|c| c as usize);

@@ -3,6 +3,7 @@
 use super::args::{triple, Common};
 use super::backend;
 use anyhow::Context;
+use cand_gpu::estimate;
 use cand_gpu::mesh::parts::{create_part_sink, PartJob};
 use cand_gpu::mesh::{
     create_sink, MeshFormat, MeshInfo, MeshKind, MeshMeta, MeshOptions, MeshSink, MeshTile, Mesher, Side, Unit,
@@ -116,7 +117,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let tile_samples = budget::samples_in_mib(args.tile_mib, MESH_BYTES_PER_SAMPLE);
     let caps = args.solid || args.sheet.is_some();
     let limits = args.common.limits(&[&args.output]);
-    budget::mesh(&domain, tile_samples, caps).check(&limits)?;
+    estimate::mesh(&domain, tile_samples, caps).check(&limits)?;
     let model = cand_gpu::spectral::lower(&Model::load(&args.file)?)?;
     let kind = match (args.solid, args.sheet) {
         (_, Some(t)) => MeshKind::Sheet(t),
@@ -132,7 +133,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     options.keys = part.is_some();
     // Each slab's mesh was estimated; it is counted exactly before it is made.
     let mut mesher = Mesher::new(&model, domain, options)?.with_check(Box::new(move |counts| {
-        budget::mesh_counted(&domain, tile_samples, counts).check(&limits)
+        estimate::mesh_counted(&domain, tile_samples, counts).check(&limits)
     }));
     // A part takes the backend the whole job would: the rule looks at the whole domain.
     mesher = mesher.on(backend::backend(&args.common, &model, domain.len())?)?;

@@ -8,6 +8,7 @@ use super::eval_zarr;
 use anyhow::bail;
 use cand_gpu::atoms::{bonds, build, AtomFormat};
 use cand_gpu::budget::{self, human, Limits};
+use cand_gpu::estimate;
 use cand_gpu::parts::{self, PartId};
 use cand_gpu::Model;
 use std::io::Write;
@@ -187,8 +188,8 @@ fn run_atoms(args: Args) -> anyhow::Result<()> {
     let limits = Limits::new(args.max_memory, None, &[]);
     // The basis, searched as each part searches it (on the CPU here: only its size matters).
     let model = Model::load(&args.file)?;
-    let search_cost = budget::search_cost(&model, res)?;
-    let search_plan = |cells| budget::atom_search(&search_cost, cells, format);
+    let search_cost = estimate::search_cost(&model, res)?;
+    let search_plan = |cells| estimate::atom_search(&search_cost, cells, format);
     search_plan(args.cells).check(&limits)?;
     let (mut crystal, _) = build::crystal(&cand_gpu::spectral::lower(&model)?, res)?;
     if let Some(cutoff) = args.bonds {
@@ -233,7 +234,7 @@ fn run_atoms(args: Args) -> anyhow::Result<()> {
         let part = PartId { index, count };
         let planes = cand_gpu::atoms::parts::part_planes(args.cells, part)?;
         let cells = [(planes.end - planes.start) as u32, args.cells[1], args.cells[2]];
-        let plan = budget::atoms(&crystal, args.bonds, args.bridge.is_some(), cells, format);
+        let plan = estimate::atoms(&crystal, args.bonds, args.bridge.is_some(), cells, format);
         plan.check(&limits)?;
         let path = cand_gpu::atoms::parts::part_path(&output, part);
         writeln!(

@@ -4,6 +4,7 @@
 use super::parts::{absolute, exe, print_join, shell_word, triple_text, Args};
 use anyhow::bail;
 use cand_gpu::budget::{self, human, Limits};
+use cand_gpu::estimate;
 use cand_gpu::mesh::parts::part_path;
 use cand_gpu::mesh::{MeshFormat, MESH_BYTES_PER_SAMPLE};
 use cand_gpu::parts::{split, PartId};
@@ -53,7 +54,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let tile_samples = budget::samples_in_mib(args.tile_mib, MESH_BYTES_PER_SAMPLE);
     let limits = Limits::new(args.max_memory, None, &[]);
     // Every part holds what one run holds (a slab at a time), and writes its share of the mesh.
-    let plan = budget::mesh(&domain, tile_samples, caps);
+    let plan = estimate::mesh(&domain, tile_samples, caps);
     plan.check(&limits)?;
     let whole = budget::mesh_estimate(&domain, caps);
     let output = absolute(&args.output);

@@ -2,6 +2,7 @@
 
 use super::args::{triple, Common};
 use super::progress::Stage;
+use cand_gpu::estimate;
 use cand_gpu::mesh::{MeshKind, MeshOptions, Mesher};
 use cand_gpu::output::check_paths;
 use cand_gpu::render::bonds::{lattice_bonds, max_bonds_per_cell, MAX_BONDS_CPU};
@@ -123,7 +124,7 @@ fn default_line_radius(lines: &Polylines) -> f64 {
 }
 
 /// The plan a render's surface is checked against once it is counted: the job and its limits.
-pub(super) type Checked = Option<(budget::RenderJob, budget::Limits)>;
+pub(super) type Checked = Option<(estimate::RenderJob, budget::Limits)>;
 
 /// One cell (or `cells`) of the model's surface as a render mesh, in Å; with `checked`, the
 /// mesh's exact size is checked against the render's plan before it is made.
@@ -136,7 +137,7 @@ pub(super) fn surface(model: &Model, cells: [u32; 3], res: u32, checked: Checked
     let mut mesher = Mesher::new(model, domain, MeshOptions::new(MeshKind::Surface))?;
     if let Some((job, limits)) = checked {
         mesher = mesher.with_check(Box::new(move |counts| {
-            budget::render_counted(&job, counts).check(&limits)
+            estimate::render_counted(&job, counts).check(&limits)
         }));
     }
     let m = mesher.mesh()?;
@@ -319,19 +320,19 @@ fn surface_item(mesh: SurfaceMesh, model: &Model, cells: [u32; 3]) -> MeshItem {
 }
 
 /// What the scene `args` describe draws (see [`scene`]), for its resource plan
-/// ([`budget::render`]), known before anything is built.
-fn plan(args: &Args) -> anyhow::Result<budget::RenderJob> {
+/// ([`estimate::render`]), known before anything is built.
+fn plan(args: &Args) -> anyhow::Result<estimate::RenderJob> {
     // The lattice's sites are searched at a fixed resolution, over the functions' common
     // period for loci.
     let search = match &args.file {
-        None => Some(budget::search_cost(
+        None => Some(estimate::search_cost(
             &Model::from_toml(DEFAULT_MODEL, "the default scene")?,
             cand_gpu::render::FOCI_RES,
         )?),
         Some(path) => {
             let model = Model::load(path)?;
             match model.atoms {
-                Some(_) => Some(budget::search_cost(&model, SEARCH_RES)?),
+                Some(_) => Some(estimate::search_cost(&model, SEARCH_RES)?),
                 None => None,
             }
         }
@@ -341,7 +342,7 @@ fn plan(args: &Args) -> anyhow::Result<budget::RenderJob> {
         (Some(_), false) => args.cells.unwrap_or([1; 3]),
         _ => [1; 3],
     };
-    let job = budget::RenderJob {
+    let job = estimate::RenderJob {
         size: args.size,
         surface: match args.no_surface {
             true => None,
@@ -396,7 +397,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let job = plan(&args)?;
     let limits = args.common.limits(&[&args.output]);
-    budget::render(&job).check(&limits)?;
+    estimate::render(&job).check(&limits)?;
     // Read before the device and the scene, so that a bad file fails at once.
     let lines = match &args.lines {
         Some(path) => {

@@ -3,7 +3,8 @@
 
 use super::args::{parse_triple, LimitArgs};
 use cand_gpu::atoms::{crystal::Supercell, AtomFormat};
-use cand_gpu::budget::{self, Budget};
+use cand_gpu::budget::Budget;
+use cand_gpu::estimate;
 use cand_gpu::exact::weierstrass::Tpms;
 use cand_gpu::output::{check_paths, AtomicFile};
 use cand_gpu::tiling::disk::{self, MAX_DISK_SIZE};
@@ -194,8 +195,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Output::Atoms(format) => {
             let atoms = (t.vertices.len() as u64).saturating_mul(cubes);
             Budget::new("`tile`", "lower --cells")
-                .memory("vertices", t.vertices.len() as u64, budget::SITE_BYTES)
-                .disk("atoms", atoms, budget::atom_bytes(format))
+                .memory("vertices", t.vertices.len() as u64, estimate::SITE_BYTES)
+                .disk("atoms", atoms, estimate::atom_bytes(format))
         }
     };
     if args.disk.is_some() {

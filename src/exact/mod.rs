@@ -12,6 +12,7 @@
 pub mod basis;
 pub mod complex;
 pub mod curvature;
+pub mod curved;
 pub mod elliptic;
 pub mod refine;
 pub mod symmetry;

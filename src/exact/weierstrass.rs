@@ -111,27 +111,9 @@ pub const NODES: usize = 40;
 /// Gauss–Legendre nodes for the period integrals between branch points, which are longer.
 const PERIOD_NODES: usize = 64;
 
-/// Which triply periodic minimal surface.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Tpms {
-    /// Schwarz P: simple cubic lattice, Im-3m.
-    P,
-    /// Schwarz D: face-centred lattice, Pn-3m (Fd-3m cube of edge 1).
-    D,
-    /// Schoen's gyroid G: body-centred lattice, Ia-3d.
-    G,
-}
+pub use crate::model::tiling::Tpms;
 
 impl Tpms {
-    /// The name of the nodal preset that approximates it.
-    pub fn preset_name(self) -> &'static str {
-        match self {
-            Tpms::P => "P",
-            Tpms::D => "D",
-            Tpms::G => "G",
-        }
-    }
-
     /// The Bravais lattice of its translations in the cube of edge 1.
     pub fn lattice_kind(self) -> LatticeKind {
         match self {

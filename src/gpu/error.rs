@@ -68,7 +68,7 @@ pub enum GpuError {
 
     /// A mesh refused by its exact size (a memory limit), or host memory for it not had.
     #[error(transparent)]
-    Mesh(#[from] crate::mesh::MeshError),
+    Mesh(#[from] crate::cpu::mc::MeshError),
 
     /// The device ran out of memory.
     #[error(

@@ -1,9 +1,9 @@
 //! Meshing a model slab by slab into a [`MeshSink`]: sample, extract, hand over, repeat.
 
 use super::mc::{self, Gradient, MeshCount, TileMesh};
-use super::sample::{check_source, is_periodic, Normals, Planes, SheetSource};
+use super::sample::{check_source, is_periodic, Normals, SheetSource};
 use super::{Mesh, MeshError, MeshInfo, MeshKind, MeshOptions, MeshSink, MeshTile, Side};
-use crate::backend::{Backend, Cpu, MeshField};
+use crate::backend::{Backend, Cpu, MeshField, Planes};
 use crate::grid::Domain;
 use crate::model::Model;
 use crate::stream::TileSource;

@@ -18,65 +18,6 @@ pub(crate) fn is_periodic(model: &Model) -> bool {
     !model.phi.uses_coords() && model.surfaces.iter().all(PeriodicSurface::is_cell_periodic)
 }
 
-/// Reads planes of lattice points `[0, shape]` along y and z from a tile source.
-pub(crate) struct Planes<'a> {
-    pub source: &'a dyn TileSource,
-    pub shape: [u64; 3],
-    /// Lattice point `shape` is sample 0 (periodic field); otherwise the source's domain
-    /// reaches one sample beyond `shape`.
-    pub wrap: bool,
-}
-
-impl Planes<'_> {
-    /// Fills `out` with planes `x .. x + n` (`n · (ny + 1) · (nz + 1)` values).
-    pub fn fill(&self, x: u64, n: usize, out: &mut [f32], tmp: &mut Vec<f32>) -> Result<(), Error> {
-        let [sx, sy, sz] = self.shape;
-        let (py, pz) = (sy as usize + 1, sz as usize + 1);
-        debug_assert_eq!(out.len(), n * py * pz);
-        if n == 0 {
-            return Ok(());
-        }
-        if !self.wrap {
-            let tile = Tile {
-                start: [x, 0, 0],
-                size: [n as u64, sy + 1, sz + 1],
-            };
-            return self.source.eval_tile(&tile, out);
-        }
-        // Planes below sx come straight from the source; plane sx is plane 0 again.
-        let direct = (sx.min(x + n as u64).saturating_sub(x)) as usize;
-        let mut scatter = |from_x: u64, count: usize, first_out: usize| -> Result<(), Error> {
-            let tile = Tile {
-                start: [from_x, 0, 0],
-                size: [count as u64, sy, sz],
-            };
-            tmp.resize(tile.len() as usize, 0.0);
-            self.source.eval_tile(&tile, tmp)?;
-            let (ny, nz) = (sy as usize, sz as usize);
-            let dst = &mut out[first_out * py * pz..(first_out + count) * py * pz];
-            dst.par_chunks_mut(py * pz)
-                .zip(tmp.par_chunks(ny * nz))
-                .for_each(|(d, s)| {
-                    for j in 0..ny {
-                        d[j * pz..j * pz + nz].copy_from_slice(&s[j * nz..(j + 1) * nz]);
-                        d[j * pz + nz] = s[j * nz];
-                    }
-                    let (head, tail) = d.split_at_mut(ny * pz);
-                    tail.copy_from_slice(&head[..pz]);
-                });
-            Ok(())
-        };
-        if direct > 0 {
-            scatter(x, direct, 0)?;
-        }
-        if direct < n {
-            debug_assert_eq!(direct + 1, n, "only plane sx wraps");
-            scatter(0, 1, direct)?;
-        }
-        Ok(())
-    }
-}
-
 /// The sheet's field g = |φ − level| / |∇φ ⊘ cell| − T/2: the distance to the surface to first
 /// order, in the unit of `cell`, less half the thickness. The sheet is g ≤ 0.
 pub(crate) struct SheetSource {

@@ -79,11 +79,11 @@ pub enum AtomsSpec {
     /// ([`crate::tiling`]): its vertices, tile centres or edge midpoints in the preset's cube.
     Tiling {
         /// The surface the tiling is mapped onto.
-        surface: crate::exact::weierstrass::Tpms,
+        surface: crate::model::tiling::Tpms,
         /// The tiling.
-        tiling: crate::tiling::Wythoff,
+        tiling: crate::model::tiling::Wythoff,
         /// Which of its points are sites.
-        at: crate::tiling::Sites,
+        at: crate::model::tiling::Sites,
         /// The element placed.
         species: String,
     },
@@ -967,11 +967,11 @@ impl<'t> Loader<'t> {
         }
     }
 
-    /// `method = "tiling"`: `surface` (P, D or G), `tiling` (a name of [`crate::tiling::TILINGS`]),
+    /// `method = "tiling"`: `surface` (P, D or G), `tiling` (a name of [`crate::model::tiling::TILINGS`]),
     /// `at` (vertices, tiles or edges; vertices when left out) and `species`.
     fn tiling_atoms(&mut self, t: &DeTable, span: Range<usize>) -> Option<AtomsSpec> {
-        use crate::exact::weierstrass::Tpms;
-        use crate::tiling::{Sites, Wythoff};
+        use crate::model::tiling::Tpms;
+        use crate::model::tiling::{Sites, Wythoff};
         let mut get = |key: &str, help: &str| match t.get(key) {
             Some(v) => self
                 .string(v, &format!("[atoms] {key}"))

@@ -11,6 +11,7 @@ pub mod limits;
 pub mod parse;
 pub mod presets;
 pub mod surface;
+pub mod tiling;
 
 pub use diagnostic::{Diagnostic, ModelError};
 pub use expr::{Binary, Expr, Extremum};

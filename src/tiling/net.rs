@@ -8,8 +8,8 @@
 //! (the module docs of [`super`] name the nets it finds).
 
 use super::wythoff::{MappedTiling, PointSet};
-use crate::atoms::crystal::Crystal;
-use crate::atoms::symmetry::{space_group, SpaceGroup};
+use crate::crystal::symmetry::{space_group, SpaceGroup};
+use crate::crystal::Crystal;
 use crate::exact::weierstrass::Tpms;
 use std::collections::HashSet;
 

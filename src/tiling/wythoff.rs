@@ -41,80 +41,16 @@
 //! then kept once per cube, to 1e-8.
 
 use super::map::{Isometry, Side, SurfaceMap, Triangle, SIDES};
-use crate::atoms::crystal::Crystal;
-use crate::atoms::symmetry::{space_group, SpaceGroup};
+use crate::crystal::symmetry::{space_group, SpaceGroup};
+use crate::crystal::Crystal;
 use crate::exact::complex::Complex;
 use crate::exact::weierstrass::SurfacePoint;
 use std::collections::HashMap;
 
-/// A Wythoff tiling from the (2,4,6) triangle: which mirrors are active, in the order m_a (BC),
-/// m_b (CA), m_c (AB), and whether it is the dual (vertices at the tiles' centres).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Wythoff {
-    /// Active mirrors: m_a, m_b, m_c.
-    pub active: [bool; 3],
-    /// The dual tiling: a vertex at the centre of every tile, an edge across every edge.
-    pub dual: bool,
-}
-
-/// The tilings known by name: (name, active mirrors, dual, what the generator point is). The
-/// duals of {6,4} and {4,6} are each other, so they are not listed twice.
-pub const TILINGS: [(&str, [bool; 3], bool, &str); 12] = [
-    ("{6,4}", [true, false, false], false, "the corner A (order 4)"),
-    (
-        "{4,6}",
-        [false, true, false],
-        false,
-        "the corner B (order 6, the flat points)",
-    ),
-    ("r{6,4}", [false, false, true], false, "the corner C (order 2)"),
-    ("t{6,4}", [true, false, true], false, "on CA, as far from BC as from AB"),
-    ("t{4,6}", [false, true, true], false, "on BC, as far from CA as from AB"),
-    (
-        "rr{6,4}",
-        [true, true, false],
-        false,
-        "on AB, as far from BC as from CA",
-    ),
-    ("tr{6,4}", [true, true, true], false, "the incentre"),
-    ("V4.6.4.6", [false, false, true], true, "the dual of r{6,4}"),
-    ("V4.12.12", [true, false, true], true, "the dual of t{6,4}"),
-    ("V6.8.8", [false, true, true], true, "the dual of t{4,6}"),
-    ("V4.4.6.4", [true, true, false], true, "the dual of rr{6,4}"),
-    (
-        "V4.8.12",
-        [true, true, true],
-        true,
-        "the dual of tr{6,4}, the (2,4,6) triangles themselves",
-    ),
-];
+pub use crate::model::tiling::{Sites, Wythoff, TILINGS};
 
 /// The side of T that each of m_a, m_b, m_c is.
 pub const MIRRORS: [Side; 3] = [Side::BC, Side::CA, Side::AB];
-
-impl Wythoff {
-    /// The tiling of a name in [`TILINGS`] (`{6,4}`, `t{4,6}`, …), or None.
-    pub fn by_name(name: &str) -> Option<Wythoff> {
-        let name: String = name.chars().filter(|c| !c.is_whitespace()).collect();
-        TILINGS
-            .iter()
-            .find(|(n, _, _, _)| *n == name)
-            .map(|&(_, active, dual, _)| Wythoff { active, dual })
-    }
-
-    /// The tiling's name in [`TILINGS`].
-    pub fn name(&self) -> &'static str {
-        TILINGS
-            .iter()
-            .find(|t| t.1 == self.active && t.2 == self.dual)
-            .map_or("?", |t| t.0)
-    }
-
-    /// The known names, comma-separated, for messages.
-    pub fn names() -> String {
-        TILINGS.iter().map(|t| t.0).collect::<Vec<_>>().join(", ")
-    }
-}
 
 /// Hyperbolic distance (as sinh d) from z to the geodesic of a side of T.
 fn sinh_distance(t: &Triangle, side: Side, z: Complex) -> f64 {
@@ -190,38 +126,6 @@ impl Wythoff {
                 let g = |s: f64| geodesic(a, far, s);
                 g(bisect(|s| d(Side::BC, g(s)) - d(Side::AB, g(s))))
             }
-        }
-    }
-}
-
-/// Which elements of a mapped tiling are sites for atoms.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Sites {
-    /// The vertices of the net.
-    Vertices,
-    /// The centres of the tiles.
-    Tiles,
-    /// The midpoints of the edges.
-    Edges,
-}
-
-impl Sites {
-    /// What the sites are, in words.
-    pub fn describe(self) -> &'static str {
-        match self {
-            Sites::Vertices => "vertices",
-            Sites::Tiles => "tile centres",
-            Sites::Edges => "edge midpoints",
-        }
-    }
-
-    /// The sites of a name: `vertices`, `tiles` or `edges`.
-    pub fn by_name(name: &str) -> Option<Sites> {
-        match name {
-            "vertices" => Some(Sites::Vertices),
-            "tiles" => Some(Sites::Tiles),
-            "edges" => Some(Sites::Edges),
-            _ => None,
         }
     }
 }

@@ -358,7 +358,8 @@ const PLANES: &str = "[surfaces]\nS = { A = [1], H = [[12, 0, 0]] }\n[model]\nph
 /// What the grid's worst case (5 triangles a cube, 3 vertices a lattice point) planned for an
 /// `analyze` of `res`³ samples, as the plans did before meshes were counted.
 fn worst_case_analysis(res: u32) -> u64 {
-    use cand_gpu::budget::{lattice_points, mesh_bound, ANALYZE_TRIANGLE_BYTES, ANALYZE_VERTEX_BYTES};
+    use cand_gpu::budget::{lattice_points, mesh_bound};
+    use cand_gpu::estimate::{ANALYZE_TRIANGLE_BYTES, ANALYZE_VERTEX_BYTES};
     let d = cand_gpu::Domain::cube(1, res).unwrap();
     let m = mesh_bound(&d, true);
     lattice_points(&d) * 4 + m.vertices * ANALYZE_VERTEX_BYTES + m.triangles * ANALYZE_TRIANGLE_BYTES

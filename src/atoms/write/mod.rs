@@ -13,6 +13,7 @@ mod poscar;
 mod xyz;
 
 use super::crystal::{Atom, Supercell};
+pub use crate::crystal::{AtomBatches, AtomRanges};
 use crate::output::AtomicFile;
 use rayon::prelude::*;
 use std::io::Write;
@@ -244,29 +245,9 @@ impl AtomFormat {
     }
 }
 
-/// Atoms computed elsewhere (on a device), handed to a writer in order, batch by batch.
-pub trait AtomBatches {
-    /// The next atoms of the supercell, continuing where the last batch ended; `None` after
-    /// the last one.
-    ///
-    /// # Errors
-    /// The source's failure, as an I/O error that carries it.
-    fn next_batch(&mut self) -> std::io::Result<Option<&[Atom]>>;
-}
-
 /// Where a writer takes its atoms from: `None` computes each from its index
 /// ([`Supercell::atom`]) in the formatting threads.
 pub type Source<'s> = Option<&'s mut (dyn AtomBatches + 's)>;
-
-/// Atoms computed elsewhere (on a device) for any range of a supercell's indices: the writer
-/// of a part ([`super::parts`]) asks for the atoms of each kind in the part's cells.
-pub trait AtomRanges {
-    /// The atoms `atoms` of the supercell, in order, batch by batch.
-    ///
-    /// # Errors
-    /// The source's failure, as an I/O error that carries it.
-    fn range(&mut self, atoms: Range<u64>) -> std::io::Result<Box<dyn AtomBatches + '_>>;
-}
 
 const BLOCK: u64 = 1 << 15;
 

@@ -480,7 +480,7 @@ pub fn refine(search: &Search, candidates: &[Candidate], n: usize) -> Result<Vec
             Search::Sampled { .. } => parabola(&c.stencil, n, seed),
         };
         found.push(Focus {
-            frac: frac.map(crate::atoms::crystal::wrap),
+            frac: frac.map(crate::crystal::wrap),
             kind: c.kind,
             value,
             class: 0,
@@ -686,7 +686,7 @@ fn merge(mut found: Vec<Focus>, tol: f64) -> Vec<Focus> {
         }
     }
     for f in &mut kept {
-        f.frac = f.frac.map(crate::atoms::crystal::tidy);
+        f.frac = f.frac.map(crate::crystal::tidy);
     }
     kept.sort_by(|a, b| {
         a.kind

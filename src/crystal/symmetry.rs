@@ -1,6 +1,6 @@
 //! The space group of a crystal's basis, found by moyo (a spglib successor in Rust).
 
-use super::crystal::Crystal;
+use super::Crystal;
 use moyo::base::{Cell, Lattice};
 use moyo::MoyoDataset;
 use nalgebra::{Matrix3, Vector3};

@@ -26,7 +26,7 @@
 //!
 //! # What the GPU port mirrors
 //!
-//! * The tables of [`super::tables`] as they are (upload [`TRI_COUNT`], [`TRI_EDGES`],
+//! * The tables of [`super::mc_tables`] as they are (upload [`TRI_COUNT`], [`TRI_EDGES`],
 //!   [`CAP_COUNT`], [`CAP_TRIS`]), with the same corner, edge and face numbering.
 //! * The inside test as one sign test (`sign·v ≤ sign·level`, NaN outside), on f32 samples.
 //! * Edge ownership: lattice point (i, j, k) owns the edges from it along +x, +y, +z and,
@@ -41,10 +41,10 @@
 //! * Slabs across x that share their boundary plane (carried over, not re-sampled), and the
 //!   far face of a periodic field read as sample 0.
 
-use super::tables::{corner_offset, square_case, CAP_COUNT, CAP_TRIS, CORNER, EDGE_LOW, TRI_COUNT, TRI_EDGES};
-use super::{Key, MeshError, Side};
+use super::mc_tables::{corner_offset, square_case, CAP_COUNT, CAP_TRIS, CORNER, EDGE_LOW, TRI_COUNT, TRI_EDGES};
 use crate::budget::BudgetError;
 use rayon::prelude::*;
+use std::path::PathBuf;
 
 /// Mask bit: the edge from the point along x crosses the level.
 pub const X_EDGE: u8 = 1;
@@ -178,14 +178,11 @@ fn total(counts: &[PlaneCount]) -> MeshCount {
     })
 }
 
-/// The sum of [`crate::mesh::signed_volume`] over the triangles of `mesh`, in f64: the volume
+/// The sum of [`signed_volume`] over the triangles of `mesh`, in f64: the volume
 /// of the solid a capped mesh bounds.
 pub fn volume_of(mesh: &TileMesh) -> f64 {
     let at = |i: u32| mesh.positions[i as usize].map(f64::from);
-    mesh.triangles
-        .iter()
-        .map(|t| crate::mesh::signed_volume(t.map(at)))
-        .sum()
+    mesh.triangles.iter().map(|t| signed_volume(t.map(at))).sum()
 }
 
 /// Meshes `slab` into `out` (replacing its contents).
@@ -220,7 +217,7 @@ pub fn extract_checked(
     let (ny, nz) = ((p.shape[1] + 1) as usize, (p.shape[2] + 1) as usize);
     let plane = ny * nz;
     let planes = slab.planes;
-    out.non_finite = crate::stream::count_non_finite(slab.values);
+    out.non_finite = super::count_non_finite(slab.values);
     let counts = classify(slab, p, scratch)?;
 
     // 2. scan
@@ -711,6 +708,208 @@ fn emit_triangles(
     debug_assert_eq!(n, tris.len());
 }
 
+/// The side of the level that is solid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Side {
+    /// φ ≤ level.
+    Below,
+    /// φ ≥ level.
+    Above,
+}
+
+/// A vertex's owner key: the lattice point `(i, j, k)` in `[0, shape]³` whose cell owns it, and
+/// the slot `s` (0, 1, 2: the edge along x, y, z from that point; 3: the sample itself, a cap
+/// corner). `key = ((i·(ny+1) + j)·(nz+1) + k)·4 + s` with `(nx, ny, nz)` the domain's shape.
+/// Two vertices with one key are one vertex; keys taken modulo the shape weld across the
+/// periodic boundary.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Key(pub u64);
+
+impl Key {
+    /// The key of slot `s` at point `p` for a domain of `shape` samples.
+    #[inline]
+    pub fn new(p: [u64; 3], s: u64, shape: [u64; 3]) -> Self {
+        Key((((p[0] * (shape[1] + 1)) + p[1]) * (shape[2] + 1) + p[2]) * 4 + s)
+    }
+
+    /// The point and slot of this key.
+    pub fn split(self, shape: [u64; 3]) -> ([u64; 3], u64) {
+        let s = self.0 % 4;
+        let mut q = self.0 / 4;
+        let k = q % (shape[2] + 1);
+        q /= shape[2] + 1;
+        let j = q % (shape[1] + 1);
+        let i = q / (shape[1] + 1);
+        ([i, j, k], s)
+    }
+
+    /// The key with its point taken modulo the shape: one key per vertex of the mesh with
+    /// opposite faces of the domain identified.
+    pub fn periodic(self, shape: [u64; 3]) -> Self {
+        let (p, s) = self.split(shape);
+        Key::new([p[0] % shape[0], p[1] % shape[1], p[2] % shape[2]], s, shape)
+    }
+
+    /// Whether the vertex is a cap corner (a sample on the domain boundary) rather than on an edge.
+    pub fn is_corner(self) -> bool {
+        self.0 % 4 == 3
+    }
+}
+
+/// A mesh that cannot be made or written as asked.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MeshError {
+    /// The sheet thickness is not a positive finite length.
+    #[error(
+        "the sheet thickness must be a positive length in the unit of the model's cell (got {got}); e.g. --sheet 0.1"
+    )]
+    Thickness {
+        /// The thickness given.
+        got: f64,
+    },
+    /// The level is NaN or infinite.
+    #[error("the level must be a finite number (got {got})")]
+    Level {
+        /// The level given.
+        got: f64,
+    },
+    /// A volume fraction outside (0, 1).
+    #[error("a volume fraction must lie strictly between 0 and 1 (got {got})")]
+    Fraction {
+        /// The fraction given.
+        got: f64,
+    },
+    /// No field level gives the asked volume fraction.
+    #[error("no level gives a volume fraction of {want} (the field's samples give {lowest} to {highest}); choose a fraction in that range or raise --res")]
+    Unreachable {
+        /// The fraction asked for.
+        want: f64,
+        /// The fraction at the lowest sample.
+        lowest: f64,
+        /// The fraction at the highest sample.
+        highest: f64,
+    },
+    /// The bisection closed in on a level where the volume fraction jumps past the target.
+    #[error(
+        "no level gives a volume fraction of {want}: the fraction jumps from {below:.6} to {above:.6} at level \
+         {level:.9}, where the field is too steep (or infinite) for the grid to resolve; choose a fraction \
+         outside that gap, or raise --res"
+    )]
+    FractionGap {
+        /// The fraction asked for.
+        want: f64,
+        /// Where the bisection closed in.
+        level: f64,
+        /// The fraction just below that level.
+        below: f64,
+        /// The fraction just above it.
+        above: f64,
+    },
+    /// The field never reaches the level over the domain: there is no surface.
+    #[error(
+        "the field never reaches level {level} over the domain: its samples range from {lowest:.6} to \
+         {highest:.6}, so there is no surface at that level; choose a level in that range (relative to the \
+         model's own level) or check `phi`. The range is the samples': a surface thinner than the grid \
+         can fall between them, so a level just outside it may still be crossed at a higher --res"
+    )]
+    NoCrossing {
+        /// The level asked for.
+        level: f64,
+        /// The lowest sample.
+        lowest: f64,
+        /// The highest sample.
+        highest: f64,
+    },
+    /// The output path's extension names no mesh format.
+    #[error("cannot tell the mesh format of `{}`: use the extension .stl, .ply, .obj or .glb", .path.display())]
+    UnknownFormat {
+        /// The path given.
+        path: PathBuf,
+    },
+    /// More vertices than a format's indices can address.
+    #[error("the mesh has {count} vertices, more than {format} indices can address ({limit}): use STL, fewer cells or a lower --res")]
+    TooManyVertices {
+        /// The format's name.
+        format: &'static str,
+        /// Vertices in the mesh.
+        count: u64,
+        /// The most the format's indices address.
+        limit: u64,
+    },
+    /// A mesh over the memory limit, refused when its exact size was counted (after sampling,
+    /// before any vertex or triangle was allocated).
+    #[error(transparent)]
+    Budget(#[from] crate::budget::BudgetError),
+    /// Memory for a mesh could not be had although the plan allowed it (other programs hold it).
+    #[error(
+        "could not allocate {} for {what}: less memory is free than the limit allows; lower --res or --cells, \
+         or lower --max-memory to what is free", crate::budget::human(*.bytes)
+    )]
+    Allocation {
+        /// What the memory was for.
+        what: &'static str,
+        /// Bytes asked for.
+        bytes: u64,
+    },
+    /// A tile given to a part's PLY without keys, or too large for its `tile` row.
+    #[error("a part's PLY needs every vertex's key and tiles of fewer than 2³² vertices: mesh the part with keys on and a smaller --tile-mib")]
+    PartTile,
+    /// A domain whose vertex keys a part cannot store exactly.
+    #[error("a domain of {shape:?} cubes has vertex keys past 2⁵³, which a part's PLY cannot hold exactly: use fewer cells or a lower --res")]
+    PartKeys {
+        /// The domain's cubes per axis.
+        shape: [u64; 3],
+    },
+    /// A part written to a file that is not a PLY.
+    #[error("a part of a mesh is written as PLY with its vertices' keys, and `{}` is not a .ply: give -o a path like parts/3.ply, then `mesh-join` the parts into .stl, .ply, .obj or .glb", .path.display())]
+    PartFormat {
+        /// The path given.
+        path: PathBuf,
+    },
+    /// A part's file that cannot be joined.
+    #[error("`{}`: {why}", .path.display())]
+    Part {
+        /// The part's file.
+        path: PathBuf,
+        /// What is wrong and what to do.
+        why: String,
+    },
+    /// Parts that do not make one whole mesh.
+    #[error("cannot join these parts: {why}")]
+    PartSet {
+        /// What is wrong and what to do.
+        why: String,
+    },
+    /// The field source does not cover the samples the mesh needs.
+    #[error("the field source samples {got:?} but a mesh of this non-periodic field needs {want:?} (one extra sample per axis): build the source over Mesher::source_domain()")]
+    SourceDomain {
+        /// The samples needed per axis.
+        want: [u64; 3],
+        /// The samples the source covers.
+        got: [u64; 3],
+    },
+}
+
+/// The signed volume of the tetrahedron of a triangle and the origin.
+pub fn signed_volume(p: [[f64; 3]; 3]) -> f64 {
+    let c = cross(p[1], p[2]);
+    (p[0][0] * c[0] + p[0][1] * c[1] + p[0][2] * c[2]) / 6.0
+}
+
+#[inline]
+pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+#[inline]
+pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -744,7 +943,7 @@ mod tests {
         let want = [[0.0, 0.25, 0.0], [0.0, 0.0, 0.25], [0.25, 0.0, 0.0]];
         assert_eq!(m.positions, want);
         let p = m.triangles[0].map(|i| m.positions[i as usize].map(f64::from));
-        let n = crate::mesh::cross(crate::mesh::sub(p[1], p[0]), crate::mesh::sub(p[2], p[0]));
+        let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
         assert!(
             n.iter().all(|&c| c > 0.0),
             "normal {n:?} points away from the inside corner"

@@ -1,5 +1,11 @@
-//! Crystals (a cell, its species and the fractional positions of its basis) and their
-//! supercells, whose atoms are generated on demand so that millions never sit in memory.
+//! Crystals: a cell and its sites ([`Crystal`]), replicated into supercells ([`Supercell`],
+//! each atom computed from its index), the streams of atoms a backend hands to the writers
+//! ([`AtomBatches`], [`AtomRanges`]) and the space group ([`symmetry`]). Plain data below
+//! every stage: what the searches make, the backends replicate and the writers read.
+
+//! A supercell's atoms are generated on demand, so that millions never sit in memory.
+
+pub mod symmetry;
 
 /// A periodic crystal: cell vectors, species and a basis in fractional coordinates.
 #[derive(Clone, Debug, PartialEq)]
@@ -205,6 +211,26 @@ impl<'a> Supercell<'a> {
             pos: self.crystal.to_cartesian(cf),
         }
     }
+}
+
+/// Atoms computed elsewhere (on a device), handed to a writer in order, batch by batch.
+pub trait AtomBatches {
+    /// The next atoms of the supercell, continuing where the last batch ended; `None` after
+    /// the last one.
+    ///
+    /// # Errors
+    /// The source's failure, as an I/O error that carries it.
+    fn next_batch(&mut self) -> std::io::Result<Option<&[Atom]>>;
+}
+
+/// Atoms computed elsewhere (on a device) for any range of a supercell's indices: the writer
+/// of a part ([`crate::atoms::parts`]) asks for the atoms of each kind in the part's cells.
+pub trait AtomRanges {
+    /// The atoms `atoms` of the supercell, in order, batch by batch.
+    ///
+    /// # Errors
+    /// The source's failure, as an I/O error that carries it.
+    fn range(&mut self, atoms: std::ops::Range<u64>) -> std::io::Result<Box<dyn AtomBatches + '_>>;
 }
 
 #[cfg(test)]
