@@ -2,13 +2,13 @@
 //! their baselines, printed as one table.
 
 use super::args::Common;
+use super::timing::time;
 use cand_gpu::atoms::write::{write_file, write_file_from};
 use cand_gpu::atoms::{build, AtomFormat, Supercell};
 use cand_gpu::gpu::{GpuField, GpuFoci, GpuSupercell};
 use cand_gpu::{cpu, Domain, Expr, Model};
 use rayon::prelude::*;
 use std::hint::black_box;
-use std::time::Instant;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -60,23 +60,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         What::Mesh(args) => super::bench_mesh::run(&args),
         What::Render(a) => super::bench_render::run(a),
     }
-}
-
-pub(super) fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
-/// The median wall time of `runs` calls of `f`, after one untimed warm-up call.
-pub(super) fn time(runs: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyhow::Result<f64> {
-    f()?;
-    let mut t = Vec::with_capacity(runs);
-    for _ in 0..runs {
-        let start = Instant::now();
-        f()?;
-        t.push(start.elapsed().as_secs_f64());
-    }
-    Ok(median(t))
 }
 
 fn eval(sizes: &[u32], runs: usize, common: &Common) -> anyhow::Result<()> {

@@ -2,7 +2,7 @@
 //! CPU, into memory and into a binary STL file, beside the extraction baselines.
 
 use super::args::Common;
-use super::bench::time;
+use super::timing::time;
 use cand_gpu::mesh::{create_sink, Mesh, MeshKind, MeshMeta, MeshOptions, Mesher};
 use cand_gpu::{Domain, Model};
 

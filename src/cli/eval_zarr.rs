@@ -2,7 +2,7 @@
 //! (`--part I/N`), or only the store's metadata (`--init`).
 
 use super::backend;
-use super::eval::Args;
+use super::eval_args::Args;
 use anyhow::{bail, Context};
 use cand_gpu::field::zarr::{ZarrAttrs, ZarrLayout, ZarrStore};
 use cand_gpu::output::check_paths;

@@ -11,18 +11,21 @@ mod bench_render;
 mod check;
 mod check_store;
 mod eval;
+mod eval_args;
 mod eval_zarr;
 mod fit;
 mod info;
 mod mesh;
 mod mesh_join;
 mod parts;
+mod parts_args;
 mod parts_mesh;
 mod presets;
 mod progress;
 mod refine;
 mod render;
 mod tile;
+mod timing;
 
 use clap::{Parser, Subcommand};
 

@@ -1,7 +1,7 @@
 //! `cand-gpu parts --mesh`: one `mesh --part I/N` command a line, each part's planes, memory and
 //! disk on stderr, then the `mesh-join` that welds the parts into the whole mesh.
 
-use super::parts::{absolute, exe, print_join, shell_word, triple_text, Args};
+use super::parts_args::{absolute, exe, print_join, shell_word, triple_text, Args};
 use anyhow::bail;
 use cand_gpu::budget::{self, human, Limits};
 use cand_gpu::estimate;
