@@ -1,6 +1,10 @@
 //! Resource plans: what a job will hold in memory and write to disk, estimated before any
 //! allocation or output file, and checked against [`Limits`].
 //!
+//! This module is the generic half, below every stage: budgets, limits, sizes and the
+//! estimates of a mesh's size. The plan of each subcommand, which knows the stages' types, is
+//! [`crate::estimate`]'s.
+//!
 //! Every subcommand that computes builds one [`Budget`] from the numbers a user typed (cells,
 //! samples per cell, tile size, image size, cutoffs) and the few facts known before the work
 //! (sites per cell after a cheap search), then calls [`Budget::check`]. A plan is plain data:
@@ -18,11 +22,11 @@
 //!   triangle is allocated, marching cubes counts the mesh exactly from its case table
 //!   ([`crate::mesh::MeshCount`]: per slab for `mesh`, for the whole grid in `analyze`, for
 //!   the surface in `render`, on the CPU and on the GPU alike) and the plan is checked again
-//!   with those counts ([`mesh_counted`], [`analyze_counted`], [`render_counted`]), refusing
+//!   with those counts ([`crate::estimate::mesh_counted`], [`crate::estimate::analyze_counted`], [`crate::estimate::render_counted`]), refusing
 //!   in the same words. Mesh vectors are then reserved at their exact size with
 //!   `try_reserve`, so even memory taken by other programs gives an error, not an abort;
 //! - searches for atoms: exact samples, over one cell for foci and over the functions' common
-//!   period for loci (up to 8 cells an axis, read from the model: [`search_cost`]), at a
+//!   period for loci (up to 8 cells an axis, read from the model: [`crate::estimate::search_cost`]), at a
 //!   measured cost per sample;
 //! - atoms: exact, sites × cells; output bytes per atom are a lower estimate per format;
 //! - bonds: from the cutoff and the density of sites ([`estimate_bonds`]);

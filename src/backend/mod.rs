@@ -8,7 +8,7 @@
 //! | --- | --- | --- | --- |
 //! | sampling into host memory | `Expr`, surfaces, [`Domain`] | [`crate::cpu::Evaluator`] | [`crate::gpu::GpuEvaluator`] |
 //! | meshing a slab | [`MeshField`], [`Params`] | [`crate::cpu::mc`] | [`crate::gpu::GpuMarcher`] |
-//! | a solid's volume | lattice planes, [`Params`] | [`crate::cpu::mc::volume`] | [`crate::gpu::GpuMarcher::volume`] |
+//! | a solid's volume | lattice planes, [`Params`] | [`crate::cpu::mc::volume_of`] | [`crate::gpu::GpuMarcher::volume`] |
 //! | foci | `Model`, [`FociField`], res | [`crate::cpu::foci::foci`] | [`crate::gpu::GpuFoci`] |
 //! | supercell batches | [`Supercell`] | [`Supercell::atom`] | [`crate::gpu::GpuSupercell`] |
 //!

@@ -310,7 +310,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     if let Some(disk) = &args.disk {
-        disk::draw(&tiling, args.disk_size).save_png(disk)?;
+        let picture = disk::draw(&tiling, args.disk_size);
+        let image = cand_gpu::render::Image {
+            width: picture.size,
+            height: picture.size,
+            rgba: picture.rgba,
+            opaque: true,
+        };
+        image.save_png(disk)?;
         if !args.quiet {
             writeln!(
                 err,

@@ -12,7 +12,6 @@
 use super::map::Triangle;
 use super::wythoff::{geodesic, Wythoff, MIRRORS};
 use crate::exact::complex::Complex;
-use crate::render::Image;
 use rayon::prelude::*;
 
 /// The largest image side, pixels: a 4096² RGBA image is 64 MiB.
@@ -75,8 +74,26 @@ fn unfold(t: &Triangle, word: &[super::map::Side], mut z: Complex) -> Complex {
     z
 }
 
+/// A picture of the disk: `size` × `size` opaque RGBA pixels, row by row from the top (a
+/// `render::Image` for the writers).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Disk {
+    /// Width and height, pixels.
+    pub size: u32,
+    /// size × size × 4 bytes.
+    pub rgba: Vec<u8>,
+}
+
+impl Disk {
+    /// The pixel at column `x`, row `y`.
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 4] {
+        let i = 4 * (y as usize * self.size as usize + x as usize);
+        [self.rgba[i], self.rgba[i + 1], self.rgba[i + 2], self.rgba[i + 3]]
+    }
+}
+
 /// The tiling drawn in the Poincaré disk, `size` pixels square, 2 × 2 samples per pixel.
-pub fn draw(tiling: &Wythoff, size: u32) -> Image {
+pub fn draw(tiling: &Wythoff, size: u32) -> Disk {
     let t = Triangle::new();
     let p = tiling.generator(&t);
     // The tiling's edges inside T, as geodesic segments: from p to its feet on the active
@@ -163,12 +180,7 @@ pub fn draw(tiling: &Wythoff, size: u32) -> Image {
             px[3] = 255;
         }
     });
-    Image {
-        width: size,
-        height: size,
-        rgba,
-        opaque: true,
-    }
+    Disk { size, rgba }
 }
 
 #[cfg(test)]
