@@ -385,3 +385,90 @@ fn gpu_checks_are_told_the_cpus_exact_counts() {
         "{e}"
     );
 }
+
+/// Both kernel forms of marching cubes on one device: the same vertices (keys) in the same
+/// order, positions and normals bit for bit, the same triangles.
+fn assert_identical(a: &Mesh, b: &Mesh, what: &str) {
+    assert_eq!(a.keys.len(), b.keys.len(), "{what}: vertex count");
+    assert!(a.keys == b.keys, "{what}: vertex keys differ");
+    assert_eq!(a.triangles.len(), b.triangles.len(), "{what}: triangle count");
+    if let Some(n) = (0..a.triangles.len()).find(|&n| a.triangles[n] != b.triangles[n]) {
+        panic!("{what}: triangle {n}: {:?} and {:?}", a.triangles[n], b.triangles[n]);
+    }
+    let bits = |v: &[[f32; 3]]| v.iter().map(|p| p.map(f32::to_bits)).collect::<Vec<_>>();
+    let (pa, pb) = (bits(&a.positions), bits(&b.positions));
+    if let Some(n) = (0..pa.len()).find(|&n| pa[n] != pb[n]) {
+        panic!("{what}: vertex {n} at {:?} and {:?}", a.positions[n], b.positions[n]);
+    }
+    assert!(bits(&a.normals) == bits(&b.normals), "{what}: normals differ");
+}
+
+#[test]
+fn both_kernel_forms_make_the_same_mesh_on_random_models() {
+    use cand_gpu::gpu::KernelForm;
+    let Some(engine) = engine() else { return };
+    let seed = seed();
+    let mut rng = Rng(seed);
+    let forms = KernelForm::ALL.map(|f| engine.with_kernel_form(f));
+    // Small bindings as well: many slabs, and slabs meshed in halves.
+    let thin = forms.clone().map(|e| {
+        let mut cfg = e.kernel_config().clone();
+        cfg.max_binding = cfg.max_binding.min(1 << 15);
+        e.with_kernel_config(cfg)
+    });
+    for case in 0..16 {
+        let model = random_model(&mut rng);
+        let res = [4 + rng.below(13), 4 + rng.below(13), 4 + rng.below(13)].map(|r| r as u32);
+        let cells = [1 + rng.below(2), 1 + rng.below(2), 1 + rng.below(3)].map(|c| c as u32);
+        let domain = Domain::new(cells, res).expect("a domain");
+        let kind = match case % 4 {
+            0 => MeshKind::Surface,
+            1 => MeshKind::Solid(Side::Below),
+            2 => MeshKind::Solid(Side::Above),
+            _ => MeshKind::Sheet(rng.range(0.05, 0.3)),
+        };
+        let level = rng.range(-0.4, 0.4);
+        let layer = (domain.shape()[1] + 1) * (domain.shape()[2] + 1);
+        let mut o = options(kind, level, layer * (2 + rng.below(5)));
+        o.normals = rng.below(4) != 0;
+        // Thin bindings where two planes of vertex slots fit one.
+        let engines = if case % 3 == 2 && 2 * layer * 16 + 16 <= 1 << 15 {
+            &thin
+        } else {
+            &forms
+        };
+        let what = format!(
+            "seed {seed} case {case}: {} over {domain}, {kind:?} at {level:.3}",
+            model.phi.to_source(&model.names)
+        );
+        let software = gpu_mesh(&engines[0], &model, domain, o);
+        let hardware = gpu_mesh(&engines[1], &model, domain, o);
+        assert_eq!(engines[1].kernel_config().form, KernelForm::Hardware);
+        assert_identical(&software, &hardware, &what);
+    }
+}
+
+#[test]
+fn both_kernel_forms_give_the_same_volumes() {
+    use cand_gpu::gpu::{GpuMarcher, KernelForm};
+    let Some(engine) = engine() else { return };
+    let marchers = KernelForm::ALL.map(|f| GpuMarcher::new(&engine.with_kernel_form(f)).expect("a marcher"));
+    let seed = seed();
+    let mut rng = Rng(seed);
+    for _ in 0..4 {
+        let model = random_model(&mut rng);
+        let res = 6 + rng.below(14) as u32;
+        let domain = Domain::new([1, 1, 1 + rng.below(2) as u32], [res; 3]).expect("a domain");
+        let sampled = cand_gpu::mesh::Sampled::new(&model, domain).expect("samples");
+        for _ in 0..3 {
+            let level = rng.range(-0.6, 0.6);
+            let [sw, hw] = [0, 1].map(|f| sampled.fraction_below_on(&marchers[f], level).expect("a fraction"));
+            // The same triangles' volumes, summed in another order and precision: f32 noise.
+            assert!(
+                (sw - hw).abs() <= 1e-6,
+                "seed {seed}: {} at level {level}: software {sw}, hardware {hw}",
+                model.phi.to_source(&model.names)
+            );
+        }
+    }
+}

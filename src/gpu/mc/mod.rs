@@ -19,6 +19,7 @@ use wgpu::util::DeviceExt;
 use super::engine::{lock, Engine, Inner};
 use super::error::GpuError;
 use super::kernels;
+use super::plan::KernelForm;
 use super::pool::Grow;
 use super::readback::read_mapped;
 use super::scan::Scanner;
@@ -39,7 +40,9 @@ fn reserve<T>(v: &mut Vec<T>, n: usize, what: &'static str) -> Result<(), MeshEr
     })
 }
 
-const SOURCE: &str = include_str!("../../wgsl/mc.wgsl");
+mod hardware;
+
+const SOURCE: &str = include_str!("../../../wgsl/mc.wgsl");
 
 /// Bytes of device memory per lattice point of a slab: four vertex slots of 4 bytes.
 const SLOT_BYTES: u64 = 16;
@@ -62,6 +65,11 @@ const TABLE_VEC4: usize = TABLE_WORDS.div_ceil(4);
 
 /// The kernels' source: `wgsl/mc.wgsl` after the constants it shares with Rust.
 pub(crate) fn shader_source() -> String {
+    assemble("")
+}
+
+/// `wgsl/mc.wgsl` then `tail`, after the constants they share with Rust.
+fn assemble(tail: &str) -> String {
     let consts = format!(
         "const TRI_COUNT: u32 = {TRI_COUNT_AT}u;\n\
          const TRI_EDGES: u32 = {TRI_EDGES_AT}u;\n\
@@ -74,7 +82,7 @@ pub(crate) fn shader_source() -> String {
          const MARGIN: f32 = {:?};\n\n",
         crate::mesh::mc::EDGE_MARGIN as f32
     );
-    kernels::source(&(consts + SOURCE), WG)
+    kernels::source(&(consts + SOURCE + tail), WG)
 }
 
 /// Where a slab's samples come from.
@@ -135,6 +143,7 @@ struct Buffers {
     staging: Grow,
     totals: Grow,
     non_finite: Grow,
+    hw: hardware::HwBuffers,
 }
 
 /// Records one compute pass of dispatches: (pipeline, its bind group, workgroup grid).
@@ -157,6 +166,9 @@ pub struct GpuMarcher {
     tables: wgpu::Buffer,
     scanner: Scanner,
     buffers: Mutex<Buffers>,
+    /// The hardware-GPU form's kernels, when the engine's [`KernelForm`] is
+    /// [`KernelForm::Hardware`].
+    hardware: Option<hardware::Kernels>,
 }
 
 impl std::fmt::Debug for GpuMarcher {
@@ -228,6 +240,10 @@ impl GpuMarcher {
             vertices,
             triangles,
             tables,
+            hardware: match engine.kernel_config().form {
+                KernelForm::Hardware => Some(hardware::Kernels::new(inner)?),
+                KernelForm::Software => None,
+            },
             scanner,
             buffers: Mutex::new(Buffers::default()),
         })
@@ -243,7 +259,12 @@ impl GpuMarcher {
     pub fn max_planes(&self, shape: [u64; 3]) -> u64 {
         let cfg = &self.engine.inner.config;
         let plane = (shape[1] + 1) * (shape[2] + 1);
-        let by_slots = cfg.max_binding / (plane * SLOT_BYTES).max(1);
+        // The hardware form's counts take as much as the slots, and one word more.
+        let binding = match self.hardware {
+            Some(_) => cfg.max_binding.saturating_sub(16),
+            None => cfg.max_binding,
+        };
+        let by_slots = binding / (plane * SLOT_BYTES).max(1);
         let by_field = cfg.max_binding / (plane * 4 + 64).max(1);
         by_slots.min(by_field).clamp(2, shape[0] + 1)
     }
@@ -448,6 +469,19 @@ impl GpuMarcher {
             }
         };
 
+        if let Some(hw) = &self.hardware {
+            let slab = hardware::Slab {
+                x0,
+                planes,
+                sy,
+                pitch4,
+                wrap,
+                field: &field_buf,
+                what: &what,
+            };
+            return self.extract_hw(hw, &mut b, &slab, p, gradient, out, volume, check);
+        }
+
         // 2. Count and scan.
         let n_v = 2 * planes as u64 * ny1;
         let n_all = n_v + planes as u64 * ny1;
@@ -618,54 +652,93 @@ impl GpuMarcher {
             })?;
             return Ok(true);
         }
-        // Host memory for the mesh, reserved before it is read back: a failure is an error.
-        let mut owners = Vec::new();
-        let (nv_, nt_) = (nv as usize, nt as usize);
-        reserve(&mut owners, nv_, "the vertex owners of a mesh")?;
-        out.positions.clear();
-        reserve(&mut out.positions, nv_, "the vertices of a mesh")?;
-        out.triangles.clear();
-        reserve(&mut out.triangles, nt_, "the triangles of a mesh")?;
-        out.keys.clear();
-        reserve(&mut out.keys, if p.keys { nv_ } else { 0 }, "the vertex keys of a mesh")?;
-        out.normals.clear();
-        let normals = if gradient.is_some() { nv_ } else { 0 };
-        reserve(&mut out.normals, normals, "the vertex normals of a mesh")?;
+        let owners = reserve_mesh(out, nv as usize, nt as usize, p, gradient)?;
+        let mut owners = owners;
         read_mapped(inner, &staging, staged.max(16), submission, &what, |bytes| {
-            let verts: &[[u32; 4]] = bytemuck::cast_slice(&bytes[..vert_bytes as usize]);
-            out.positions
-                .par_extend(verts.par_iter().map(|v| [v[0], v[1], v[2]].map(f32::from_bits)));
-            owners.par_extend(verts.par_iter().map(|v| v[3]));
-            let tris: &[[u32; 4]] = bytemuck::cast_slice(&bytes[o_tri as usize..(o_tri + tri_bytes) as usize]);
-            out.triangles.par_extend(tris.par_iter().map(|t| [t[0], t[1], t[2]]));
+            unpack(bytes, vert_bytes, o_tri, tri_bytes, out, &mut owners)
         })?;
         drop(b);
-
-        // 4. Keys and normals on the host, from each vertex's owner.
-        out.shared = if x0 == 0 { 0 } else { shared as usize };
-        let owner = |o: u32| {
-            let q = (o >> 3) as u64;
-            let idx = [x0 + q / (ny1 * nz1), q / nz1 % ny1, q % nz1];
-            (idx, ((o >> 1) & 3) as usize, o & 1 == 1)
-        };
-        if p.keys {
-            out.keys.par_extend(owners.par_iter().map(|&o| {
-                let (idx, slot, _) = owner(o);
-                Key::new(idx, slot as u64, shape).0
-            }));
-        }
-        if let Some(g) = gradient {
-            out.normals
-                .par_extend(owners.par_iter().zip(&out.positions).map(|(&o, pos)| {
-                    let (idx, slot, inside) = owner(o);
-                    if slot == 3 {
-                        return corner_normal(idx, shape);
-                    }
-                    let mut r = [0, 1, 2].map(|a| idx[a] as f64 / p.res[a] as f64);
-                    r[slot] = pos[slot] as f64 / p.cell[slot];
-                    edge_normal(g, r, p.cell, slot, inside)
-                }));
-        }
+        finish_host(out, &owners, x0, shared, p, gradient);
         Ok(true)
+    }
+}
+
+/// Host memory for a mesh of `nv` vertices and `nt` triangles, reserved before it is read back
+/// (a failure is an error); returns the vector for the vertices' owners.
+pub(super) fn reserve_mesh(
+    out: &mut TileMesh,
+    nv: usize,
+    nt: usize,
+    p: &Params,
+    gradient: Option<&dyn Gradient>,
+) -> Result<Vec<u32>, GpuError> {
+    let mut owners = Vec::new();
+    reserve(&mut owners, nv, "the vertex owners of a mesh")?;
+    out.positions.clear();
+    reserve(&mut out.positions, nv, "the vertices of a mesh")?;
+    out.triangles.clear();
+    reserve(&mut out.triangles, nt, "the triangles of a mesh")?;
+    out.keys.clear();
+    reserve(&mut out.keys, if p.keys { nv } else { 0 }, "the vertex keys of a mesh")?;
+    out.normals.clear();
+    let normals = if gradient.is_some() { nv } else { 0 };
+    reserve(&mut out.normals, normals, "the vertex normals of a mesh")?;
+    Ok(owners)
+}
+
+/// Copies read-back vertices (position bits, owner) and triangles (three indices and a pad)
+/// into `out` and `owners`.
+pub(super) fn unpack(
+    bytes: &[u8],
+    vert_bytes: u64,
+    o_tri: u64,
+    tri_bytes: u64,
+    out: &mut TileMesh,
+    owners: &mut Vec<u32>,
+) {
+    let verts: &[[u32; 4]] = bytemuck::cast_slice(&bytes[..vert_bytes as usize]);
+    out.positions
+        .par_extend(verts.par_iter().map(|v| [v[0], v[1], v[2]].map(f32::from_bits)));
+    owners.par_extend(verts.par_iter().map(|v| v[3]));
+    let tris: &[[u32; 4]] = bytemuck::cast_slice(&bytes[o_tri as usize..(o_tri + tri_bytes) as usize]);
+    out.triangles.par_extend(tris.par_iter().map(|t| [t[0], t[1], t[2]]));
+}
+
+/// Keys and normals on the host, from each vertex's owner ((point · 4 + slot) << 1 | inside,
+/// the point counted from the slab's first plane); `shared`: the in-plane vertices of the
+/// slab's first plane.
+pub(super) fn finish_host(
+    out: &mut TileMesh,
+    owners: &[u32],
+    x0: u64,
+    shared: u32,
+    p: &Params,
+    gradient: Option<&dyn Gradient>,
+) {
+    let shape = p.shape;
+    let (ny1, nz1) = (shape[1] + 1, shape[2] + 1);
+    out.shared = if x0 == 0 { 0 } else { shared as usize };
+    let owner = |o: u32| {
+        let q = (o >> 3) as u64;
+        let idx = [x0 + q / (ny1 * nz1), q / nz1 % ny1, q % nz1];
+        (idx, ((o >> 1) & 3) as usize, o & 1 == 1)
+    };
+    if p.keys {
+        out.keys.par_extend(owners.par_iter().map(|&o| {
+            let (idx, slot, _) = owner(o);
+            Key::new(idx, slot as u64, shape).0
+        }));
+    }
+    if let Some(g) = gradient {
+        out.normals
+            .par_extend(owners.par_iter().zip(&out.positions).map(|(&o, pos)| {
+                let (idx, slot, inside) = owner(o);
+                if slot == 3 {
+                    return corner_normal(idx, shape);
+                }
+                let mut r = [0, 1, 2].map(|a| idx[a] as f64 / p.res[a] as f64);
+                r[slot] = pos[slot] as f64 / p.cell[slot];
+                edge_normal(g, r, p.cell, slot, inside)
+            }));
     }
 }
