@@ -413,7 +413,7 @@ fn both_kernel_forms_make_the_same_mesh_on_random_models() {
     // Small bindings as well: many slabs, and slabs meshed in halves.
     let thin = forms.clone().map(|e| {
         let mut cfg = e.kernel_config().clone();
-        cfg.max_binding = cfg.max_binding.min(1 << 15);
+        cfg.max_binding = cfg.max_binding.min(1 << 16);
         e.with_kernel_config(cfg)
     });
     for case in 0..16 {
@@ -431,12 +431,9 @@ fn both_kernel_forms_make_the_same_mesh_on_random_models() {
         let layer = (domain.shape()[1] + 1) * (domain.shape()[2] + 1);
         let mut o = options(kind, level, layer * (2 + rng.below(5)));
         o.normals = rng.below(4) != 0;
-        // Thin bindings where two planes of vertex slots fit one.
-        let engines = if case % 3 == 2 && 2 * layer * 16 + 16 <= 1 << 15 {
-            &thin
-        } else {
-            &forms
-        };
+        // Thin bindings where even the densest layer of cubes fits one (at most five
+        // triangles of 16 bytes a cube, three vertices a point on two planes).
+        let engines = if case % 3 == 2 && layer <= 400 { &thin } else { &forms };
         let what = format!(
             "seed {seed} case {case}: {} over {domain}, {kind:?} at {level:.3}",
             model.phi.to_source(&model.names)
@@ -469,6 +466,113 @@ fn both_kernel_forms_give_the_same_volumes() {
                 "seed {seed}: {} at level {level}: software {sw}, hardware {hw}",
                 model.phi.to_source(&model.names)
             );
+        }
+    }
+}
+
+/// A field sampled and meshed into buffers recorded in one encoder, without a readback, against
+/// the blocking forms: the same field bit for bit, the same vertices (positions bit for bit)
+/// and triangles as one slab of `GpuMarcher::extract`, normals computed on the device within
+/// f32 noise of the host's (where |∇φ| is not near zero), and overflow flagged, not drawn.
+#[test]
+fn meshes_recorded_into_an_encoder_equal_the_blocking_forms() {
+    use cand_gpu::gpu::{GpuMarcher, KernelForm, MeshCapacity, SlabField};
+    use cand_gpu::mesh::mc::TileMesh;
+    let Some(engine) = engine() else { return };
+    let seed = seed();
+    let mut rng = Rng(seed);
+    for case in 0..8 {
+        let form = KernelForm::ALL[case % 2];
+        let e = engine.with_kernel_form(form);
+        let marcher = GpuMarcher::new(&e).expect("a marcher");
+        let model = random_model(&mut rng);
+        let res = [4 + rng.below(12), 4 + rng.below(12), 4 + rng.below(12)].map(|r| r as u32);
+        let cells = [1 + rng.below(2), 1 + rng.below(2), 1 + rng.below(2)].map(|c| c as u32);
+        let domain = Domain::new(cells, res).expect("a domain");
+        let kind = [
+            MeshKind::Surface,
+            MeshKind::Solid(Side::Below),
+            MeshKind::Solid(Side::Above),
+        ][case % 3];
+        let level = rng.range(-0.4, 0.4);
+        let o = options(kind, level, 1 << 30);
+        let mesher = Mesher::new(&model, domain, o).expect("a mesher");
+        let p = mesher.params();
+        let source = mesher.source_domain();
+        let wrap = source.shape() == domain.shape();
+        let what = format!(
+            "seed {seed} case {case} ({form:?}): {} over {domain}, {kind:?} at {level:.3}",
+            model.phi.to_source(&model.names)
+        );
+        let expr = model.field();
+        let ev = e.evaluator(&expr, &model.surfaces, source).expect("an evaluator");
+
+        // Recorded: one encoder, one submission, nothing read back until the checks.
+        let mut encoder = e.device().create_command_encoder(&Default::default());
+        let field = ev.record_to_device(&mut encoder).expect("a recorded field");
+        let capacity = MeshCapacity::bound(domain.shape(), p.caps);
+        let mesh = marcher
+            .record_mesh(&mut encoder, &field, &p, capacity, Some((&expr, &model.surfaces)))
+            .expect("a recorded mesh");
+        e.queue().submit([encoder.finish()]);
+        let got = mesh.read().expect("the mesh read back");
+
+        // Blocking: the same field, and the mesh of one slab read back.
+        let blocking = ev.eval_to_device().expect("a field").read().expect("read back");
+        let recorded = field.read().expect("read back");
+        assert!(
+            blocking.iter().zip(&recorded).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{what}: recorded and blocking fields differ"
+        );
+        let mut want = TileMesh::default();
+        let planes = domain.shape()[0] as usize + 1;
+        marcher
+            .extract(
+                SlabField::Device { evaluator: &ev, wrap },
+                0,
+                planes,
+                &p,
+                mesher.gradient(),
+                &mut want,
+            )
+            .expect("a blocking mesh");
+        let counts = mesh.read_counts().expect("counts");
+        assert!(!counts.overflow, "{what}");
+        assert_eq!(counts.vertices as usize, want.positions.len(), "{what}: vertices");
+        assert_eq!(counts.triangles as usize, want.triangles.len(), "{what}: triangles");
+        assert!(got.triangles == want.triangles, "{what}: triangles differ");
+        let bits = |v: &[[f32; 3]]| v.iter().map(|p| p.map(f32::to_bits)).collect::<Vec<_>>();
+        assert!(
+            bits(&got.positions) == bits(&want.positions),
+            "{what}: positions differ"
+        );
+        // Normals: the same rule at the same points, f32 on the device and f64 on the host.
+        let mut worst = 0.0f32;
+        for (n, (a, b)) in got.normals.iter().zip(&want.normals).enumerate() {
+            let d = (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0f32, f32::max);
+            worst = worst.max(d);
+            assert!(d <= 2e-3, "{what}: normal {n}: {a:?} on the device, {b:?} on the host");
+        }
+        eprintln!(
+            "{what}: {} vertices, largest normal difference {worst:e}",
+            got.positions.len()
+        );
+
+        // Too small a capacity: flagged, and the draw arguments draw nothing.
+        if want.triangles.len() > 1 {
+            let mut encoder = e.device().create_command_encoder(&Default::default());
+            let small = MeshCapacity {
+                vertices: want.positions.len() as u32,
+                triangles: want.triangles.len() as u32 - 1,
+            };
+            let mesh = marcher
+                .record_mesh(&mut encoder, &field, &p, small, None)
+                .expect("a recorded mesh");
+            e.queue().submit([encoder.finish()]);
+            let c = mesh.read_counts().expect("counts");
+            assert!(c.overflow, "{what}: overflow not flagged");
+            assert_eq!(c.triangles as usize, want.triangles.len(), "{what}: counted triangles");
+            assert!(mesh.read().is_err(), "{what}: an overflowed mesh must not read back");
         }
     }
 }

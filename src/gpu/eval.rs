@@ -200,24 +200,42 @@ impl GpuEvaluator {
         Ok(v)
     }
 
-    /// Evaluates the whole domain into a new [`GpuField`] that stays on the device, for later
-    /// stages. Returns once the device has finished.
+    /// Records the sampling of the whole domain into `encoder`, which the caller owns, and
+    /// returns the field it will hold once the caller has submitted the encoder: nothing is
+    /// submitted, waited for or read back. Each call's tables live in buffers of its own
+    /// (created with their contents, not written through the queue), so any number of
+    /// recordings may share an encoder or be submitted in any order. Validation errors of
+    /// the recorded passes surface where the caller finishes and submits the encoder.
+    ///
+    /// ```no_run
+    /// use cand_gpu::gpu::{Engine, EngineOptions};
+    /// use cand_gpu::{Domain, Expr};
+    /// let engine = Engine::new(&EngineOptions::from_env())?;
+    /// let gyroid = cand_gpu::model::presets::find("G").unwrap().0.surface(1);
+    /// let ev = engine.evaluator(&Expr::Surface(0), &[gyroid], Domain::cube(1, 64)?)?;
+    /// let mut encoder = engine.device().create_command_encoder(&Default::default());
+    /// let field = ev.record_to_device(&mut encoder)?;
+    /// // … record more work that reads `field.buffer()` …
+    /// engine.queue().submit([encoder.finish()]);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     ///
     /// # Errors
-    /// [`GpuError::TooLarge`] when the field does not fit one device buffer, device errors as
-    /// values.
-    pub fn eval_to_device(&self) -> Result<GpuField, GpuError> {
+    /// [`GpuError::TooLarge`] when the field does not fit one device buffer, device errors
+    /// (creating the buffers) as values.
+    pub fn record_to_device(&self, encoder: &mut wgpu::CommandEncoder) -> Result<GpuField, GpuError> {
         let field = GpuField::new(&self.engine, self.domain)?;
-        self.eval_to_field(&field)?;
+        self.record_to_field(encoder, &field)?;
         Ok(field)
     }
 
-    /// Evaluates the whole domain into an existing field (reusing its buffer).
+    /// Records the sampling of the whole domain into an existing field (reusing its buffer),
+    /// as [`record_to_device`](Self::record_to_device) does.
     ///
     /// # Errors
     /// [`GpuError::Model`] when the field is for another domain or engine; as
-    /// [`GpuEvaluator::eval_to_device`] otherwise.
-    pub fn eval_to_field(&self, field: &GpuField) -> Result<(), GpuError> {
+    /// [`record_to_device`](Self::record_to_device) otherwise.
+    pub fn record_to_field(&self, encoder: &mut wgpu::CommandEncoder, field: &GpuField) -> Result<(), GpuError> {
         if field.domain != self.domain || field.engine.inner.device != self.engine.inner.device {
             return Err(GpuError::model(format!(
                 "the field is for {} on another or the same device, the evaluator for {}: use a field made for this evaluator",
@@ -228,15 +246,41 @@ impl GpuEvaluator {
         let (slabs, _) = plan::device_slabs(&self.domain, &self.program.model, &inner.config)?;
         let layer = field.layer_bytes();
         let mut scratch = lock(&inner.scratch);
-        let mut last = None;
-        for slab in &slabs {
-            last = Some(
-                self.submit(&mut scratch, slab, Target::Field(&field.buffer, slab.start[0] * layer))?
-                    .0,
-            );
-        }
-        drop(scratch);
-        inner.wait("evaluating a field on the device", last)
+        inner.scoped("recording the sampling of a field", field.buffer.size(), || {
+            for slab in &slabs {
+                self.encode(encoder, &mut scratch, slab, &field.buffer, slab.start[0] * layer, true)?;
+            }
+            Ok(())
+        })?
+    }
+
+    /// Evaluates the whole domain into a new [`GpuField`] that stays on the device, for later
+    /// stages: [`record_to_device`](Self::record_to_device), submitted and waited for.
+    ///
+    /// # Errors
+    /// [`GpuError::TooLarge`] when the field does not fit one device buffer, device errors as
+    /// values.
+    pub fn eval_to_device(&self) -> Result<GpuField, GpuError> {
+        let field = GpuField::new(&self.engine, self.domain)?;
+        self.eval_to_field(&field)?;
+        Ok(field)
+    }
+
+    /// Evaluates the whole domain into an existing field (reusing its buffer):
+    /// [`record_to_field`](Self::record_to_field), submitted and waited for.
+    ///
+    /// # Errors
+    /// [`GpuError::Model`] when the field is for another domain or engine; as
+    /// [`GpuEvaluator::eval_to_device`] otherwise.
+    pub fn eval_to_field(&self, field: &GpuField) -> Result<(), GpuError> {
+        let inner = &self.engine.inner;
+        let what = "evaluating a field on the device";
+        let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("cand-gpu eval encoder"),
+        });
+        self.record_to_field(&mut encoder, field)?;
+        let submission = inner.scoped(what, field.buffer.size(), || inner.queue.submit([encoder.finish()]))?;
+        inner.wait(what, Some(submission))
     }
 
     /// Submits the samples of planes `x .. x + n` (all of y and z) into `buffer` from byte 0,
@@ -296,6 +340,62 @@ impl GpuEvaluator {
         target: Target,
     ) -> Result<(wgpu::SubmissionIndex, TileLayout), GpuError> {
         let inner: &Inner = &self.engine.inner;
+        let device = &inner.device;
+        let what = format!(
+            "evaluating a tile of {}×{}×{} samples",
+            tile.size[0], tile.size[1], tile.size[2]
+        );
+        let bytes = TileLayout::new(*tile, &self.program.model, &inner.config)?.out_bytes;
+        inner.scoped(&what, bytes, || {
+            let (out, offset, staging) = match target {
+                Target::Slot(n) => {
+                    // COPY_DST lets tests poison the buffer (Engine::poison_scratch).
+                    let usage = wgpu::BufferUsages::STORAGE
+                        | wgpu::BufferUsages::COPY_DST
+                        | if inner.mappable {
+                            wgpu::BufferUsages::MAP_READ
+                        } else {
+                            wgpu::BufferUsages::COPY_SRC
+                        };
+                    let out = s.out[n].get(device, "cand-gpu tile samples", usage, bytes);
+                    let staging = (!inner.mappable).then(|| {
+                        s.staging[n].get(
+                            device,
+                            "cand-gpu readback staging",
+                            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                            bytes,
+                        )
+                    });
+                    (out, 0, staging)
+                }
+                Target::Field(buffer, offset) => (buffer.clone(), offset, None),
+            };
+            let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cand-gpu eval encoder"),
+            });
+            let layout = self.encode(&mut encoder, s, tile, &out, offset, false)?;
+            if let Some(staging) = &staging {
+                encoder.copy_buffer_to_buffer(&out, 0, staging, 0, layout.out_bytes);
+            }
+            Ok((inner.queue.submit([encoder.finish()]), layout))
+        })?
+    }
+
+    /// Computes the tables of `tile` and records its dispatches into `encoder`, writing the
+    /// samples into `out` from byte `offset`. With `own` the tables go into new buffers
+    /// created with their contents, so the encoder may be submitted whenever its owner likes;
+    /// otherwise into the engine's scratch through the queue (submit before the next call).
+    /// Call inside an error scope.
+    fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        s: &mut Scratch,
+        tile: &Tile,
+        out: &wgpu::Buffer,
+        offset: u64,
+        own: bool,
+    ) -> Result<TileLayout, GpuError> {
+        let inner: &Inner = &self.engine.inner;
         let cfg = &inner.config;
         let layout = TileLayout::new(*tile, &self.program.model, cfg)?;
         layout.check(cfg, cfg.max_binding)?;
@@ -308,13 +408,24 @@ impl GpuEvaluator {
             s.host_dispatch
                 .resize(s.host_dispatch.len().next_multiple_of(DISPATCH_STRIDE as usize), 0);
         }
-        let what = format!(
-            "evaluating a tile of {}×{}×{} samples",
-            tile.size[0], tile.size[1], tile.size[2]
-        );
         let device = &inner.device;
         let uniform = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
-        let submission = inner.scoped(&what, layout.out_bytes, || {
+        let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+        let coef_bytes: &[u8] = bytemuck::cast_slice(&s.host_coef);
+        let ez_bytes: &[u8] = bytemuck::cast_slice(&s.host_ez);
+        let (dispatch, coef, ez) = if own {
+            (
+                filled(device, "cand-gpu dispatch uniforms", uniform, &s.host_dispatch, 0),
+                filled(
+                    device,
+                    "cand-gpu row coefficients",
+                    uniform,
+                    coef_bytes,
+                    layout.coef_bytes,
+                ),
+                filled(device, "cand-gpu z table", storage, ez_bytes, layout.ez_bytes),
+            )
+        } else {
             let dispatch = s.dispatch.get(
                 device,
                 "cand-gpu dispatch uniforms",
@@ -324,69 +435,34 @@ impl GpuEvaluator {
             let coef = s
                 .coef
                 .get(device, "cand-gpu row coefficients", uniform, layout.coef_bytes);
-            let ez = s.ez.get(
-                device,
-                "cand-gpu z table",
-                wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-                layout.ez_bytes,
-            );
+            let ez = s.ez.get(device, "cand-gpu z table", storage, layout.ez_bytes);
             inner.queue.write_buffer(&dispatch, 0, &s.host_dispatch);
-            inner.queue.write_buffer(&coef, 0, bytemuck::cast_slice(&s.host_coef));
-            inner.queue.write_buffer(&ez, 0, bytemuck::cast_slice(&s.host_ez));
-            let (out, offset, staging) = match target {
-                Target::Slot(n) => {
-                    // COPY_DST lets tests poison the buffer (Engine::poison_scratch).
-                    let usage = wgpu::BufferUsages::STORAGE
-                        | wgpu::BufferUsages::COPY_DST
-                        | if inner.mappable {
-                            wgpu::BufferUsages::MAP_READ
-                        } else {
-                            wgpu::BufferUsages::COPY_SRC
-                        };
-                    let out = s.out[n].get(device, "cand-gpu tile samples", usage, layout.out_bytes);
-                    let staging = (!inner.mappable).then(|| {
-                        s.staging[n].get(
-                            device,
-                            "cand-gpu readback staging",
-                            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                            layout.out_bytes,
-                        )
-                    });
-                    (out, 0, staging)
-                }
-                Target::Field(buffer, offset) => (buffer.clone(), offset, None),
-            };
-            let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("cand-gpu eval bind group"),
-                layout: &inner.bind_layout,
-                entries: &[
-                    entry(0, &dispatch, 0, std::mem::size_of::<Dispatch>() as u64),
-                    entry(1, &coef, 0, cfg.window_bytes()),
-                    entry(2, &self.params, 0, self.params.size()),
-                    entry(3, &ez, 0, layout.ez_bytes),
-                    entry(4, &out, offset, layout.out_bytes),
-                ],
-            });
-            let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("cand-gpu eval encoder"),
-            });
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("cand-gpu eval pass"),
-                    timestamp_writes: None,
-                });
-                pass.set_pipeline(&self.pipeline);
-                for (n, d) in layout.dispatches.iter().enumerate() {
-                    pass.set_bind_group(0, &bind, &[(n as u64 * DISPATCH_STRIDE) as u32, d.coef_offset as u32]);
-                    pass.dispatch_workgroups(d.groups[0], d.groups[1], 1);
-                }
-            }
-            if let Some(staging) = &staging {
-                encoder.copy_buffer_to_buffer(&out, 0, staging, 0, layout.out_bytes);
-            }
-            inner.queue.submit([encoder.finish()])
-        })?;
-        Ok((submission, layout))
+            inner.queue.write_buffer(&coef, 0, coef_bytes);
+            inner.queue.write_buffer(&ez, 0, ez_bytes);
+            (dispatch, coef, ez)
+        };
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cand-gpu eval bind group"),
+            layout: &inner.bind_layout,
+            entries: &[
+                entry(0, &dispatch, 0, std::mem::size_of::<Dispatch>() as u64),
+                entry(1, &coef, 0, cfg.window_bytes()),
+                entry(2, &self.params, 0, self.params.size()),
+                entry(3, &ez, 0, layout.ez_bytes),
+                entry(4, out, offset, layout.out_bytes),
+            ],
+        });
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("cand-gpu eval pass"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        for (n, d) in layout.dispatches.iter().enumerate() {
+            pass.set_bind_group(0, &bind, &[(n as u64 * DISPATCH_STRIDE) as u32, d.coef_offset as u32]);
+            pass.dispatch_workgroups(d.groups[0], d.groups[1], 1);
+        }
+        drop(pass);
+        Ok(layout)
     }
 
     /// Reads a submitted piece back into its place in `out` (the values of `tile`).
@@ -427,4 +503,22 @@ fn entry(binding: u32, buffer: &wgpu::Buffer, offset: u64, size: u64) -> wgpu::B
             size: wgpu::BufferSize::new(size),
         }),
     }
+}
+
+/// A new buffer of at least `size` bytes (and of `contents`' length, at least 32, a multiple of
+/// 4) holding `contents`, zeros after them: created with them, so no queue write is involved.
+fn filled(device: &wgpu::Device, label: &str, usage: wgpu::BufferUsages, contents: &[u8], size: u64) -> wgpu::Buffer {
+    use wgpu::util::DeviceExt;
+    let size = size
+        .max(contents.len() as u64)
+        .max(32)
+        .next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
+    let mut bytes = Vec::with_capacity(size as usize);
+    bytes.extend_from_slice(contents);
+    bytes.resize(size as usize, 0);
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents: &bytes,
+        usage,
+    })
 }

@@ -64,7 +64,7 @@ pub use error::GpuError;
 pub use eval::GpuEvaluator;
 pub use field::GpuField;
 pub use foci::{GpuFoci, GpuFociError};
-pub use mc::{GpuMarcher, SlabField};
+pub use mc::{DeviceMesh, DeviceMeshCounts, GpuMarcher, HostMesh, MeshCapacity, SlabField};
 pub use plan::{KernelConfig, KernelForm};
 pub use points::GpuPoints;
 pub use supercell::{GpuAtoms, GpuRanges, GpuSupercell};

@@ -40,7 +40,10 @@ fn reserve<T>(v: &mut Vec<T>, n: usize, what: &'static str) -> Result<(), MeshEr
     })
 }
 
+mod device;
 mod hardware;
+
+pub use device::{DeviceMesh, DeviceMeshCounts, HostMesh, MeshCapacity};
 
 const SOURCE: &str = include_str!("../../../wgsl/mc.wgsl");
 
