@@ -6,6 +6,11 @@
 
 mod common;
 
+/// The embedding example, run by a test here (a binary of its own would cost a link).
+#[path = "../examples/embed.rs"]
+#[allow(dead_code)]
+mod embed;
+
 use cand_gpu::gpu::Engine;
 use cand_gpu::mesh::{Mesh, MeshKind, MeshOptions, Mesher, Side};
 use cand_gpu::model::{presets, Binary, Extremum};
@@ -575,4 +580,65 @@ fn meshes_recorded_into_an_encoder_equal_the_blocking_forms() {
             assert!(mesh.read().is_err(), "{what}: an overflowed mesh must not read back");
         }
     }
+}
+
+/// The embedding example draws, with its own pipeline, what the CPU ray caster sees of the
+/// CPU's mesh of the same gyroid from the same camera (no antialiasing on either side: both
+/// take the pixel's centre), and its device mesh holds as many vertices and triangles as
+/// marching cubes on the CPU makes of the same samples.
+#[test]
+fn the_embedding_example_draws_what_the_cpu_ray_caster_sees() {
+    use cand_gpu::render::{reference, Antialias, Background, MeshItem, RenderSettings, Scene, SurfaceMesh};
+    let Some(engine) = engine() else { return };
+    let (w, h) = (200, 150);
+    let out = embed::run(engine.device(), engine.queue(), w, h).expect("the example runs");
+    let (model, domain) = embed::model_and_domain().expect("the example's model");
+    let same_samples = cpu_mesh(engine, &model, domain, options(MeshKind::Surface, 0.0, 1 << 30));
+    assert!(!out.counts.overflow && out.counts.non_finite == 0);
+    assert_eq!(out.counts.vertices as usize, same_samples.positions.len(), "vertices");
+    assert_eq!(out.counts.triangles as usize, same_samples.triangles.len(), "triangles");
+
+    let mut o = MeshOptions::new(MeshKind::Surface);
+    o.level = 0.0;
+    let cpu = Mesher::new(&model, domain, o)
+        .expect("a mesher")
+        .mesh()
+        .expect("the CPU mesh");
+    let scene = Scene {
+        meshes: vec![MeshItem::new(SurfaceMesh {
+            positions: cpu.positions,
+            normals: cpu.normals,
+            indices: cpu.triangles.into_iter().flatten().collect(),
+        })],
+        style: embed::style(),
+        ..Scene::default()
+    };
+    let camera = embed::camera(&model, w, h).expect("the camera");
+    let settings = RenderSettings {
+        background: Background::Color(embed::BACKGROUND),
+        antialias: Antialias::Off,
+        ..RenderSettings::new(w, h)
+    };
+    let want = reference::ray_cast(&scene, &camera, &settings);
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("render-tests");
+    std::fs::create_dir_all(&dir).expect("a directory for the pictures");
+    out.image.save_png(&dir.join("embed_gpu.png")).expect("saved");
+    want.save_png(&dir.join("embed_cpu.png")).expect("saved");
+    let (mut sum, mut over) = (0.0, 0usize);
+    for (p, q) in out.image.rgba.chunks(4).zip(want.rgba.chunks(4)) {
+        sum += (0..4).map(|k| (p[k] as f64 - q[k] as f64).powi(2)).sum::<f64>();
+        over += (0..4).any(|k| p[k].abs_diff(q[k]) > 8) as usize;
+    }
+    let n = (w * h) as f64;
+    let (rms, over8) = ((sum / (4.0 * n)).sqrt(), over as f64 / n);
+    eprintln!("embed: rms {rms:.3}, {:.3}% of pixels over 8 levels", 100.0 * over8);
+    // tests/render.rs holds its renderer to rms 2 and 1% of pixels over 8 levels; here the
+    // meshes differ by f32 against f64 samples as well, which moves silhouettes by a pixel.
+    assert!(
+        rms <= 2.0 && over8 <= 0.01,
+        "embed: rms {rms:.3}, {:.2}% over 8 levels",
+        100.0 * over8
+    );
+    let distinct: std::collections::HashSet<&[u8]> = out.image.rgba.chunks(4).collect();
+    assert!(distinct.len() > 50, "the picture is nearly blank");
 }
