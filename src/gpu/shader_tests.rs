@@ -320,6 +320,61 @@ fn the_marching_cubes_kernels_validate_and_match_mc() {
 }
 
 #[test]
+fn the_hardware_marching_cubes_and_device_normals_kernels_validate_and_match_their_structs() {
+    use super::mc::device::{normals_source, Nrm};
+    use super::mc::hardware::{shader_source, Hw};
+    use super::mc::Mc;
+    let mut m = Checked::default("hardware marching cubes", &shader_source());
+    let mc: Vec<(String, usize, usize)> = Checked::default("marching cubes", &super::mc::shader_source()).members("Mc");
+    assert_eq!(m.members("Mc"), mc, "both forms share struct Mc");
+    m.structs.insert("Mc".into());
+    assert_eq!(
+        m.layouter[m
+            .module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some("Mc"))
+            .unwrap()
+            .0]
+            .size as usize,
+        size_of::<Mc>()
+    );
+    m.check(
+        "Hw",
+        size_of::<Hw>(),
+        &[
+            ("mode", at!(Hw, mode)),
+            ("vertex_cap", at!(Hw, vertex_cap)),
+            ("tri_cap", at!(Hw, tri_cap)),
+            ("max_dim", at!(Hw, max_dim)),
+            ("plane", at!(Hw, plane)),
+            ("points", at!(Hw, points)),
+            ("_pad0", at!(Hw, _pad0)),
+            ("_pad1", at!(Hw, _pad1)),
+        ],
+    )
+    .all_bound_checked(&[]);
+    Checked::default("device-mesh normals", &normals_source())
+        .check(
+            "Nrm",
+            size_of::<Nrm>(),
+            &[
+                ("cap", at!(Nrm, cap)),
+                ("ny1", at!(Nrm, ny1)),
+                ("nz1", at!(Nrm, nz1)),
+                ("x0", at!(Nrm, x0)),
+                ("shape", at!(Nrm, shape)),
+                ("wrap", at!(Nrm, wrap)),
+                ("res", at!(Nrm, res)),
+                ("sign", at!(Nrm, sign)),
+                ("cell", at!(Nrm, cell)),
+                ("_pad", at!(Nrm, _pad)),
+            ],
+        )
+        .all_bound_checked(&[]);
+}
+
+#[test]
 fn the_marching_cubes_table_offsets_follow_the_tables() {
     use super::mc::*;
     use crate::mesh::tables as t;

@@ -306,6 +306,7 @@ impl GpuMarcher {
 
     /// Records pass 5, `hw_emit`, over the active points `c` lists, writing into `verts`,
     /// `tris` and `parts` (whichever the mode of `c` writes).
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn record_emit(
         &self,
         k: &Kernels,

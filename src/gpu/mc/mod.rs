@@ -40,8 +40,8 @@ fn reserve<T>(v: &mut Vec<T>, n: usize, what: &'static str) -> Result<(), MeshEr
     })
 }
 
-mod device;
-mod hardware;
+pub(crate) mod device;
+pub(crate) mod hardware;
 
 pub use device::{DeviceMesh, DeviceMeshCounts, HostMesh, MeshCapacity};
 
