@@ -1,15 +1,26 @@
-//! Marching cubes on the device (`wgsl/mc.wgsl`): the passes, tables, edge ownership and
-//! vertex order of the CPU reference [`crate::mesh::mc`], so that for the same samples both
-//! give the same triangles with the same vertex indices.
+//! Marching cubes on the device (`wgsl/mc.wgsl`, `wgsl/mc_hw.wgsl`): the passes, tables,
+//! edge ownership and vertex order of the CPU reference [`crate::mesh::mc`], so that for the
+//! same samples both give the same triangles with the same vertex indices.
 //!
 //! Per slab of lattice planes: the field is sampled into a device buffer by a
 //! [`GpuEvaluator`] (or uploaded, for fields computed on the host such as a sheet's distance),
-//! `classify` packs one inside bit per lattice point, `count` totals each row's vertices and
-//! triangles from whole words of those bits, [`super::scan`] turns the counts into
-//! offsets, the totals come back (4 bytes each) to size the output buffers, and
-//! `emit_vertices` / `emit_triangles` write the indexed mesh, which is read back. The field
-//! never leaves the device. Vertex normals are computed on the host from the analytic
-//! gradient, by the same code as the CPU path ([`crate::mesh::mc::Gradient`]).
+//! classified, counted and scanned ([`super::scan`]); the totals come back to size the output
+//! buffers, the indexed mesh is emitted and read back. The field never leaves the device. The
+//! engine's [`KernelForm`] picks the shape of the passes:
+//!
+//! * **software** (CPU adapters, whose lanes run one after another): `classify` packs one
+//!   inside bit per lattice point, `count` totals each row's vertices and triangles from whole
+//!   words of those bits, `emit_vertices` / `emit_triangles` walk a row each;
+//! * **hardware** (GPUs, [`hardware`]): one invocation per lattice point counts, a scan in the
+//!   CPU's order numbers, the active points are compacted, and one invocation per active
+//!   point emits, launched by an indirect dispatch.
+//!
+//! Both forms give the same mesh, positions bit for bit (the tests hold them so on lavapipe).
+//! Vertex normals of a mesh read back are computed on the host from the caller's
+//! [`crate::mesh::mc::Gradient`], by the same code as the CPU path: the gradient is a host
+//! object. [`GpuMarcher::record_mesh`] ([`device`]) records the hardware passes into the
+//! caller's encoder and keeps the mesh on the device, normals computed there from the
+//! expression's analytic gradient.
 
 use std::sync::Mutex;
 
