@@ -6,6 +6,11 @@
 
 mod common;
 
+/// The embedding example, run by a test here (a binary of its own would cost a link).
+#[path = "../examples/embed.rs"]
+#[allow(dead_code)]
+mod embed;
+
 use cand_gpu::gpu::Engine;
 use cand_gpu::mesh::{Mesh, MeshKind, MeshOptions, Mesher, Side};
 use cand_gpu::model::{presets, Binary, Extremum};
@@ -383,4 +388,256 @@ fn gpu_checks_are_told_the_cpus_exact_counts() {
         e.contains("`test` needs about 1.0 TiB") && e.contains("--max-memory"),
         "{e}"
     );
+}
+
+/// Both kernel forms of marching cubes on one device: the same vertices (keys) in the same
+/// order, positions and normals bit for bit, the same triangles.
+fn assert_identical(a: &Mesh, b: &Mesh, what: &str) {
+    assert_eq!(a.keys.len(), b.keys.len(), "{what}: vertex count");
+    assert!(a.keys == b.keys, "{what}: vertex keys differ");
+    assert_eq!(a.triangles.len(), b.triangles.len(), "{what}: triangle count");
+    if let Some(n) = (0..a.triangles.len()).find(|&n| a.triangles[n] != b.triangles[n]) {
+        panic!("{what}: triangle {n}: {:?} and {:?}", a.triangles[n], b.triangles[n]);
+    }
+    let bits = |v: &[[f32; 3]]| v.iter().map(|p| p.map(f32::to_bits)).collect::<Vec<_>>();
+    let (pa, pb) = (bits(&a.positions), bits(&b.positions));
+    if let Some(n) = (0..pa.len()).find(|&n| pa[n] != pb[n]) {
+        panic!("{what}: vertex {n} at {:?} and {:?}", a.positions[n], b.positions[n]);
+    }
+    assert!(bits(&a.normals) == bits(&b.normals), "{what}: normals differ");
+}
+
+#[test]
+fn both_kernel_forms_make_the_same_mesh_on_random_models() {
+    use cand_gpu::gpu::KernelForm;
+    let Some(engine) = engine() else { return };
+    let seed = seed();
+    let mut rng = Rng(seed);
+    let forms = KernelForm::ALL.map(|f| engine.with_kernel_form(f));
+    // Small bindings as well: many slabs, and slabs meshed in halves.
+    let thin = forms.clone().map(|e| {
+        let mut cfg = e.kernel_config().clone();
+        cfg.max_binding = cfg.max_binding.min(1 << 16);
+        e.with_kernel_config(cfg)
+    });
+    for case in 0..16 {
+        let model = random_model(&mut rng);
+        let res = [4 + rng.below(13), 4 + rng.below(13), 4 + rng.below(13)].map(|r| r as u32);
+        let cells = [1 + rng.below(2), 1 + rng.below(2), 1 + rng.below(3)].map(|c| c as u32);
+        let domain = Domain::new(cells, res).expect("a domain");
+        let kind = match case % 4 {
+            0 => MeshKind::Surface,
+            1 => MeshKind::Solid(Side::Below),
+            2 => MeshKind::Solid(Side::Above),
+            _ => MeshKind::Sheet(rng.range(0.05, 0.3)),
+        };
+        let level = rng.range(-0.4, 0.4);
+        let layer = (domain.shape()[1] + 1) * (domain.shape()[2] + 1);
+        let mut o = options(kind, level, layer * (2 + rng.below(5)));
+        o.normals = rng.below(4) != 0;
+        // Thin bindings where even the densest layer of cubes fits one (at most five
+        // triangles of 16 bytes a cube, three vertices a point on two planes).
+        let engines = if case % 3 == 2 && layer <= 400 { &thin } else { &forms };
+        let what = format!(
+            "seed {seed} case {case}: {} over {domain}, {kind:?} at {level:.3}",
+            model.phi.to_source(&model.names)
+        );
+        let software = gpu_mesh(&engines[0], &model, domain, o);
+        let hardware = gpu_mesh(&engines[1], &model, domain, o);
+        assert_eq!(engines[1].kernel_config().form, KernelForm::Hardware);
+        assert_identical(&software, &hardware, &what);
+    }
+}
+
+#[test]
+fn both_kernel_forms_give_the_same_volumes() {
+    use cand_gpu::gpu::{GpuMarcher, KernelForm};
+    let Some(engine) = engine() else { return };
+    let marchers = KernelForm::ALL.map(|f| GpuMarcher::new(&engine.with_kernel_form(f)).expect("a marcher"));
+    let seed = seed();
+    let mut rng = Rng(seed);
+    for _ in 0..4 {
+        let model = random_model(&mut rng);
+        let res = 6 + rng.below(14) as u32;
+        let domain = Domain::new([1, 1, 1 + rng.below(2) as u32], [res; 3]).expect("a domain");
+        let sampled = cand_gpu::mesh::Sampled::new(&model, domain).expect("samples");
+        for _ in 0..3 {
+            let level = rng.range(-0.6, 0.6);
+            let [sw, hw] = [0, 1].map(|f| sampled.fraction_below_on(&marchers[f], level).expect("a fraction"));
+            // The same triangles' volumes, summed in another order and precision: f32 noise.
+            assert!(
+                (sw - hw).abs() <= 1e-6,
+                "seed {seed}: {} at level {level}: software {sw}, hardware {hw}",
+                model.phi.to_source(&model.names)
+            );
+        }
+    }
+}
+
+/// A field sampled and meshed into buffers recorded in one encoder, without a readback, against
+/// the blocking forms: the same field bit for bit, the same vertices (positions bit for bit)
+/// and triangles as one slab of `GpuMarcher::extract`, normals computed on the device within
+/// f32 noise of the host's (where |∇φ| is not near zero), and overflow flagged, not drawn.
+#[test]
+fn meshes_recorded_into_an_encoder_equal_the_blocking_forms() {
+    use cand_gpu::gpu::{GpuMarcher, KernelForm, MeshCapacity, SlabField};
+    use cand_gpu::mesh::mc::TileMesh;
+    let Some(engine) = engine() else { return };
+    let seed = seed();
+    let mut rng = Rng(seed);
+    for case in 0..8 {
+        let form = KernelForm::ALL[case % 2];
+        let e = engine.with_kernel_form(form);
+        let marcher = GpuMarcher::new(&e).expect("a marcher");
+        let model = random_model(&mut rng);
+        let res = [4 + rng.below(12), 4 + rng.below(12), 4 + rng.below(12)].map(|r| r as u32);
+        let cells = [1 + rng.below(2), 1 + rng.below(2), 1 + rng.below(2)].map(|c| c as u32);
+        let domain = Domain::new(cells, res).expect("a domain");
+        let kind = [
+            MeshKind::Surface,
+            MeshKind::Solid(Side::Below),
+            MeshKind::Solid(Side::Above),
+        ][case % 3];
+        let level = rng.range(-0.4, 0.4);
+        let o = options(kind, level, 1 << 30);
+        let mesher = Mesher::new(&model, domain, o).expect("a mesher");
+        let p = mesher.params();
+        let source = mesher.source_domain();
+        let wrap = source.shape() == domain.shape();
+        let what = format!(
+            "seed {seed} case {case} ({form:?}): {} over {domain}, {kind:?} at {level:.3}",
+            model.phi.to_source(&model.names)
+        );
+        let expr = model.field();
+        let ev = e.evaluator(&expr, &model.surfaces, source).expect("an evaluator");
+
+        // Recorded: one encoder, one submission, nothing read back until the checks.
+        let mut encoder = e.device().create_command_encoder(&Default::default());
+        let field = ev.record_to_device(&mut encoder).expect("a recorded field");
+        let capacity = MeshCapacity::bound(domain.shape(), p.caps);
+        let mesh = marcher
+            .record_mesh(&mut encoder, &field, &p, capacity, Some((&expr, &model.surfaces)))
+            .expect("a recorded mesh");
+        e.queue().submit([encoder.finish()]);
+        let got = mesh.read().expect("the mesh read back");
+
+        // Blocking: the same field, and the mesh of one slab read back.
+        let blocking = ev.eval_to_device().expect("a field").read().expect("read back");
+        let recorded = field.read().expect("read back");
+        assert!(
+            blocking.iter().zip(&recorded).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{what}: recorded and blocking fields differ"
+        );
+        let mut want = TileMesh::default();
+        let planes = domain.shape()[0] as usize + 1;
+        marcher
+            .extract(
+                SlabField::Device { evaluator: &ev, wrap },
+                0,
+                planes,
+                &p,
+                mesher.gradient(),
+                &mut want,
+            )
+            .expect("a blocking mesh");
+        let counts = mesh.read_counts().expect("counts");
+        assert!(!counts.overflow, "{what}");
+        assert_eq!(counts.vertices as usize, want.positions.len(), "{what}: vertices");
+        assert_eq!(counts.triangles as usize, want.triangles.len(), "{what}: triangles");
+        assert!(got.triangles == want.triangles, "{what}: triangles differ");
+        let bits = |v: &[[f32; 3]]| v.iter().map(|p| p.map(f32::to_bits)).collect::<Vec<_>>();
+        assert!(
+            bits(&got.positions) == bits(&want.positions),
+            "{what}: positions differ"
+        );
+        // Normals: the same rule at the same points, f32 on the device and f64 on the host.
+        let mut worst = 0.0f32;
+        for (n, (a, b)) in got.normals.iter().zip(&want.normals).enumerate() {
+            let d = (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0f32, f32::max);
+            worst = worst.max(d);
+            assert!(d <= 2e-3, "{what}: normal {n}: {a:?} on the device, {b:?} on the host");
+        }
+        eprintln!(
+            "{what}: {} vertices, largest normal difference {worst:e}",
+            got.positions.len()
+        );
+
+        // Too small a capacity: flagged, and the draw arguments draw nothing.
+        if want.triangles.len() > 1 {
+            let mut encoder = e.device().create_command_encoder(&Default::default());
+            let small = MeshCapacity {
+                vertices: want.positions.len() as u32,
+                triangles: want.triangles.len() as u32 - 1,
+            };
+            let mesh = marcher
+                .record_mesh(&mut encoder, &field, &p, small, None)
+                .expect("a recorded mesh");
+            e.queue().submit([encoder.finish()]);
+            let c = mesh.read_counts().expect("counts");
+            assert!(c.overflow, "{what}: overflow not flagged");
+            assert_eq!(c.triangles as usize, want.triangles.len(), "{what}: counted triangles");
+            assert!(mesh.read().is_err(), "{what}: an overflowed mesh must not read back");
+        }
+    }
+}
+
+/// The embedding example draws, with its own pipeline, what the CPU ray caster sees of the
+/// CPU's mesh of the same gyroid from the same camera (no antialiasing on either side: both
+/// take the pixel's centre), and its device mesh holds as many vertices and triangles as
+/// marching cubes on the CPU makes of the same samples.
+#[test]
+fn the_embedding_example_draws_what_the_cpu_ray_caster_sees() {
+    use cand_gpu::render::{reference, Antialias, Background, MeshItem, RenderSettings, Scene, SurfaceMesh};
+    let Some(engine) = engine() else { return };
+    let (w, h) = (200, 150);
+    let out = embed::run(engine.device(), engine.queue(), w, h).expect("the example runs");
+    let (model, domain) = embed::model_and_domain().expect("the example's model");
+    let same_samples = cpu_mesh(engine, &model, domain, options(MeshKind::Surface, 0.0, 1 << 30));
+    assert!(!out.counts.overflow && out.counts.non_finite == 0);
+    assert_eq!(out.counts.vertices as usize, same_samples.positions.len(), "vertices");
+    assert_eq!(out.counts.triangles as usize, same_samples.triangles.len(), "triangles");
+
+    let mut o = MeshOptions::new(MeshKind::Surface);
+    o.level = 0.0;
+    let cpu = Mesher::new(&model, domain, o)
+        .expect("a mesher")
+        .mesh()
+        .expect("the CPU mesh");
+    let scene = Scene {
+        meshes: vec![MeshItem::new(SurfaceMesh {
+            positions: cpu.positions,
+            normals: cpu.normals,
+            indices: cpu.triangles.into_iter().flatten().collect(),
+        })],
+        style: embed::style(),
+        ..Scene::default()
+    };
+    let camera = embed::camera(&model, w, h).expect("the camera");
+    let settings = RenderSettings {
+        background: Background::Color(embed::BACKGROUND),
+        antialias: Antialias::Off,
+        ..RenderSettings::new(w, h)
+    };
+    let want = reference::ray_cast(&scene, &camera, &settings);
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("render-tests");
+    std::fs::create_dir_all(&dir).expect("a directory for the pictures");
+    out.image.save_png(&dir.join("embed_gpu.png")).expect("saved");
+    want.save_png(&dir.join("embed_cpu.png")).expect("saved");
+    let (mut sum, mut over) = (0.0, 0usize);
+    for (p, q) in out.image.rgba.chunks(4).zip(want.rgba.chunks(4)) {
+        sum += (0..4).map(|k| (p[k] as f64 - q[k] as f64).powi(2)).sum::<f64>();
+        over += (0..4).any(|k| p[k].abs_diff(q[k]) > 8) as usize;
+    }
+    let n = (w * h) as f64;
+    let (rms, over8) = ((sum / (4.0 * n)).sqrt(), over as f64 / n);
+    eprintln!("embed: rms {rms:.3}, {:.3}% of pixels over 8 levels", 100.0 * over8);
+    // tests/render.rs holds its renderer to rms 2 and 1% of pixels over 8 levels; here the
+    // meshes differ by f32 against f64 samples as well, which moves silhouettes by a pixel.
+    assert!(
+        rms <= 2.0 && over8 <= 0.01,
+        "embed: rms {rms:.3}, {:.2}% over 8 levels",
+        100.0 * over8
+    );
+    let distinct: std::collections::HashSet<&[u8]> = out.image.rgba.chunks(4).collect();
+    assert!(distinct.len() > 50, "the picture is nearly blank");
 }
