@@ -13,7 +13,7 @@ use std::sync::OnceLock;
 use cand_gpu::atoms::foci::{self, Candidate, Kind, Search};
 use cand_gpu::atoms::write::{write_file, write_file_from, AtomBatches};
 use cand_gpu::atoms::{build, Atom, AtomFormat, Crystal, Supercell};
-use cand_gpu::gpu::{Engine, EngineOptions, GpuField, GpuFoci, GpuSupercell};
+use cand_gpu::gpu::{DeviceAtoms, Engine, EngineOptions, GpuField, GpuFoci, GpuSupercell, KernelForm};
 use cand_gpu::model::{AtomsSpec, Binary, Expr, Extremum, FociField, PeriodicSurface, Term};
 use cand_gpu::{Domain, Model};
 use common::{seed, Rng};
@@ -25,6 +25,8 @@ struct Gpu {
     engine: Engine,
     foci: GpuFoci,
     supercell: GpuSupercell,
+    /// The supercell kernel in each form ([`KernelForm::ALL`]), whatever the adapter.
+    forms: Vec<(KernelForm, GpuSupercell)>,
 }
 
 fn gpu() -> Option<&'static Gpu> {
@@ -36,6 +38,16 @@ fn gpu() -> Option<&'static Gpu> {
         common::open_engine(&EngineOptions::from_env()).map(|engine| Gpu {
             foci: GpuFoci::new(&engine).expect("the foci kernels compile"),
             supercell: GpuSupercell::new(&engine).expect("the supercell kernel compiles"),
+            forms: KernelForm::ALL
+                .iter()
+                .map(|&f| {
+                    let e = engine.with_kernel_form(f);
+                    (
+                        f,
+                        GpuSupercell::new(&e).expect("the supercell kernel compiles in each form"),
+                    )
+                })
+                .collect(),
             engine,
         })
     })
@@ -337,12 +349,15 @@ fn a_gpu_shaped_engine_with_staging_readbacks_agrees_too() {
     let base = Engine::from_device(device, queue);
     let config = cand_gpu::gpu::plan::KernelConfig {
         workgroup: 64.min(base.limits().max_compute_invocations_per_workgroup),
+        // The kernels' GPU shape too, so their stores go through staging copies as on a GPU.
+        form: KernelForm::Hardware,
         ..base.kernel_config().clone()
     };
     let engine = base.with_kernel_config(config);
     let other = Gpu {
         foci: GpuFoci::new(&engine).expect("the foci kernels compile"),
         supercell: GpuSupercell::new(&engine).expect("the supercell kernel compiles"),
+        forms: Vec::new(),
         engine,
     };
     seeded("a_gpu_shaped_engine_with_staging_readbacks_agrees_too", |rng| {
@@ -514,6 +529,144 @@ fn gpu_ranges_of_a_supercell_are_its_stream_bit_for_bit() {
                 }
             }
             assert!(g.supercell.stream_range(&cell, 0..n + 1, 0).is_err(), "past the end");
+        }
+    });
+}
+
+/// The atoms `range` of `cell` from `kernel`'s stream, in batches of `batch`.
+fn streamed(kernel: &GpuSupercell, cell: &Supercell, range: std::ops::Range<u64>, batch: u64) -> Vec<Atom> {
+    let mut got = Vec::new();
+    let mut stream = kernel.stream_range(cell, range, batch).unwrap();
+    while let Some(atoms) = stream.next_atoms().unwrap() {
+        got.extend_from_slice(atoms);
+    }
+    got
+}
+
+/// The bits of an atom, for equality that tells -0 from 0.
+fn bits(a: &Atom) -> (usize, [u64; 3], [u64; 3]) {
+    (a.kind, a.pos.map(f64::to_bits), a.frac.map(f64::to_bits))
+}
+
+fn assert_same_bits(got: &[Atom], want: &[Atom], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: atoms");
+    if let Some(i) = (0..got.len()).find(|&i| bits(&got[i]) != bits(&want[i])) {
+        let differing = (0..got.len()).filter(|&i| bits(&got[i]) != bits(&want[i])).count();
+        panic!(
+            "{what}: {differing} atoms differ, the first is {i}: {:?} against {:?}",
+            got[i], want[i]
+        );
+    }
+}
+
+#[test]
+fn supercell_kernel_forms_agree_bit_for_bit_on_random_crystals() {
+    let g = gpu_or_skip!();
+    seeded("supercell_kernel_forms_agree_bit_for_bit_on_random_crystals", |rng| {
+        for case in 0..16 {
+            let crystal = random_crystal(rng);
+            let reps = [0; 3].map(|_| rng.int(1, 9) as u32);
+            let cell = Supercell::new(&crystal, reps);
+            let n = cell.len();
+            let (a, b) = (rng.below(n + 1), rng.below(n + 1));
+            let range = if rng.int(0, 2) == 0 { 0..n } else { a.min(b)..a.max(b) };
+            let batch = [0, 1, 7, rng.int(2, 500) as u64][rng.int(0, 3) as usize];
+            let what = format!("case {case}: {reps:?}, atoms {range:?}, batch {batch}, {crystal:?}");
+            let (_, software) = &g.forms[0];
+            let want = streamed(software, &cell, range.clone(), batch);
+            for (form, kernel) in &g.forms[1..] {
+                // Another batch size: batches must not matter either.
+                let other = [0, 3, rng.int(2, 300) as u64][rng.int(0, 2) as usize];
+                let got = streamed(kernel, &cell, range.clone(), other);
+                assert_same_bits(
+                    &got,
+                    &want,
+                    &format!("{form:?} form (batch {other}) against software, {what}"),
+                );
+                for (i, a) in got.iter().enumerate() {
+                    let at = range.start + i as u64;
+                    check_atom(
+                        &crystal,
+                        &cell,
+                        at,
+                        a,
+                        &cell.atom(at),
+                        &format!("{form:?} form, {what}"),
+                    );
+                }
+            }
+        }
+    });
+}
+
+/// The bytes of `buffer` after `encoder` runs, copied back by the test itself (as an
+/// application would).
+fn submit_and_read(engine: &Engine, mut encoder: wgpu::CommandEncoder, buffer: &wgpu::Buffer, bytes: u64) -> Vec<u8> {
+    let device = engine.device();
+    let size = bytes.max(4).next_multiple_of(4);
+    let staging = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("test readback"),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, size.min(buffer.size()));
+    engine.queue().submit([encoder.finish()]);
+    staging.slice(..).map_async(wgpu::MapMode::Read, |r| r.expect("mapped"));
+    device.poll(wgpu::PollType::wait_indefinitely()).expect("polled");
+    let out = staging.slice(..).get_mapped_range().expect("mapped range")[..bytes as usize].to_vec();
+    staging.unmap();
+    out
+}
+
+#[test]
+fn recorded_supercells_equal_their_streams_in_both_forms() {
+    let g = gpu_or_skip!();
+    // A binding limit of a few dozen atoms, so that recordings take several dispatches.
+    let small: Vec<(KernelForm, GpuSupercell)> = KernelForm::ALL
+        .iter()
+        .map(|&form| {
+            let config = cand_gpu::gpu::plan::KernelConfig {
+                max_binding: 37 * 32 * 4,
+                form,
+                ..g.engine.kernel_config().clone()
+            };
+            (form, GpuSupercell::new(&g.engine.with_kernel_config(config)).unwrap())
+        })
+        .collect();
+    seeded("recorded_supercells_equal_their_streams_in_both_forms", |rng| {
+        for case in 0..8 {
+            let crystal = random_crystal(rng);
+            let reps = [0; 3].map(|_| rng.int(1, 7) as u32);
+            let cell = Supercell::new(&crystal, reps);
+            let n = cell.len();
+            for (form, kernel) in g.forms.iter().chain(&small) {
+                // Two recordings in one encoder: a range, then the whole supercell.
+                let (a, b) = (rng.below(n + 1), rng.below(n + 1));
+                let part = a.min(b)..a.max(b);
+                let engine = &g.engine;
+                let mut encoder = engine.device().create_command_encoder(&Default::default());
+                let first = kernel.record(&mut encoder, &cell, part.clone()).unwrap();
+                let whole = kernel.record(&mut encoder, &cell, 0..n).unwrap();
+                assert!(whole.buffer.usage().contains(DeviceAtoms::USAGE));
+                assert_eq!((first.first, first.count), (part.start, part.end - part.start));
+                let what = format!("case {case}, {form:?} form: {reps:?}, {crystal:?}");
+                let bytes = submit_and_read(engine, encoder, &whole.buffer, n * 32);
+                let got = DeviceAtoms::decode(&bytes, crystal.kinds.len()).unwrap();
+                assert_same_bits(
+                    &got,
+                    &streamed(kernel, &cell, 0..n, 0),
+                    &format!("recorded whole, {what}"),
+                );
+                let encoder = engine.device().create_command_encoder(&Default::default());
+                let bytes = submit_and_read(engine, encoder, &first.buffer, first.count * 32);
+                let got = DeviceAtoms::decode(&bytes, crystal.kinds.len()).unwrap();
+                assert_same_bits(
+                    &got,
+                    &streamed(kernel, &cell, part.clone(), 5),
+                    &format!("recorded {part:?}, {what}"),
+                );
+            }
         }
     });
 }

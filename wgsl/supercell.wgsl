@@ -4,6 +4,14 @@
 // (computed in f64 on the host): every term is bounded by the supercell's extent, so the f32
 // error is a few units in the last place of that extent, not of the atom count.
 //
+// Two entry points compute the same atoms, bit for bit (the same expressions on the same
+// integers), and differ in how they spread them over lanes (gpu::KernelForm):
+// * `supercell` (software form, CPU adapters): RUN consecutive atoms per lane, stepped like an
+//   odometer from one split index;
+// * `supercell_words` (hardware form, GPUs): one vec4 word per lane, so consecutive lanes
+//   store consecutive words and each store instruction of a workgroup writes one contiguous
+//   span; every lane splits its atom's index itself.
+//
 // The host prepends WG (lanes per workgroup), RUN (atoms per lane), NKIND and NSITE (room in
 // the uniform arrays of kinds and sites). Mirrors gpu::supercell::{CellParams, KindRange,
 // BasisSite, RawAtom}.
@@ -56,6 +64,18 @@ struct RawAtom {
 // BELOW_ONE, the largest f32 below 1, is prepended by src/gpu/supercell.rs with RUN, NKIND
 // and NSITE: fractions stay in [0, 1) as on the CPU.
 
+// The last kind that starts at or before atom n (kinds without sites start where the next one
+// does), as Supercell::atom's partition point.
+fn kind_of(n: u32) -> u32 {
+    var kind = 0u;
+    for (var k = 1u; k < params.reps.w; k++) {
+        if (kinds[k].start <= n) {
+            kind = k;
+        }
+    }
+    return kind;
+}
+
 @compute @workgroup_size(WG)
 fn supercell(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     // Each lane writes a run of RUN consecutive atoms: it splits its first index once and
@@ -67,15 +87,8 @@ fn supercell(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     }
     let end = min(t0 + RUN, params.count);
     let n = params.first + t0;
-    // The last kind that starts at or before n (kinds without sites start where the next one
-    // does), as Supercell::atom's partition point.
     let nk = params.reps.w;
-    var kind = 0u;
-    for (var k = 1u; k < nk; k++) {
-        if (kinds[k].start <= n) {
-            kind = k;
-        }
-    }
+    var kind = kind_of(n);
     var r = kinds[kind];
     let local = n - r.start;
     let cell = local / r.sites;
@@ -115,5 +128,34 @@ fn supercell(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
             kind++;
         }
         r = kinds[min(kind, nk - 1u)];
+    }
+}
+
+// The hardware form: lane w writes vec4 w of the batch, the position (even w) or the fraction
+// (odd w) of atom w / 2, from that atom's index alone. The expressions are those of
+// `supercell`, so the words are the same bits.
+@compute @workgroup_size(WG)
+fn supercell_words(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let w = gid.x + gid.y * groups.x * WG;
+    let t = w >> 1u;
+    if (t >= params.count) {
+        return;
+    }
+    let n = params.first + t;
+    let kind = kind_of(n);
+    let r = kinds[kind];
+    let local = n - r.start;
+    let cell = local / r.sites;
+    let site = local % r.sites;
+    let reps = params.reps.xyz;
+    let idx = vec3<u32>(cell / (reps.y * reps.z), cell / reps.z % reps.y, cell % reps.z);
+    let b = basis[r.first_site + site];
+    let fi = vec3<f32>(idx);
+    if ((w & 1u) == 0u) {
+        let pos = fi.x * params.a.xyz + fi.y * params.b.xyz + fi.z * params.c.xyz + b.cart.xyz;
+        atoms[w] = vec4<f32>(pos, bitcast<f32>(kind));
+    } else {
+        let frac = min((b.frac.xyz + fi) / vec3<f32>(reps), vec3<f32>(BELOW_ONE));
+        atoms[w] = vec4<f32>(frac, 0.0);
     }
 }

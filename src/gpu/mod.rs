@@ -67,4 +67,4 @@ pub use foci::{GpuFoci, GpuFociError};
 pub use mc::{GpuMarcher, SlabField};
 pub use plan::{KernelConfig, KernelForm};
 pub use points::GpuPoints;
-pub use supercell::{GpuAtoms, GpuRanges, GpuSupercell};
+pub use supercell::{DeviceAtoms, GpuAtoms, GpuRanges, GpuSupercell};
