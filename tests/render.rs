@@ -9,13 +9,15 @@
 //!
 //! Every image is also written to `target/render-tests/` for a look.
 
+mod common;
+
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard, OnceLock};
 use std::time::Instant;
 
 use cand_gpu::atoms::bonds::neighbours;
 use cand_gpu::atoms::Crystal;
-use cand_gpu::gpu::{Engine, EngineOptions, GpuError};
+use cand_gpu::gpu::{Engine, EngineOptions, GpuError, KernelForm};
 use cand_gpu::render::{
     self, reference, Antialias, Background, Camera, Color, DepthCue, Image, Lattice, MeshItem, Polylines, Projection,
     RenderError, RenderSettings, Renderer, Scene, Style, SurfaceMesh, View,
@@ -526,6 +528,79 @@ fn culling_does_not_change_the_picture() {
             d.rms,
             d.first
         );
+    }
+}
+
+/// The renderer's engine in `form`, whatever the adapter's type.
+fn renderer_in(r: &Renderer, form: KernelForm) -> Renderer {
+    Renderer::new(&r.engine().with_kernel_form(form)).expect("the renderer's pipelines compile")
+}
+
+#[test]
+fn both_culling_forms_draw_the_same_blocks_and_picture() {
+    let r = renderer_or_skip!();
+    let mut forms = KernelForm::ALL.map(|f| renderer_in(&r, f));
+    drop(r);
+    let s = common::seed();
+    let mut rng = common::Rng(s);
+    for case in 0..6 {
+        let cells = rng.int(5, 18) as u32;
+        let mut scene = if case % 2 == 0 {
+            small_scene(cells)
+        } else {
+            render::default_scene(cells, None, &View::parse("111").unwrap()).unwrap()
+        };
+        if case == 3 {
+            scene.lines = lines_scene().lines;
+        }
+        let dir = loop {
+            let d = [0; 3].map(|_| rng.int(-4, 4));
+            if d != [0; 3] {
+                break d;
+            }
+        };
+        let view_text = format!("{} {} {}", dir[0], dir[1], dir[2]);
+        let projection = if rng.int(0, 1) == 0 {
+            Projection::Orthographic
+        } else {
+            Projection::Perspective {
+                fov_y: rng.range(20.0, 50.0),
+            }
+        };
+        let (w, h) = (rng.int(120, 260) as u32, rng.int(90, 200) as u32);
+        let camera = scene
+            .camera(&View::parse(&view_text).unwrap(), projection, w, h)
+            .unwrap();
+        let what =
+            format!("case {case} (CAND_TEST_SEED={s}): {cells}³ cells, view {view_text}, {projection:?}, {w}×{h}");
+        let mut images = Vec::new();
+        for r in forms.iter_mut() {
+            let gpu_scene = r.upload(&scene).unwrap();
+            images.push(r.render(&gpu_scene, &camera, &RenderSettings::new(w, h)).unwrap());
+        }
+        let [(soft, ts), (hard, th)] = [images.remove(0), images.remove(0)];
+        let gpu_scene = forms[1].upload(&scene).unwrap();
+        let all = RenderSettings {
+            cull: false,
+            ..RenderSettings::new(w, h)
+        };
+        let (full, _) = forms[1].render(&gpu_scene, &camera, &all).unwrap();
+        eprintln!(
+            "{what}: software {} of {} atoms in {} rounds, hardware {} in {} passes",
+            ts.atoms_drawn, ts.atoms_total, ts.cull_rounds, th.atoms_drawn, th.cull_rounds
+        );
+        save(&hard, &format!("cull_forms_{case}"));
+        // The forms decide block for block alike: the same atoms drawn, the same picture.
+        assert_eq!(th.atoms_drawn, ts.atoms_drawn, "{what}: atoms drawn");
+        for (name, other) in [("the software form", &soft), ("no culling", &full)] {
+            let d = diff(&hard, other);
+            assert!(
+                d.rms < 0.5 && d.over8 < 0.001,
+                "{what}: the hardware form differs from {name}: rms {}, first {:?}",
+                d.rms,
+                d.first
+            );
+        }
     }
 }
 

@@ -42,7 +42,12 @@
 //!
 //! A software rasteriser pays for every fragment, so an opaque lattice seen from outside is
 //! drawn in layers from its visible faces, and deeper blocks only where occlusion queries
-//! show them visible (see [`plan`]): the picture is the same as drawing every atom.
+//! show them visible (see [`plan`]): the picture is the same as drawing every atom. The
+//! engine's [`crate::gpu::KernelForm`] says who reads the queries: in the software form (CPU
+//! adapters) the host, after each layer, which costs a round trip per layer but stops as soon
+//! as the rest is hidden; in the hardware form (GPUs) a kernel on the device, which turns
+//! them into the instance counts of the next layer's indirect draws, so every layer goes in
+//! one submission with no read-back between them. Both draw the same blocks.
 //!
 //! # Numerics
 //! f32 on the device, positions relative to the scene's centre. Against [`mod@reference`] (f64)
@@ -52,6 +57,7 @@
 pub mod bonds;
 mod culling;
 mod default;
+mod device_cull;
 mod error;
 mod geom;
 pub mod lines;

@@ -9,7 +9,7 @@ use super::error::RenderError;
 use super::geom::v;
 use super::output::{padded_row_bytes, unpad_into, Image};
 use super::plan::{Block, Tile};
-use super::renderer::{Item, RenderSettings, Renderer, AO_MAX_PIXELS};
+use super::renderer::{RenderSettings, Renderer, AO_MAX_PIXELS};
 use super::style::{Background, Color, DepthCue};
 use super::timings::{Reporter, Timings};
 use super::uniforms::{self, frame_uniform, write_mesh_uniforms};
@@ -55,8 +55,40 @@ impl Renderer {
         t.add("plan", start.elapsed());
 
         // Geometry passes: the outer layer, then every deeper layer's visible blocks, until
-        // the box of what is left is hidden.
+        // the box of what is left is hidden; decided on the device in the hardware form.
         let start = Instant::now();
+        if cull.layers() > 1 && self.culls_on_device() {
+            let (passes, drawn) = self.geometry_on_device(p, scene, &cull, background, true)?;
+            t.cull_rounds += passes - 1;
+            t.atoms_drawn += drawn.unwrap_or(0);
+        } else {
+            self.geometry_on_host(p, scene, &cull, background, t)?;
+        }
+        self.final_pass(p, scene, camera)?;
+        // Waiting here keeps the draw's time in "draw" when there was no final pass to wait for.
+        self.engine.inner.wait("drawing", None)?;
+        t.add("draw", start.elapsed());
+
+        let start = Instant::now();
+        self.post_pass(p, scene, camera, settings, tile, ss)?;
+        t.add("post", start.elapsed());
+
+        let start = Instant::now();
+        self.read_tile(tile, image)?;
+        t.add("readback", start.elapsed());
+        Ok(())
+    }
+
+    /// The software form of culling: one submission per layer, and a read-back of its
+    /// queries that decides the next layer's blocks.
+    fn geometry_on_host(
+        &mut self,
+        p: usize,
+        scene: &GpuScene,
+        cull: &Culling,
+        background: wgpu::Color,
+        t: &mut Timings,
+    ) -> Result<(), RenderError> {
         let mut draws = cull.first_layer();
         let mut pass = 0;
         let mut first = true;
@@ -66,7 +98,7 @@ impl Renderer {
         let outcome = loop {
             let (queries, untested) = cull.queries_after(pass);
             t.atoms_drawn += draws.iter().map(|b| b.cells() * cull.sites as u64).sum::<u64>();
-            let results = match self.geometry_pass(p, scene, &cull, &draws, &queries, first, background) {
+            let results = match self.geometry_pass(p, scene, cull, &draws, &queries, first, background) {
                 Ok(r) => r,
                 Err(e) => break Err(e),
             };
@@ -91,20 +123,7 @@ impl Renderer {
         };
         report.finish(layers);
         self.progress = sink;
-        outcome?;
-        self.final_pass(p, scene, camera)?;
-        // Waiting here keeps the draw's time in "draw" when there was no final pass to wait for.
-        self.engine.inner.wait("drawing", None)?;
-        t.add("draw", start.elapsed());
-
-        let start = Instant::now();
-        self.post_pass(p, scene, camera, settings, tile, ss)?;
-        t.add("post", start.elapsed());
-
-        let start = Instant::now();
-        self.read_tile(tile, image)?;
-        t.add("readback", start.elapsed());
-        Ok(())
+        outcome
     }
 
     /// One geometry pass: opaque meshes and the lines (first pass only), the atoms and bonds of
@@ -120,21 +139,11 @@ impl Renderer {
         first: bool,
         background: wgpu::Color,
     ) -> Result<Vec<u64>, RenderError> {
-        let items: Vec<Item> = draws
-            .iter()
-            .map(|&b| Item {
-                block: b,
-                uniform: cull.uniform(b),
-            })
-            .chain(queries.iter().map(|&b| Item {
-                block: b,
-                uniform: cull.uniform(b),
-            }))
-            .collect();
+        let items = draws.len() + queries.len();
         // The lines are drawn once, in the first pass, with their own frame and a block of
         // their own after the items'.
         let lines = scene.lines.as_ref().filter(|_| first);
-        let mut uniforms_out: Vec<uniforms::Block> = items.iter().map(|it| it.uniform).collect();
+        let mut uniforms_out: Vec<uniforms::Block> = draws.iter().chain(queries).map(|&b| cull.uniform(b)).collect();
         if let Some(l) = lines {
             uniforms_out.push(uniforms::line_block(l.ball_count));
         }
@@ -147,8 +156,15 @@ impl Renderer {
         }
         let bind = self.bind_group(scene, &blocks);
         let line_bind = lines.map(|l| self.bind_group_of(&l.frame, &blocks, &l.balls, &l.segments, scene));
-        let pipes = &self.pipelines[p];
-        let targets = self.targets.as_ref().expect("targets are allocated before a pass");
+        let direct: Vec<(usize, Block)> = draws.iter().copied().enumerate().collect();
+        let tested: Vec<usize> = (draws.len()..items).collect();
+        let plan = PassDraws {
+            first,
+            direct: &direct,
+            indirect: &[],
+            queries: &tested,
+            lines: items,
+        };
         let inner = &self.engine.inner;
         let nq = queries.len() as u32;
         let what = format!(
@@ -161,81 +177,16 @@ impl Renderer {
             let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("cand-gpu render geometry"),
             });
-            {
-                let mut rp = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("cand-gpu render geometry pass"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: targets.msaa.as_ref().unwrap_or(&targets.color),
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: if first {
-                                wgpu::LoadOp::Clear(background)
-                            } else {
-                                wgpu::LoadOp::Load
-                            },
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &targets.depth,
-                        depth_ops: Some(wgpu::Operations {
-                            load: if first {
-                                wgpu::LoadOp::Clear(1.0)
-                            } else {
-                                wgpu::LoadOp::Load
-                            },
-                            store: wgpu::StoreOp::Store,
-                        }),
-                        stencil_ops: None,
-                    }),
-                    timestamp_writes: None,
-                    occlusion_query_set: (nq > 0).then_some(&self.queries.set),
-                    multiview_mask: None,
-                });
-                if first {
-                    rp.set_pipeline(&pipes.mesh_opaque);
-                    for m in scene.meshes.iter().filter(|m| m.item.opacity >= 1.0) {
-                        draw_mesh(&mut rp, &bind, scene, m);
-                    }
-                }
-                let offset = |i: usize| (i * stride) as u32;
-                let mesh0 = 0u32;
-                if let (Some(l), Some(lb)) = (lines, &line_bind) {
-                    let at = offset(items.len());
-                    rp.set_pipeline(&pipes.atoms);
-                    rp.set_bind_group(0, lb, &[at, mesh0]);
-                    rp.draw(0..4, 0..l.ball_count);
-                    if l.segment_count > 0 {
-                        rp.set_pipeline(&pipes.bonds);
-                        rp.set_bind_group(0, lb, &[at, mesh0]);
-                        rp.draw(0..36, 0..l.segment_count);
-                    }
-                }
-                if cull.sites > 0 {
-                    rp.set_pipeline(&pipes.atoms);
-                    for (i, it) in items[..draws.len()].iter().enumerate() {
-                        rp.set_bind_group(0, &bind, &[offset(i), mesh0]);
-                        rp.draw(0..4, 0..(it.block.cells() * cull.sites as u64) as u32);
-                    }
-                }
-                if cull.bonds > 0 {
-                    rp.set_pipeline(&pipes.bonds);
-                    for (i, it) in items[..draws.len()].iter().enumerate() {
-                        rp.set_bind_group(0, &bind, &[offset(i), mesh0]);
-                        rp.draw(0..36, 0..(it.block.cells() * cull.bonds as u64) as u32);
-                    }
-                }
-                if nq > 0 {
-                    rp.set_pipeline(&pipes.cull);
-                    for q in 0..queries.len() {
-                        rp.set_bind_group(0, &bind, &[offset(draws.len() + q), mesh0]);
-                        rp.begin_occlusion_query(q as u32);
-                        rp.draw(0..36, 0..1);
-                        rp.end_occlusion_query();
-                    }
-                }
-            }
+            self.record_geometry(
+                &mut encoder,
+                p,
+                scene,
+                cull,
+                (&bind, line_bind.as_ref()),
+                &plan,
+                background,
+                None,
+            );
             if nq > 0 {
                 encoder.resolve_query_set(&self.queries.set, 0..nq, &self.queries.resolve, 0);
                 encoder.copy_buffer_to_buffer(&self.queries.resolve, 0, &self.queries.staging, 0, nq as u64 * 8);
@@ -254,6 +205,108 @@ impl Renderer {
             bytemuck::pod_collect_to_vec::<u8, u64>,
         )?;
         Ok(results)
+    }
+
+    /// Records one geometry render pass: opaque meshes and the lines (first pass only, which
+    /// also clears the targets), the atoms and bonds of the blocks `d` draws, outright or from
+    /// the arguments in `args` (two `DrawIndirectArgs` per slot: atoms, then bonds), then the
+    /// occlusion boxes of `d.queries`, query `i` for box `i`.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn record_geometry(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        p: usize,
+        scene: &GpuScene,
+        cull: &Culling,
+        (bind, line_bind): (&wgpu::BindGroup, Option<&wgpu::BindGroup>),
+        d: &PassDraws,
+        background: wgpu::Color,
+        args: Option<&wgpu::Buffer>,
+    ) {
+        let pipes = &self.pipelines[p];
+        let targets = self.targets.as_ref().expect("targets are allocated before a pass");
+        let stride = self.block_stride as usize;
+        let nq = d.queries.len() as u32;
+        let first = d.first;
+        let mut rp = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("cand-gpu render geometry pass"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: targets.msaa.as_ref().unwrap_or(&targets.color),
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: if first {
+                        wgpu::LoadOp::Clear(background)
+                    } else {
+                        wgpu::LoadOp::Load
+                    },
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: self.depth_view(),
+                depth_ops: Some(wgpu::Operations {
+                    load: if first {
+                        wgpu::LoadOp::Clear(1.0)
+                    } else {
+                        wgpu::LoadOp::Load
+                    },
+                    store: wgpu::StoreOp::Store,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: (nq > 0).then_some(&self.queries.set),
+            multiview_mask: None,
+        });
+        if first {
+            rp.set_pipeline(&pipes.mesh_opaque);
+            for m in scene.meshes.iter().filter(|m| m.item.opacity >= 1.0) {
+                draw_mesh(&mut rp, bind, scene, m);
+            }
+        }
+        let offset = |i: usize| (i * stride) as u32;
+        let mesh0 = 0u32;
+        if let (Some(l), Some(lb), true) = (&scene.lines, line_bind, first) {
+            let at = offset(d.lines);
+            rp.set_pipeline(&pipes.atoms);
+            rp.set_bind_group(0, lb, &[at, mesh0]);
+            rp.draw(0..4, 0..l.ball_count);
+            if l.segment_count > 0 {
+                rp.set_pipeline(&pipes.bonds);
+                rp.set_bind_group(0, lb, &[at, mesh0]);
+                rp.draw(0..36, 0..l.segment_count);
+            }
+        }
+        // Atoms, then bonds: (pipeline, vertices per instance, items per cell, which of the
+        // slot's two argument records).
+        for (pipeline, vertices, per_cell, which) in
+            [(&pipes.atoms, 4, cull.sites, 0), (&pipes.bonds, 36, cull.bonds, 1)]
+        {
+            if per_cell == 0 {
+                continue;
+            }
+            rp.set_pipeline(pipeline);
+            for &(u, b) in d.direct {
+                rp.set_bind_group(0, bind, &[offset(u), mesh0]);
+                rp.draw(0..vertices, 0..(b.cells() * per_cell as u64) as u32);
+            }
+            if let Some(args) = args {
+                for &(u, slot) in d.indirect {
+                    rp.set_bind_group(0, bind, &[offset(u), mesh0]);
+                    rp.draw_indirect(args, (2 * slot as u64 + which) * DRAW_ARGS_BYTES);
+                }
+            }
+        }
+        if nq > 0 {
+            rp.set_pipeline(&pipes.cull);
+            for (q, &u) in d.queries.iter().enumerate() {
+                rp.set_bind_group(0, bind, &[offset(u), mesh0]);
+                rp.begin_occlusion_query(q as u32);
+                rp.draw(0..36, 0..1);
+                rp.end_occlusion_query();
+            }
+        }
     }
 
     /// Transparent meshes, sorted back to front, and the MSAA resolve.
@@ -460,6 +513,25 @@ impl Renderer {
         })?;
         Ok(())
     }
+}
+
+/// Bytes of one `DrawIndirectArgs` (vertex count, instance count, first vertex, first
+/// instance).
+pub(super) const DRAW_ARGS_BYTES: u64 = 16;
+
+/// What one geometry pass draws, by index into the pass's block uniforms.
+pub(super) struct PassDraws<'a> {
+    /// Opaque meshes and lines go in the first pass, which also clears the targets.
+    pub(super) first: bool,
+    /// Blocks drawn outright: the index of their uniform, and their cells.
+    pub(super) direct: &'a [(usize, Block)],
+    /// Blocks drawn from arguments the device wrote: the index of their uniform and their
+    /// slot in the arguments buffer.
+    pub(super) indirect: &'a [(usize, u32)],
+    /// Occlusion boxes, one query each: the index of their uniform.
+    pub(super) queries: &'a [usize],
+    /// The index of the lines' uniform (drawn in the first pass).
+    pub(super) lines: usize,
 }
 
 fn draw_mesh(rp: &mut wgpu::RenderPass<'_>, bind: &wgpu::BindGroup, scene: &GpuScene, m: &super::upload::GpuMesh) {

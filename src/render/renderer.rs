@@ -9,7 +9,7 @@ use std::time::Instant;
 use super::error::RenderError;
 use super::output::{padded_row_bytes, Image};
 use super::pipelines::{Layouts, Pipelines, COLOR_FORMAT, DEPTH_FORMAT, OUTPUT_FORMAT};
-use super::plan::{self, Block};
+use super::plan;
 use super::scene::Scene;
 use super::shaders::Variant;
 use super::style::{Background, Color, DepthCue};
@@ -106,6 +106,8 @@ pub struct Renderer {
     pub(super) queries: Queries,
     pub(super) post: wgpu::Buffer,
     pub(super) progress: Option<ProgressFn>,
+    /// The kernel of the hardware form of culling, compiled on first use.
+    pub(super) cull_args: Option<super::device_cull::CullArgs>,
 }
 
 /// Render targets for one tile size.
@@ -123,12 +125,6 @@ pub(super) struct Queries {
     pub(super) set: wgpu::QuerySet,
     pub(super) resolve: wgpu::Buffer,
     pub(super) staging: wgpu::Buffer,
-}
-
-/// One draw (or query) in a pass: the block of cells and its uniform.
-pub(super) struct Item {
-    pub(super) block: Block,
-    pub(super) uniform: uniforms::Block,
 }
 
 impl Renderer {
@@ -155,7 +151,10 @@ impl Renderer {
                     resolve: device.create_buffer(&wgpu::BufferDescriptor {
                         label: Some("cand-gpu render occlusion results"),
                         size: query_bytes,
-                        usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                        // Storage too: the hardware form of culling reads the results there.
+                        usage: wgpu::BufferUsages::QUERY_RESOLVE
+                            | wgpu::BufferUsages::COPY_SRC
+                            | wgpu::BufferUsages::STORAGE,
                         mapped_at_creation: false,
                     }),
                     staging: device.create_buffer(&wgpu::BufferDescriptor {
@@ -184,6 +183,7 @@ impl Renderer {
             queries,
             post,
             progress: None,
+            cull_args: None,
         };
         r.pipelines_for(r.variant(Antialias::Auto))?;
         Ok(r)
@@ -365,6 +365,15 @@ impl Renderer {
         })?;
         self.targets = Some(targets);
         Ok(())
+    }
+
+    /// The depth buffer the passes draw into.
+    pub(super) fn depth_view(&self) -> &wgpu::TextureView {
+        &self
+            .targets
+            .as_ref()
+            .expect("targets are allocated before a pass")
+            .depth
     }
 
     /// The block uniform buffer, grown to hold `n` entries.
