@@ -20,7 +20,7 @@ use cand_gpu::atoms::Crystal;
 use cand_gpu::gpu::{Engine, EngineOptions, GpuError, KernelForm};
 use cand_gpu::render::{
     self, reference, Antialias, Background, Camera, Color, DepthCue, Image, Lattice, MeshItem, Polylines, Projection,
-    RenderError, RenderSettings, Renderer, Scene, Style, SurfaceMesh, View,
+    RenderError, RenderSettings, RenderTarget, Renderer, Scene, Style, SurfaceMesh, View,
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -602,6 +602,349 @@ fn both_culling_forms_draw_the_same_blocks_and_picture() {
             );
         }
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Drawing into the caller's texture.
+
+/// The texels of `texture` (`bpp` bytes each), copied back by the test as an application would.
+fn read_texture(engine: &Engine, texture: &wgpu::Texture, bpp: u32, aspect: wgpu::TextureAspect) -> Vec<u8> {
+    let (w, h) = (texture.width(), texture.height());
+    let pitch = (w * bpp).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+    let device = engine.device();
+    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("test texture readback"),
+        size: pitch as u64 * h as u64,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    encoder.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(pitch),
+                rows_per_image: Some(h),
+            },
+        },
+        texture.size(),
+    );
+    engine.queue().submit([encoder.finish()]);
+    buffer.slice(..).map_async(wgpu::MapMode::Read, |r| r.expect("mapped"));
+    device.poll(wgpu::PollType::wait_indefinitely()).expect("polled");
+    let mapped = buffer.slice(..).get_mapped_range().expect("mapped range");
+    let mut out = Vec::with_capacity((w * h * bpp) as usize);
+    for row in mapped.chunks_exact(pitch as usize) {
+        out.extend_from_slice(&row[..(w * bpp) as usize]);
+    }
+    drop(mapped);
+    buffer.unmap();
+    out
+}
+
+/// An IEEE half as f32.
+fn half(bits: u16) -> f32 {
+    let (sign, exp, frac) = ((bits >> 15) as u32, ((bits >> 10) & 31) as i32, (bits & 1023) as f32);
+    let v = match exp {
+        0 => frac * 2f32.powi(-24),
+        31 => f32::INFINITY,
+        e => (1.0 + frac / 1024.0) * 2f32.powi(e - 15),
+    };
+    if sign == 1 {
+        -v
+    } else {
+        v
+    }
+}
+
+/// The pixels of a caller's texture of `format` as the RGBA8 of an [`Image`].
+fn as_rgba8(bytes: &[u8], format: wgpu::TextureFormat) -> Vec<u8> {
+    use wgpu::TextureFormat as F;
+    match format {
+        F::Rgba8UnormSrgb | F::Rgba8Unorm => bytes.to_vec(),
+        F::Bgra8UnormSrgb | F::Bgra8Unorm => bytes.chunks_exact(4).flat_map(|p| [p[2], p[1], p[0], p[3]]).collect(),
+        // Linear light: encoded here as the sRGB target does.
+        F::Rgba16Float => bytes
+            .chunks_exact(8)
+            .flat_map(|p| {
+                let c = [0, 1, 2, 3].map(|k| half(u16::from_le_bytes([p[2 * k], p[2 * k + 1]])));
+                [
+                    render::linear_to_srgb8(c[0]),
+                    render::linear_to_srgb8(c[1]),
+                    render::linear_to_srgb8(c[2]),
+                    (c[3].clamp(0.0, 1.0) * 255.0).round() as u8,
+                ]
+            })
+            .collect(),
+        f => panic!("no conversion for {f:?}"),
+    }
+}
+
+#[test]
+fn drawing_into_a_callers_texture_gives_the_read_back_image() {
+    let r = renderer_or_skip!();
+    let mut forms = KernelForm::ALL.map(|f| renderer_in(&r, f));
+    drop(r);
+    let s = common::seed();
+    let mut rng = common::Rng(s);
+    use wgpu::TextureFormat as F;
+    let formats = [
+        F::Rgba8UnormSrgb,
+        F::Bgra8UnormSrgb,
+        F::Rgba8Unorm,
+        F::Bgra8Unorm,
+        F::Rgba16Float,
+    ];
+    for case in 0..6 {
+        let r = &mut forms[case % 2];
+        let cells = rng.int(3, 12) as u32;
+        let scene = if case % 3 == 0 {
+            small_scene(cells.min(6))
+        } else {
+            // The default style's depth cue: the post pass reads the depth buffer.
+            let mesh = (case % 3 == 1).then(|| p_mesh(4.12, 8));
+            render::default_scene(cells, mesh, &View::parse("111").unwrap()).unwrap()
+        };
+        let (w, h) = (rng.int(64, 220) as u32, rng.int(48, 180) as u32);
+        let view = ["111", "4 3 2", "0 0 1", "-1 2 3"][rng.int(0, 3) as usize];
+        let camera = scene
+            .camera(
+                &View::parse(view).unwrap(),
+                Projection::Perspective { fov_y: 30.0 },
+                w,
+                h,
+            )
+            .unwrap();
+        let mut settings = RenderSettings::new(w, h);
+        settings.antialias = [Antialias::Auto, Antialias::Off, Antialias::Supersample2][rng.int(0, 2) as usize];
+        if rng.int(0, 3) == 0 {
+            settings.background = Background::Transparent;
+        }
+        let format = formats[rng.int(0, formats.len() as i64 - 1) as usize];
+        let own_depth = rng.int(0, 1) == 0;
+        let what = format!(
+            "case {case} (CAND_TEST_SEED={s}): {:?} form, {cells}³ cells, {w}×{h}, {:?} ({} samples), {format:?}, {} depth buffer",
+            r.engine().kernel_config().form,
+            settings.antialias,
+            r.depth_target(&settings).1,
+            if own_depth { "the caller's" } else { "the renderer's" }
+        );
+        let gpu_scene = r.upload(&scene).unwrap();
+        let (want, _) = r.render(&gpu_scene, &camera, &settings).unwrap();
+        let engine = r.engine().clone();
+        let device = engine.device();
+        let color = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("test target"),
+            size: wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let ([dw, dh], samples) = r.depth_target(&settings);
+        let depth = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("test depth"),
+            size: wgpu::Extent3d {
+                width: dw,
+                height: dh,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: samples,
+            dimension: wgpu::TextureDimension::D2,
+            format: Renderer::DEPTH_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        let (color_view, depth_view) = (
+            color.create_view(&Default::default()),
+            depth.create_view(&Default::default()),
+        );
+        let target = RenderTarget {
+            view: &color_view,
+            format,
+            depth: own_depth.then_some(&depth_view),
+        };
+        r.render_to(&gpu_scene, &camera, &settings, target).unwrap();
+        let bpp = if format == F::Rgba16Float { 8 } else { 4 };
+        let got = Image {
+            rgba: as_rgba8(&read_texture(&engine, &color, bpp, wgpu::TextureAspect::All), format),
+            ..want.clone()
+        };
+        save(&got, &format!("target_{case}"));
+        let d = diff(&got, &want);
+        eprintln!("{what}: rms {:.4}, max {}", d.rms, d.max);
+        if format.is_srgb() {
+            assert_eq!(
+                got.rgba, want.rgba,
+                "{what}: the caller's texture differs from the image"
+            );
+        } else {
+            // Encoded by the shader or here instead of by the target: a level at most.
+            assert!(d.max <= 1, "{what}: rms {}, max {}, first {:?}", d.rms, d.max, d.first);
+        }
+        // Transparent meshes leave no depth; the probe needs a single-sample buffer.
+        if own_depth && samples == 1 && scene.meshes.iter().all(|m| m.opacity >= 1.0) {
+            // What the caller's depth buffer holds: a full-screen triangle just in front of
+            // the far plane, depth-tested against it, shows where the scene is.
+            let mask = depth_mask(&engine, &depth_view, [dw, dh]);
+            let ss = dw / w;
+            let bg = |x: u32, y: u32| {
+                let p = want.pixel(x, y);
+                settings.background == Background::Transparent && p[3] == 0 || p[..3] == [255, 255, 255]
+            };
+            // A pixel none of whose samples has depth shows the bare background, exactly; and
+            // every pixel that shows the scene has a sample with depth.
+            // And the background's pixels have a sample without depth (all but a few, which
+            // the scene's colours might match).
+            let (mut wrong, mut scene_px, mut bg_px, mut bg_near) = (0, 0, 0, 0);
+            for y in 0..h {
+                for x in 0..w {
+                    let far = |k: u32| mask[((y * ss + k / ss) * dw + x * ss + k % ss) as usize] != 0;
+                    let all_far = (0..ss * ss).all(far);
+                    scene_px += usize::from(!all_far);
+                    wrong += usize::from(all_far && !bg(x, y));
+                    if bg(x, y) {
+                        bg_px += 1;
+                        bg_near += usize::from(!(0..ss * ss).any(far));
+                    }
+                }
+            }
+            assert!(scene_px > 0, "{what}: the caller's depth buffer holds no scene");
+            assert_eq!(
+                wrong, 0,
+                "{what}: pixels of the scene without depth in the caller's buffer"
+            );
+            assert!(
+                bg_near * 100 <= bg_px,
+                "{what}: {bg_near} of {bg_px} background pixels have depth in the caller's buffer"
+            );
+        }
+        // A target of the wrong size is refused before anything is drawn.
+        let small = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("test target, wrong size"),
+            size: wgpu::Extent3d {
+                width: w + 1,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        });
+        let bad = RenderTarget {
+            view: &small.create_view(&Default::default()),
+            format,
+            depth: None,
+        };
+        let err = r.render_to(&gpu_scene, &camera, &settings, bad).unwrap_err();
+        assert!(matches!(err, RenderError::Target(_)), "{what}: {err}");
+    }
+}
+
+/// Per pixel of `depth` (single-sample): 1 where a triangle at the depth just below 1 passes
+/// the `Less` test against it (nothing nearer was drawn there), else 0.
+fn depth_mask(engine: &Engine, depth: &wgpu::TextureView, [w, h]: [u32; 2]) -> Vec<u8> {
+    let device = engine.device();
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("test depth probe"),
+        source: wgpu::ShaderSource::Wgsl(
+            "@vertex fn vs(@builtin(vertex_index) v: u32) -> @builtin(position) vec4<f32> {
+                let uv = vec2<f32>(f32((v << 1u) & 2u), f32(v & 2u));
+                return vec4<f32>(uv * 2.0 - 1.0, 0.99999994, 1.0);
+            }
+            @fragment fn fs() -> @location(0) vec4<f32> { return vec4<f32>(1.0); }"
+                .into(),
+        ),
+    });
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("test depth probe"),
+        layout: None,
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: Default::default(),
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: Renderer::DEPTH_FORMAT,
+            depth_write_enabled: Some(false),
+            depth_compare: Some(wgpu::CompareFunction::Less),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::TextureFormat::R8Unorm.into())],
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    let target = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("test depth probe target"),
+        size: wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::R8Unorm,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let view = target.create_view(&Default::default());
+    let mut encoder = device.create_command_encoder(&Default::default());
+    {
+        let mut rp = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("test depth probe"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Load,
+                    store: wgpu::StoreOp::Store,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        rp.set_pipeline(&pipeline);
+        rp.draw(0..3, 0..1);
+    }
+    engine.queue().submit([encoder.finish()]);
+    read_texture(engine, &target, 1, wgpu::TextureAspect::All)
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -4,7 +4,8 @@
 // AO_SAMPLES depths within `radius` scene units on screen; neighbours nearer the camera (up
 // to a few radii, beyond which they count as unrelated foreground) darken it. Gaps between
 // atoms, the rims where spheres meet and deeper layers go dark, so a large lattice reads
-// as 3D. Spliced after the constants src/render/shaders.rs generates (SS, DEPTH_TEXTURE).
+// as 3D. Spliced after the constants src/render/shaders.rs generates (SS, DEPTH_TEXTURE,
+// ENCODE_OUTPUT).
 
 struct Post {
     viewport: vec4<f32>,
@@ -80,6 +81,19 @@ fn srgb_decode(c: vec3<f32>) -> vec3<f32> {
     return select(pow((c + 0.055) / 1.055, vec3<f32>(2.4)), c / 12.92, c <= vec3<f32>(0.04045));
 }
 
+// The value written to the output: linear for sRGB and float targets (the hardware, or the
+// application, encodes it), sRGB-encoded for linear 8- to 16-bit unorm targets, which hold
+// what a display shows. ENCODE_OUTPUT is generated per target format by
+// src/render/shaders.rs.
+fn output_color(c: vec4<f32>) -> vec4<f32> {
+    if (ENCODE_OUTPUT) {
+        let x = clamp(c.rgb, vec3<f32>(0.0), vec3<f32>(1.0));
+        let e = select(1.055 * pow(x, vec3<f32>(1.0 / 2.4)) - 0.055, x * 12.92, x <= vec3<f32>(0.0031308));
+        return vec4<f32>(e, c.a);
+    }
+    return c;
+}
+
 @fragment
 fn fs_post(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
     let p = vec2<i32>(pos.xy);
@@ -106,5 +120,5 @@ fn fs_post(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
             c = vec4<f32>(lit, c.a * (1.0 - f));
         }
     }
-    return c;
+    return output_color(c);
 }

@@ -192,10 +192,12 @@ impl CullArgs {
 
 impl Renderer {
     /// Whether this renderer culls on the device: the engine's kernels are in the hardware
-    /// form, and the backend runs indirect draws (every one but OpenGL).
+    /// form. Every adapter the engine takes runs compute shaders, and with them indirect
+    /// draws (OpenGL ES 3.1 and desktop OpenGL 4.3 have both); where OpenGL lacks query
+    /// buffers, the driver resolves the queries with a wait of its own, still without a
+    /// read-back to the host.
     pub(super) fn culls_on_device(&self) -> bool {
         self.engine.kernel_config().form == KernelForm::Hardware
-            && self.engine.adapter_info().backend != wgpu::Backend::Gl
     }
 
     /// Every geometry pass of a tile in the hardware form, in one submission: returns the

@@ -101,6 +101,10 @@ pub enum RenderError {
     #[error("cannot build the default scene: {0}")]
     Scene(String),
 
+    /// A caller's target that the renderer cannot draw into ([`super::Renderer::render_to`]).
+    #[error("cannot draw into the given texture: {0}")]
+    Target(String),
+
     /// A device failure.
     #[error(transparent)]
     Gpu(#[from] GpuError),

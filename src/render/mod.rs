@@ -81,7 +81,9 @@ pub use default::{
 };
 pub use error::RenderError;
 pub use output::{padded_row_bytes, Image, ImageFormat, JPEG_MAX_SIDE};
-pub use renderer::{Antialias, RenderSettings, Renderer, AO_MAX_PIXELS, MAX_INSTANCES_PER_DRAW, MAX_QUERIES};
+pub use renderer::{
+    Antialias, RenderSettings, RenderTarget, Renderer, AO_MAX_PIXELS, MAX_INSTANCES_PER_DRAW, MAX_QUERIES,
+};
 pub use scene::{ClipBox, Lattice, MeshItem, Polylines, Scene, SurfaceMesh, FRAME_MARGIN};
 pub use style::{
     covalent_radius, jmol_color, linear_to_srgb8, srgb_to_linear, Background, Color, DepthCue, Lighting, Style,

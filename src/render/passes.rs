@@ -18,6 +18,7 @@ use super::view::Camera;
 use crate::gpu::readback::read_mapped;
 
 impl Renderer {
+    /// Draws one tile and reads it back into `image`.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn render_tile(
         &mut self,
@@ -27,6 +28,24 @@ impl Renderer {
         settings: &RenderSettings,
         tile: &Tile,
         image: &mut Image,
+        t: &mut Timings,
+    ) -> Result<(), RenderError> {
+        self.draw_tile(p, scene, camera, settings, tile, t)?;
+        let start = Instant::now();
+        self.read_tile(tile, image)?;
+        t.add("readback", start.elapsed());
+        Ok(())
+    }
+
+    /// Draws one tile into the renderer's output texture, or into the caller's target while
+    /// [`Renderer::render_to`] has set one.
+    pub(super) fn draw_tile(
+        &mut self,
+        p: usize,
+        scene: &GpuScene,
+        camera: &Camera,
+        settings: &RenderSettings,
+        tile: &Tile,
         t: &mut Timings,
     ) -> Result<(), RenderError> {
         let start = Instant::now();
@@ -58,7 +77,9 @@ impl Renderer {
         // the box of what is left is hidden; decided on the device in the hardware form.
         let start = Instant::now();
         if cull.layers() > 1 && self.culls_on_device() {
-            let (passes, drawn) = self.geometry_on_device(p, scene, &cull, background, true)?;
+            // Counting the atoms drawn takes one read-back: only where the image comes back too.
+            let count = self.output.is_none();
+            let (passes, drawn) = self.geometry_on_device(p, scene, &cull, background, count)?;
             t.cull_rounds += passes - 1;
             t.atoms_drawn += drawn.unwrap_or(0);
         } else {
@@ -72,10 +93,6 @@ impl Renderer {
         let start = Instant::now();
         self.post_pass(p, scene, camera, settings, tile, ss)?;
         t.add("post", start.elapsed());
-
-        let start = Instant::now();
-        self.read_tile(tile, image)?;
-        t.add("readback", start.elapsed());
         Ok(())
     }
 
@@ -351,7 +368,7 @@ impl Renderer {
                         },
                     })],
                     depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &targets.depth,
+                        view: self.depth_view(),
                         depth_ops: Some(wgpu::Operations {
                             load: wgpu::LoadOp::Load,
                             store: wgpu::StoreOp::Store,
@@ -437,7 +454,7 @@ impl Renderer {
                     },
                     wgpu::BindGroupEntry {
                         binding: 2,
-                        resource: wgpu::BindingResource::TextureView(&targets.depth),
+                        resource: wgpu::BindingResource::TextureView(self.depth_view()),
                     },
                 ],
             });
@@ -448,7 +465,7 @@ impl Renderer {
                 let mut rp = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                     label: Some("cand-gpu render post pass"),
                     color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &targets.output_view,
+                        view: self.output.as_ref().map_or(&targets.output_view, |o| &o.view),
                         depth_slice: None,
                         resolve_target: None,
                         ops: wgpu::Operations {
@@ -461,7 +478,7 @@ impl Renderer {
                     occlusion_query_set: None,
                     multiview_mask: None,
                 });
-                rp.set_pipeline(&pipes.post);
+                rp.set_pipeline(self.output.as_ref().map_or(&pipes.post, |o| &o.pipeline));
                 rp.set_bind_group(0, &bind, &[]);
                 rp.draw(0..3, 0..1);
             }

@@ -275,35 +275,7 @@ impl Pipelines {
             depth(false),
             &color(Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING), all),
         )?;
-        let ms = usize::from(variant.samples > 1);
-        let output = [Some(wgpu::ColorTargetState {
-            format: OUTPUT_FORMAT,
-            blend: None,
-            write_mask: all,
-        })];
-        let post = engine.inner.scoped("cand-gpu render post pipeline", 0, || {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("cand-gpu render post pipeline"),
-                layout: Some(&layouts.post_pipeline[ms]),
-                vertex: wgpu::VertexState {
-                    module: &post_m,
-                    entry_point: Some("vs_full"),
-                    compilation_options: Default::default(),
-                    buffers: &[],
-                },
-                primitive: primitive(wgpu::PrimitiveTopology::TriangleList, None),
-                depth_stencil: None,
-                multisample: wgpu::MultisampleState::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &post_m,
-                    entry_point: Some("fs_post"),
-                    compilation_options: Default::default(),
-                    targets: &output,
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        })?;
+        let post = post_pipeline(engine, layouts, variant, OUTPUT_FORMAT, Some(post_m))?;
         Ok(Pipelines {
             variant,
             atoms,
@@ -314,6 +286,62 @@ impl Pipelines {
             post,
         })
     }
+}
+
+/// The post pass of `variant` into a target of `format`; `module` is its shader for the
+/// renderer's own output (compiled from [`shaders::source_for_output`] when `None`).
+///
+/// # Errors
+/// [`GpuError::Codegen`] for a shader naga refuses, device errors (a format that cannot be
+/// rendered to) as [`GpuError`] values.
+pub fn post_pipeline(
+    engine: &Engine,
+    layouts: &Layouts,
+    variant: Variant,
+    format: wgpu::TextureFormat,
+    module: Option<wgpu::ShaderModule>,
+) -> Result<wgpu::RenderPipeline, GpuError> {
+    let device = engine.device();
+    let module = match module {
+        Some(m) => m,
+        None => {
+            let source = shaders::source_for_output(Stage::Post, &variant, shaders::encodes_srgb(format));
+            crate::gpu::shaders::validate(Stage::Post.file(), &source)?;
+            device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(Stage::Post.file()),
+                source: wgpu::ShaderSource::Wgsl(source.into()),
+            })
+        }
+    };
+    let ms = usize::from(variant.samples > 1);
+    let output = [Some(wgpu::ColorTargetState {
+        format,
+        blend: None,
+        write_mask: wgpu::ColorWrites::ALL,
+    })];
+    engine.inner.scoped("cand-gpu render post pipeline", 0, || {
+        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("cand-gpu render post pipeline"),
+            layout: Some(&layouts.post_pipeline[ms]),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_full"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_post"),
+                compilation_options: Default::default(),
+                targets: &output,
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
+    })
 }
 
 /// naga's default capabilities leave out `early_depth_test`; the device has the feature when

@@ -108,6 +108,99 @@ pub struct Renderer {
     pub(super) progress: Option<ProgressFn>,
     /// The kernel of the hardware form of culling, compiled on first use.
     pub(super) cull_args: Option<super::device_cull::CullArgs>,
+    /// Post passes into callers' formats, made on first use.
+    pub(super) post_pipelines: Vec<(Variant, wgpu::TextureFormat, wgpu::RenderPipeline)>,
+    /// The caller's target while [`Renderer::render_to`] draws.
+    pub(super) output: Option<Output>,
+}
+
+/// A caller's texture for [`Renderer::render_to`]: where the image goes, in which format, and
+/// the depth buffer to draw with.
+#[derive(Clone, Copy, Debug)]
+pub struct RenderTarget<'a> {
+    /// The view to draw into: of a 2D texture of the settings' width × height, one sample,
+    /// with `RENDER_ATTACHMENT` usage. Every pixel is written.
+    pub view: &'a wgpu::TextureView,
+    /// The view's format (a colour format that can be rendered to). sRGB formats
+    /// (`Rgba8UnormSrgb`, `Bgra8UnormSrgb`) get the bytes [`Renderer::render`]'s image holds;
+    /// linear unorm formats (`Rgba8Unorm`, `Bgra8Unorm`, `Rgb10a2Unorm`, …) get the same
+    /// sRGB-encoded values, as a display shows them; float formats (`Rgba16Float`, …) get
+    /// linear light. Alpha is straight (not premultiplied), 1 on an opaque background.
+    pub format: wgpu::TextureFormat,
+    /// A depth buffer of the caller's to draw with, instead of the renderer's own: after the
+    /// call it holds the scene's depth (cleared to 1, then `Less` tests; the camera's
+    /// projection, so the caller can draw more into the same frame). It must be
+    /// [`Renderer::DEPTH_FORMAT`], of the size and sample count [`Renderer::depth_target`]
+    /// gives for the settings, with `RENDER_ATTACHMENT | TEXTURE_BINDING` usage.
+    pub depth: Option<&'a wgpu::TextureView>,
+}
+
+/// The caller's target during [`Renderer::render_to`].
+pub(super) struct Output {
+    pub(super) view: wgpu::TextureView,
+    pub(super) pipeline: wgpu::RenderPipeline,
+    pub(super) depth: Option<wgpu::TextureView>,
+}
+
+/// Checks a caller's target and depth buffer against what [`Renderer::render_to`] draws:
+/// `depth` is the depth buffer's size and sample count.
+fn check_target(
+    target: RenderTarget<'_>,
+    settings: &RenderSettings,
+    depth: ([u32; 2], u32),
+) -> Result<(), RenderError> {
+    let f = target.format;
+    if f.has_depth_aspect()
+        || f.has_stencil_aspect()
+        || !matches!(f.sample_type(None, None), Some(wgpu::TextureSampleType::Float { .. }))
+    {
+        return Err(RenderError::Target(format!(
+            "the format {f:?} is not a colour format of float or normalised values; use Rgba8UnormSrgb, \
+             Bgra8UnormSrgb, Rgba8Unorm, Rgba16Float or another such format"
+        )));
+    }
+    let texture = target.view.texture();
+    let size = [texture.width(), texture.height()];
+    if size != [settings.width, settings.height] || texture.sample_count() != 1 {
+        return Err(RenderError::Target(format!(
+            "the colour texture is {}×{} with {} samples; the image is {}×{} with 1 sample",
+            size[0],
+            size[1],
+            texture.sample_count(),
+            settings.width,
+            settings.height
+        )));
+    }
+    if !texture.usage().contains(wgpu::TextureUsages::RENDER_ATTACHMENT) {
+        return Err(RenderError::Target(
+            "the colour texture lacks RENDER_ATTACHMENT usage".to_string(),
+        ));
+    }
+    let Some(d) = target.depth else {
+        return Ok(());
+    };
+    let texture = d.texture();
+    let (want, samples) = depth;
+    let usage = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING;
+    let size = [texture.width(), texture.height()];
+    if texture.format() != DEPTH_FORMAT
+        || size != want
+        || texture.sample_count() != samples
+        || !texture.usage().contains(usage)
+    {
+        return Err(RenderError::Target(format!(
+            "the depth texture is {:?}, {}×{}, {} samples, {:?}; these settings need {DEPTH_FORMAT:?}, \
+             {}×{}, {samples} samples, RENDER_ATTACHMENT | TEXTURE_BINDING (see Renderer::depth_target)",
+            texture.format(),
+            size[0],
+            size[1],
+            texture.sample_count(),
+            texture.usage(),
+            want[0],
+            want[1]
+        )));
+    }
+    Ok(())
 }
 
 /// Render targets for one tile size.
@@ -184,6 +277,8 @@ impl Renderer {
             post,
             progress: None,
             cull_args: None,
+            post_pipelines: Vec::new(),
+            output: None,
         };
         r.pipelines_for(r.variant(Antialias::Auto))?;
         Ok(r)
@@ -296,6 +391,95 @@ impl Renderer {
         Ok((image, t))
     }
 
+    /// The format of a caller's depth buffer for [`Renderer::render_to`].
+    pub const DEPTH_FORMAT: wgpu::TextureFormat = DEPTH_FORMAT;
+
+    /// The size (width, height) and sample count of a caller's depth buffer for
+    /// [`Renderer::render_to`] with `settings`: the image's size times the supersampling
+    /// factor, and the MSAA samples of the antialiasing this device gives.
+    pub fn depth_target(&self, settings: &RenderSettings) -> ([u32; 2], u32) {
+        let v = self.variant(settings.antialias);
+        ([settings.width * v.ss, settings.height * v.ss], v.samples)
+    }
+
+    /// Renders `scene` as `camera` sees it into the caller's texture `target` instead of an
+    /// [`Image`]: nothing is read back (but the software form of culling reads its queries,
+    /// see [`crate::render`]), and the image is the one [`render`](Self::render) returns.
+    /// The work is submitted to the engine's queue, so the caller's later submissions see the
+    /// finished image. The image is drawn as one tile, so it must fit the device's largest
+    /// texture; [`Timings::atoms_drawn`] counts the atoms of the blocks scheduled when the
+    /// device decides the culling.
+    ///
+    /// # Errors
+    /// [`RenderError::Target`] for a target (or depth buffer) of the wrong size, sample count,
+    /// usage or format, or an image larger than one tile; otherwise as
+    /// [`render`](Self::render).
+    pub fn render_to(
+        &mut self,
+        scene: &GpuScene,
+        camera: &Camera,
+        settings: &RenderSettings,
+        target: RenderTarget<'_>,
+    ) -> Result<Timings, RenderError> {
+        let mut t = Timings {
+            adapter: self.engine.adapter_info().name.clone(),
+            ..Timings::default()
+        };
+        t.atoms_total = scene.atoms();
+        let variant = self.variant(settings.antialias);
+        let p = t.time("pipelines", || self.pipelines_for(variant))?;
+        let start = Instant::now();
+        let guard = if matches!(scene.depth_cue, DepthCue::Ssao { .. }) {
+            AO_MAX_PIXELS
+        } else {
+            0
+        };
+        let limit = self.engine.limits().max_texture_dimension_2d;
+        let tiles = plan::tiles(settings.width, settings.height, limit, None, variant.ss, guard)?;
+        let [tile] = tiles.tiles[..] else {
+            return Err(RenderError::Target(format!(
+                "a {}×{} image takes {} tiles on this device (largest texture {limit}); draw at most {}×{} \
+                 into a texture, or use Renderer::render",
+                settings.width,
+                settings.height,
+                tiles.tiles.len(),
+                limit / variant.ss,
+                limit / variant.ss
+            )));
+        };
+        check_target(target, settings, self.depth_target(settings))?;
+        let pipeline = self.post_pipeline(variant, target.format)?;
+        t.add("plan", start.elapsed());
+        self.output = Some(Output {
+            view: target.view.clone(),
+            pipeline,
+            depth: target.depth.cloned(),
+        });
+        let result = self.draw_tile(p, scene, camera, settings, &tile, &mut t);
+        self.output = None;
+        result?;
+        t.tiles = 1;
+        Ok(t)
+    }
+
+    /// The post pass of `variant` into `format`, made once.
+    fn post_pipeline(
+        &mut self,
+        variant: Variant,
+        format: wgpu::TextureFormat,
+    ) -> Result<wgpu::RenderPipeline, RenderError> {
+        if let Some((_, _, p)) = self
+            .post_pipelines
+            .iter()
+            .find(|(v, f, _)| *v == variant && *f == format)
+        {
+            return Ok(p.clone());
+        }
+        let p = super::pipelines::post_pipeline(&self.engine, &self.layouts, variant, format, None)?;
+        self.post_pipelines.push((variant, format, p.clone()));
+        Ok(p)
+    }
+
     pub(super) fn targets(&mut self, w: u32, h: u32, variant: Variant) -> Result<(), GpuError> {
         if self.targets.as_ref().is_some_and(|t| t.key == (w, h, variant)) {
             return Ok(());
@@ -367,13 +551,19 @@ impl Renderer {
         Ok(())
     }
 
-    /// The depth buffer the passes draw into.
+    /// The depth buffer the passes draw into: the caller's during [`Renderer::render_to`]
+    /// when it gave one, else the renderer's own.
     pub(super) fn depth_view(&self) -> &wgpu::TextureView {
-        &self
-            .targets
-            .as_ref()
-            .expect("targets are allocated before a pass")
-            .depth
+        match self.output.as_ref().and_then(|o| o.depth.as_ref()) {
+            Some(d) => d,
+            None => {
+                &self
+                    .targets
+                    .as_ref()
+                    .expect("targets are allocated before a pass")
+                    .depth
+            }
+        }
     }
 
     /// The block uniform buffer, grown to hold `n` entries.

@@ -71,8 +71,33 @@ impl Default for Variant {
     }
 }
 
-/// The full source of `stage` for `variant`.
+/// The full source of `stage` for `variant`, the post pass for the renderer's own output
+/// (an sRGB target, which encodes).
 pub fn source(stage: Stage, variant: &Variant) -> String {
+    source_for_output(stage, variant, false)
+}
+
+/// Whether the post pass encodes sRGB itself for a target of `format`: for linear unorm
+/// formats, which hold what a display shows; sRGB formats encode in the hardware, and float
+/// formats take linear light.
+pub fn encodes_srgb(format: wgpu::TextureFormat) -> bool {
+    use wgpu::TextureFormat as F;
+    matches!(
+        format,
+        F::R8Unorm
+            | F::Rg8Unorm
+            | F::Rgba8Unorm
+            | F::Bgra8Unorm
+            | F::Rgb10a2Unorm
+            | F::R16Unorm
+            | F::Rg16Unorm
+            | F::Rgba16Unorm
+    )
+}
+
+/// As [`source`], with the post pass encoding sRGB itself when `encode` (see
+/// [`encodes_srgb`]).
+pub fn source_for_output(stage: Stage, variant: &Variant, encode: bool) -> String {
     let mut s = String::with_capacity(COMMON.len() + 8192);
     let _ = writeln!(
         s,
@@ -89,6 +114,7 @@ pub fn source(stage: Stage, variant: &Variant) -> String {
         } else {
             "texture_2d<f32>"
         };
+        let _ = writeln!(s, "const ENCODE_OUTPUT: bool = {encode};");
         s.push_str(&POST.replace("DEPTH_TEXTURE", depth));
         return s;
     }
@@ -112,4 +138,30 @@ pub fn source(stage: Stage, variant: &Variant) -> String {
         s = s.replace("//@MASK ", "");
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_post_pass_validates_for_every_output() {
+        for samples in [1, 4] {
+            for ss in [1, 2] {
+                let v = Variant {
+                    samples,
+                    ss,
+                    conservative_depth: false,
+                };
+                for encode in [false, true] {
+                    let src = source_for_output(Stage::Post, &v, encode);
+                    assert!(src.contains(&format!("const ENCODE_OUTPUT: bool = {encode};")));
+                    crate::gpu::shaders::validate("post", &src).unwrap();
+                }
+            }
+        }
+        assert!(encodes_srgb(wgpu::TextureFormat::Bgra8Unorm));
+        assert!(!encodes_srgb(wgpu::TextureFormat::Bgra8UnormSrgb));
+        assert!(!encodes_srgb(wgpu::TextureFormat::Rgba16Float));
+    }
 }
