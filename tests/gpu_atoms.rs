@@ -13,7 +13,9 @@ use std::sync::OnceLock;
 use cand_gpu::atoms::foci::{self, Candidate, Kind, Search};
 use cand_gpu::atoms::write::{write_file, write_file_from, AtomBatches};
 use cand_gpu::atoms::{build, Atom, AtomFormat, Crystal, Supercell};
-use cand_gpu::gpu::{DeviceAtoms, Engine, EngineOptions, GpuField, GpuFoci, GpuSupercell, KernelForm};
+use cand_gpu::gpu::{
+    DeviceAtoms, DeviceCandidates, Engine, EngineOptions, GpuField, GpuFoci, GpuSupercell, KernelForm,
+};
 use cand_gpu::model::{AtomsSpec, Binary, Expr, Extremum, FociField, PeriodicSurface, Term};
 use cand_gpu::{Domain, Model};
 use common::{seed, Rng};
@@ -199,6 +201,48 @@ fn extrema_kernel_equals_the_cpu_rule_on_the_same_grid() {
             let cpu = cpu_candidates_of(&grid);
             assert!(!cpu.is_empty(), "case {case}: a periodic field has extrema");
             assert_eq!(gpu, cpu, "case {case}: {:?} at {res}", model.phi);
+        }
+    });
+}
+
+#[test]
+fn recorded_foci_kernels_equal_the_blocking_ones() {
+    let g = gpu_or_skip!();
+    seeded("recorded_foci_kernels_equal_the_blocking_ones", |rng| {
+        for case in 0..8 {
+            let model = random_model(rng, case % 2 == 1);
+            let res = rng.int(5, 32) as u32;
+            let search = foci::search(&model, &FociField::Phi, res).unwrap();
+            let phi = g.foci.sample(&search, res).unwrap();
+            let domain = phi.domain();
+            // Blocking: the Laplacian, then its candidates.
+            let rho = GpuField::new(&g.engine, domain).unwrap();
+            g.foci.laplacian(&phi, &rho).unwrap();
+            let (want, want_non_finite) = g.foci.candidates(&rho).unwrap();
+            // Recorded: both into one encoder, nothing submitted until the test does; a
+            // capacity that may be too small, so the count tells.
+            let recorded = GpuField::new(&g.engine, domain).unwrap();
+            let capacity = [want.len() as u32, rng.int(0, 3) as u32, rng.int(0, 300) as u32][rng.int(0, 2) as usize];
+            let mut encoder = g.engine.device().create_command_encoder(&Default::default());
+            g.foci.record_laplacian(&mut encoder, &phi, &recorded).unwrap();
+            let found = g.foci.record_candidates(&mut encoder, &recorded, capacity).unwrap();
+            assert!(found.buffer.usage().contains(DeviceCandidates::USAGE));
+            let bytes = submit_and_read(&g.engine, encoder, &found.buffer, found.bytes());
+            let what = format!("case {case}: {:?} at {res}, capacity {capacity}", model.phi);
+            let bits = |f: &GpuField| f.read().unwrap().iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&recorded), bits(&rho), "{what}: the recorded Laplacian");
+            let (got, non_finite) = DeviceCandidates::decode(&bytes);
+            assert_eq!(non_finite, want_non_finite, "{what}: non-finite samples");
+            match got {
+                Ok(got) => assert_eq!(got, want, "{what}: candidates"),
+                Err(count) => {
+                    assert!(
+                        count > capacity as u64,
+                        "{what}: an overflow reports more than the room"
+                    );
+                    assert_eq!(count, want.len() as u64, "{what}: the count of an overflow");
+                }
+            }
         }
     });
 }

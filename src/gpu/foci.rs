@@ -11,6 +11,12 @@
 //! times 12 n² for a finite-difference ρ); Newton refinement from either seed reaches the
 //! same focus. On the same grid the kernel and [`crate::atoms::foci::candidates`] agree
 //! exactly, ties included.
+//!
+//! # Embedding
+//! [`GpuFoci::record_laplacian`] and [`GpuFoci::record_candidates`] record the kernels into
+//! the caller's encoder and leave the candidates in a device buffer ([`DeviceCandidates`],
+//! layout documented there); [`GpuFoci::laplacian`] and [`GpuFoci::candidates`] are the same
+//! recordings, submitted and read back.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -75,6 +81,69 @@ pub struct RawCandidate {
 
 /// Bytes of the counters in front of the candidates: candidates, then non-finite samples.
 pub(crate) const COUNT_BYTES: u64 = 8;
+
+impl RawCandidate {
+    /// Bytes of one record.
+    pub const BYTES: u64 = std::mem::size_of::<RawCandidate>() as u64;
+}
+
+/// The candidates of one extrema search left on the device by [`GpuFoci::record_candidates`].
+///
+/// # Layout
+/// `buffer` starts with two `u32` counters: the candidates found, then the samples that are
+/// ±∞ or NaN. Then come `capacity` records of [`RawCandidate::BYTES`] (36) bytes, each
+/// [`RawCandidate`] (`index: u32`, `kind: u32` ([`KIND_MAX`] or [`KIND_MIN`]), `stencil:
+/// [f32; 7]`), of which the first `min(count, capacity)` are written, in no set order. A count
+/// over `capacity` means candidates were dropped: search again with room for that many.
+#[derive(Clone, Debug)]
+pub struct DeviceCandidates {
+    /// The counters and records, [`DeviceCandidates::USAGE`].
+    pub buffer: wgpu::Buffer,
+    /// Records the buffer holds.
+    pub capacity: u32,
+}
+
+impl DeviceCandidates {
+    /// The buffer's usages (at least): a storage buffer, a copy source and destination.
+    pub const USAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
+        .union(wgpu::BufferUsages::COPY_SRC)
+        .union(wgpu::BufferUsages::COPY_DST);
+
+    /// Bytes of the counters and records.
+    pub fn bytes(&self) -> u64 {
+        COUNT_BYTES + self.capacity as u64 * RawCandidate::BYTES
+    }
+
+    /// The candidates in the first bytes of a buffer of this layout (sorted by index), or
+    /// how many there were when they exceeded the capacity; and the count of non-finite
+    /// samples.
+    pub fn decode(b: &[u8]) -> (Result<Vec<Candidate>, u64>, u64) {
+        let word = |i: usize| {
+            b.get(4 * i..4 * i + 4)
+                .map_or(0, |w| u32::from_le_bytes([w[0], w[1], w[2], w[3]]))
+        };
+        let (count, non_finite) = (word(0) as u64, word(1) as u64);
+        let record = RawCandidate::BYTES as usize;
+        let room = (b.len().saturating_sub(COUNT_BYTES as usize) / record) as u64;
+        if count > room {
+            return (Err(count), non_finite);
+        }
+        let records = &b[COUNT_BYTES as usize..][..count as usize * record];
+        let mut found: Vec<Candidate> = records
+            .chunks_exact(record)
+            .map(|r| {
+                let c: RawCandidate = bytemuck::pod_read_unaligned(r);
+                Candidate {
+                    index: c.index as usize,
+                    kind: if c.kind == KIND_MAX { Kind::Max } else { Kind::Min },
+                    stencil: c.stencil.map(f64::from),
+                }
+            })
+            .collect();
+        found.sort_by_key(|c| c.index);
+        (Ok(found), non_finite)
+    }
+}
 
 /// Why a device search failed: the model cannot be searched, or the device failed.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -177,6 +246,33 @@ impl GpuFoci {
     /// [`GpuError::Model`] for fields that are not one cube of the same size, device errors.
     pub fn laplacian(&self, phi: &GpuField, rho: &GpuField) -> Result<(), GpuError> {
         let n = self.cube(phi)?;
+        let what = format!("the periodic Laplacian of a {n}³ grid");
+        let inner = &self.engine.inner;
+        let submission = inner.scoped(&what, phi.buffer().size(), || {
+            let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cand-gpu foci laplacian encoder"),
+            });
+            self.record_laplacian(&mut encoder, phi, rho)?;
+            Ok::<_, GpuError>(inner.queue.submit([encoder.finish()]))
+        })??;
+        inner.wait(&what, Some(submission))
+    }
+
+    /// Records the periodic Laplacian of `phi` into `rho` into `encoder`: nothing is
+    /// submitted, waited for or read back. [`laplacian`](Self::laplacian) is this, submitted
+    /// and waited for.
+    ///
+    /// # Errors
+    /// As [`laplacian`](Self::laplacian), but for device failures, which show when the
+    /// caller submits.
+    pub fn record_laplacian(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        phi: &GpuField,
+        rho: &GpuField,
+    ) -> Result<(), GpuError> {
+        use wgpu::util::DeviceExt;
+        let n = self.cube(phi)?;
         if rho.domain().shape() != phi.domain().shape() {
             return Err(GpuError::model("the Laplacian's output must sample the same grid as φ"));
         }
@@ -187,15 +283,19 @@ impl GpuFoci {
             capacity: 0,
             _pad: 0,
         };
-        let what = format!("the periodic Laplacian of a {n}³ grid");
         let groups = kernels::grid(
             (n as u64).pow(3),
             inner.config.workgroup,
             inner.config.max_groups_per_dim,
         )?;
-        let submission = inner.scoped(&what, phi.buffer().size(), || {
-            let uniform = kernels::uniform(inner, "cand-gpu foci params", bytemuck::bytes_of(&params));
-            let bind = inner.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        let what = format!("recording the periodic Laplacian of a {n}³ grid");
+        let bind = inner.scoped(&what, 0, || {
+            let uniform = inner.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("cand-gpu foci params"),
+                contents: bytemuck::bytes_of(&params),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            inner.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("cand-gpu foci laplacian bind group"),
                 layout: &self.laplacian.layout,
                 entries: &[
@@ -203,22 +303,16 @@ impl GpuFoci {
                     kernels::entry(1, phi.buffer(), None),
                     kernels::entry(2, rho.buffer(), None),
                 ],
-            });
-            let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("cand-gpu foci laplacian encoder"),
-            });
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("cand-gpu foci laplacian pass"),
-                    timestamp_writes: None,
-                });
-                pass.set_pipeline(&self.laplacian.pipeline);
-                pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(groups[0], groups[1], 1);
-            }
-            inner.queue.submit([encoder.finish()])
+            })
         })?;
-        inner.wait(&what, Some(submission))
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("cand-gpu foci laplacian pass"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&self.laplacian.pipeline);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups(groups[0], groups[1], 1);
+        Ok(())
     }
 
     /// The candidates of a cubic device grid (one periodic cell), in index order, and how many
@@ -238,10 +332,7 @@ impl GpuFoci {
         loop {
             match self.try_candidates(grid, n, capacity)? {
                 (_, non_finite) if non_finite > 0 => return Ok((Vec::new(), non_finite)),
-                (Ok(mut found), _) => {
-                    found.sort_by_key(|c| c.index);
-                    return Ok((found, 0));
-                }
+                (Ok(found), _) => return Ok((found, 0)),
                 // The counter says how many there are: room for all of them next time.
                 (Err(count), _) => capacity = count,
             }
@@ -257,8 +348,59 @@ impl GpuFoci {
         capacity: u64,
     ) -> Result<(Result<Vec<Candidate>, u64>, u64), GpuError> {
         let inner = &self.engine.inner;
-        let record = std::mem::size_of::<RawCandidate>() as u64;
-        let bytes = COUNT_BYTES + capacity * record;
+        let what = format!("searching a {n}³ grid for extrema");
+        let capacity = u32::try_from(capacity).map_err(|_| GpuError::TooLarge {
+            what: format!("{capacity} foci candidates"),
+            bytes: capacity * RawCandidate::BYTES,
+            limit: inner.config.max_binding,
+            kind: "binding",
+        })?;
+        let mut encoder = inner.scoped(&what, 0, || {
+            inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cand-gpu foci extrema encoder"),
+            })
+        })?;
+        let found = self.record_candidates(&mut encoder, grid, capacity)?;
+        let bytes = found.bytes();
+        let (buffer, submission) = inner.scoped(&what, bytes, || {
+            // On CPU adapters the kernel's buffer is mapped itself; else a staging copy.
+            let staging = (!inner.mappable).then(|| {
+                let staging = inner.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("cand-gpu foci candidates readback"),
+                    size: found.buffer.size(),
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                encoder.copy_buffer_to_buffer(&found.buffer, 0, &staging, 0, found.buffer.size());
+                staging
+            });
+            (
+                staging.unwrap_or_else(|| found.buffer.clone()),
+                inner.queue.submit([encoder.finish()]),
+            )
+        })?;
+        read_mapped(inner, &buffer, bytes, submission, &what, DeviceCandidates::decode)
+    }
+
+    /// Records the extrema search of a cubic device grid into `encoder`, into a new buffer
+    /// with room for `capacity` candidates, and returns it: nothing is submitted, waited for
+    /// or read back. After the caller submits, the buffer holds what
+    /// [`candidates`](Self::candidates) reads (layout in [`DeviceCandidates`]): when its
+    /// count exceeds `capacity`, search again with room for that many.
+    ///
+    /// # Errors
+    /// [`GpuError::Model`] for a grid that is not a cube, [`GpuError::TooLarge`] when the grid
+    /// or the candidates exceed one binding.
+    pub fn record_candidates(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        grid: &GpuField,
+        capacity: u32,
+    ) -> Result<DeviceCandidates, GpuError> {
+        use wgpu::util::DeviceExt;
+        let n = self.cube(grid)?;
+        let inner = &self.engine.inner;
+        let bytes = COUNT_BYTES + capacity as u64 * RawCandidate::BYTES;
         if bytes > inner.config.max_binding {
             return Err(GpuError::TooLarge {
                 what: format!("{capacity} foci candidates"),
@@ -270,65 +412,55 @@ impl GpuFoci {
         let params = SearchParams {
             n,
             pitch: grid.row_pitch() as u32,
-            capacity: capacity as u32,
+            capacity,
             _pad: 0,
         };
-        let what = format!("searching a {n}³ grid for extrema");
         let groups = kernels::grid(
             (n as u64).pow(3),
             inner.config.workgroup,
             inner.config.max_groups_per_dim,
         )?;
-        let (found, submission) = inner.scoped(&what, bytes, || {
-            let uniform = kernels::uniform(inner, "cand-gpu foci params", bytemuck::bytes_of(&params));
-            let (found, staging) = kernels::readable(inner, "cand-gpu foci candidates", bytes);
-            inner.queue.write_buffer(&found, 0, &[0u8; COUNT_BYTES as usize]);
+        let what = format!("recording the extrema search of a {n}³ grid");
+        let (buffer, bind) = inner.scoped(&what, bytes, || {
+            let uniform = inner.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("cand-gpu foci params"),
+                contents: bytemuck::bytes_of(&params),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            // Mappable as well on CPU adapters, where the blocking search maps it directly.
+            let map = if inner.mappable {
+                wgpu::BufferUsages::MAP_READ
+            } else {
+                wgpu::BufferUsages::empty()
+            };
+            let buffer = inner.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("cand-gpu foci candidates"),
+                size: bytes.max(16).next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT),
+                usage: DeviceCandidates::USAGE | map,
+                mapped_at_creation: false,
+            });
             let bind = inner.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("cand-gpu foci extrema bind group"),
                 layout: &self.extrema.layout,
                 entries: &[
                     kernels::entry(0, &uniform, None),
                     kernels::entry(1, grid.buffer(), None),
-                    kernels::entry(2, &found, None),
+                    kernels::entry(2, &buffer, None),
                 ],
             });
-            let mut encoder = inner.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("cand-gpu foci extrema encoder"),
-            });
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("cand-gpu foci extrema pass"),
-                    timestamp_writes: None,
-                });
-                pass.set_pipeline(&self.extrema.pipeline);
-                pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(groups[0], groups[1], 1);
-            }
-            if let Some(staging) = &staging {
-                encoder.copy_buffer_to_buffer(&found, 0, staging, 0, bytes.next_multiple_of(4));
-            }
-            (staging.unwrap_or(found), inner.queue.submit([encoder.finish()]))
+            (buffer, bind)
         })?;
-        read_mapped(inner, &found, bytes, submission, &what, |b| {
-            let count = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64;
-            let non_finite = u32::from_le_bytes([b[4], b[5], b[6], b[7]]) as u64;
-            if count > capacity {
-                return (Err(count), non_finite);
-            }
-            let records = &b[COUNT_BYTES as usize..][..(count * record) as usize];
-            let found = records
-                .chunks_exact(record as usize)
-                .map(|r| {
-                    let c: RawCandidate = bytemuck::pod_read_unaligned(r);
-                    Candidate {
-                        index: c.index as usize,
-                        kind: if c.kind == KIND_MAX { Kind::Max } else { Kind::Min },
-                        stencil: c.stencil.map(f64::from),
-                    }
-                })
-                .collect();
-            (Ok(found), non_finite)
-        })
+        encoder.clear_buffer(&buffer, 0, Some(COUNT_BYTES));
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("cand-gpu foci extrema pass"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.extrema.pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.dispatch_workgroups(groups[0], groups[1], 1);
+        }
+        Ok(DeviceCandidates { buffer, capacity })
     }
 
     /// The edge of a cubic grid that one binding holds.

@@ -63,7 +63,7 @@ pub use engine::{adapters_report, probe, quiet_loader, Engine, EngineOptions};
 pub use error::GpuError;
 pub use eval::GpuEvaluator;
 pub use field::GpuField;
-pub use foci::{GpuFoci, GpuFociError};
+pub use foci::{DeviceCandidates, GpuFoci, GpuFociError};
 pub use mc::{GpuMarcher, SlabField};
 pub use plan::{KernelConfig, KernelForm};
 pub use points::GpuPoints;
