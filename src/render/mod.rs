@@ -10,6 +10,9 @@
 //! * [`Renderer`]: pipelines made once per device; [`Renderer::upload`] puts a scene on the
 //!   device once; [`Renderer::render`] draws it from any camera into an [`Image`], which
 //!   [`Image::save`] writes a PNG or a JPEG atomically. Each render reports [`Timings`] per stage.
+//!   [`Renderer::render_to`] draws the same image into an application's texture instead
+//!   ([`RenderTarget`]: its view and format, and its depth buffer or the renderer's own),
+//!   with nothing read back.
 //! * [`default_scene`]: the CsCl-type lattice from the P surface's foci with one cell's P
 //!   surface; [`bench_default`] times it from model file to PNG.
 //! * [`bonds`]: the bonds to draw for a cutoff, refused before the search when the device
