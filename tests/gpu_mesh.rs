@@ -451,19 +451,24 @@ fn both_kernel_forms_make_the_same_mesh_on_random_models() {
 
 #[test]
 fn both_kernel_forms_give_the_same_volumes() {
-    use cand_gpu::gpu::{GpuMarcher, KernelForm};
+    use cand_gpu::gpu::KernelForm;
     let Some(engine) = engine() else { return };
-    let marchers = KernelForm::ALL.map(|f| GpuMarcher::new(&engine.with_kernel_form(f)).expect("a marcher"));
+    let forms = KernelForm::ALL.map(|f| std::sync::Arc::new(engine.with_kernel_form(f)));
     let seed = seed();
     let mut rng = Rng(seed);
     for _ in 0..4 {
         let model = random_model(&mut rng);
         let res = 6 + rng.below(14) as u32;
         let domain = Domain::new([1, 1, 1 + rng.below(2) as u32], [res; 3]).expect("a domain");
-        let sampled = cand_gpu::mesh::Sampled::new(&model, domain).expect("samples");
+        // One set of samples, its volumes summed by each form.
+        let sampled = [0, 1].map(|f| {
+            cand_gpu::mesh::Sampled::new(&model, domain)
+                .and_then(|s| s.with_backend(forms[f].clone()))
+                .expect("samples")
+        });
         for _ in 0..3 {
             let level = rng.range(-0.6, 0.6);
-            let [sw, hw] = [0, 1].map(|f| sampled.fraction_below_on(&marchers[f], level).expect("a fraction"));
+            let [sw, hw] = [0, 1].map(|f| sampled[f].fraction_below(level).expect("a fraction"));
             // The same triangles' volumes, summed in another order and precision: f32 noise.
             assert!(
                 (sw - hw).abs() <= 1e-6,

@@ -10,6 +10,9 @@
 //! * [`Renderer`]: pipelines made once per device; [`Renderer::upload`] puts a scene on the
 //!   device once; [`Renderer::render`] draws it from any camera into an [`Image`], which
 //!   [`Image::save`] writes a PNG or a JPEG atomically. Each render reports [`Timings`] per stage.
+//!   [`Renderer::render_to`] draws the same image into an application's texture instead
+//!   ([`RenderTarget`]: its view and format, and its depth buffer or the renderer's own),
+//!   with nothing read back.
 //! * [`default_scene`]: the CsCl-type lattice from the P surface's foci with one cell's P
 //!   surface; [`bench_default`] times it from model file to PNG.
 //! * [`bonds`]: the bonds to draw for a cutoff, refused before the search when the device
@@ -42,7 +45,12 @@
 //!
 //! A software rasteriser pays for every fragment, so an opaque lattice seen from outside is
 //! drawn in layers from its visible faces, and deeper blocks only where occlusion queries
-//! show them visible (see [`plan`]): the picture is the same as drawing every atom.
+//! show them visible (see [`plan`]): the picture is the same as drawing every atom. The
+//! engine's [`crate::gpu::KernelForm`] says who reads the queries: in the software form (CPU
+//! adapters) the host, after each layer, which costs a round trip per layer but stops as soon
+//! as the rest is hidden; in the hardware form (GPUs) a kernel on the device, which turns
+//! them into the instance counts of the next layer's indirect draws, so every layer goes in
+//! one submission with no read-back between them. Both draw the same blocks.
 //!
 //! # Numerics
 //! f32 on the device, positions relative to the scene's centre. Against [`mod@reference`] (f64)
@@ -52,6 +60,7 @@
 pub mod bonds;
 mod culling;
 mod default;
+mod device_cull;
 mod error;
 mod geom;
 pub mod lines;
@@ -75,7 +84,9 @@ pub use default::{
 };
 pub use error::RenderError;
 pub use output::{padded_row_bytes, Image, ImageFormat, JPEG_MAX_SIDE};
-pub use renderer::{Antialias, RenderSettings, Renderer, AO_MAX_PIXELS, MAX_INSTANCES_PER_DRAW, MAX_QUERIES};
+pub use renderer::{
+    Antialias, RenderSettings, RenderTarget, Renderer, AO_MAX_PIXELS, MAX_INSTANCES_PER_DRAW, MAX_QUERIES,
+};
 pub use scene::{ClipBox, Lattice, MeshItem, Polylines, Scene, SurfaceMesh, FRAME_MARGIN};
 pub use style::{
     covalent_radius, jmol_color, linear_to_srgb8, srgb_to_linear, Background, Color, DepthCue, Lighting, Style,
