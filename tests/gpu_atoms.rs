@@ -391,7 +391,7 @@ fn a_gpu_shaped_engine_with_staging_readbacks_agrees_too() {
     }))
     .expect("a device");
     let base = Engine::from_device(device, queue);
-    let config = cand_gpu::gpu::plan::KernelConfig {
+    let config = cand_gpu::gpu::KernelConfig {
         workgroup: 64.min(base.limits().max_compute_invocations_per_workgroup),
         // The kernels' GPU shape too, so their stores go through staging copies as on a GPU.
         form: KernelForm::Hardware,
@@ -670,7 +670,7 @@ fn recorded_supercells_equal_their_streams_in_both_forms() {
     let small: Vec<(KernelForm, GpuSupercell)> = KernelForm::ALL
         .iter()
         .map(|&form| {
-            let config = cand_gpu::gpu::plan::KernelConfig {
+            let config = cand_gpu::gpu::KernelConfig {
                 max_binding: 37 * 32 * 4,
                 form,
                 ..g.engine.kernel_config().clone()

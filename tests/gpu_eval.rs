@@ -9,7 +9,7 @@
 mod common;
 
 use cand_gpu::cpu::Evaluator;
-use cand_gpu::gpu::plan::KernelConfig;
+use cand_gpu::gpu::KernelConfig;
 use cand_gpu::gpu::{Engine, EngineOptions, GpuError, GpuField, GpuPoints};
 use cand_gpu::model::{presets, Binary, Expr, Extremum, PeriodicSurface, Term};
 use cand_gpu::{Domain, Tile, TilePlan};
@@ -749,7 +749,15 @@ fn near_tie(e: &Expr, s: &[PeriodicSurface], r: [f64; 3], tol: f64) -> bool {
 /// The largest |h/λ| along one axis among the surfaces `e` uses.
 fn largest_frequency(e: &Expr, s: &[PeriodicSurface]) -> f64 {
     let mut f = 0.0f64;
-    for i in cand_gpu::gpu::codegen::slots(e) {
+    fn used(e: &Expr, out: &mut Vec<usize>) {
+        if let Expr::Surface(i) = e {
+            out.push(*i);
+        }
+        e.children().into_iter().for_each(|c| used(c, out));
+    }
+    let mut slots = Vec::new();
+    used(e, &mut slots);
+    for i in slots {
         for t in &s[i].terms {
             f = t.h.iter().fold(f, |f, h| f.max((h / t.lambda).abs()));
         }

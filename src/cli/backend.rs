@@ -71,7 +71,7 @@ pub fn compute_engine(common: &Common, model: &Model, work: u64) -> anyhow::Resu
             }
             Err(e) => return Err(e.into()),
         }
-        if let Err(e) = cand_gpu::gpu::codegen::check_portable(&model.field(), &model.surfaces) {
+        if let Err(e) = cand_gpu::gpu::check_portable(&model.field(), &model.surfaces) {
             if !common.quiet {
                 eprintln!("computing on the CPU: {e}");
             }

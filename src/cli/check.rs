@@ -18,7 +18,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
     writeln!(out, "{}: ok", args.file.display())?;
     write!(out, "{}", model.summary())?;
-    if let Err(e) = cand_gpu::gpu::codegen::check_portable(&lowered.field(), &lowered.surfaces) {
+    if let Err(e) = cand_gpu::gpu::check_portable(&lowered.field(), &lowered.surfaces) {
         writeln!(
             out,
             "note: `--backend gpu` would refuse this model; the CPU samples it, as `--backend auto` does: {e}"

@@ -86,8 +86,8 @@ pub fn check(expr: &Expr, n_surfaces: usize) -> Result<(), GpuError> {
     check_nodes(expr, n_surfaces)
 }
 
-/// Checks that every GPU adapter can sample `expr` over `surfaces`: [`check`], and the limits
-/// that hold on any device ([`MAX_PARAMS`] numbers; the distinct z frequencies that fit one
+/// Checks that every GPU adapter can sample `expr` over `surfaces`: its structure, and the limits
+/// that hold on any device (`MAX_PARAMS` numbers; the distinct z frequencies that fit one
 /// 64 KiB uniform window per row). Needs no device, so `check` can say before a run whether
 /// the GPU will refuse what the CPU samples.
 ///

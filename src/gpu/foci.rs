@@ -25,7 +25,7 @@ use super::error::GpuError;
 use super::field::GpuField;
 use super::kernels::{self, Kernel};
 use super::readback::read_mapped;
-use crate::atoms::foci::{self, Candidate, FociError, Focus, Kind, Search};
+use crate::cpu::foci::{self, Candidate, FociError, Focus, Kind, Search};
 use crate::grid::Domain;
 use crate::model::{Expr, FociField, Model};
 

@@ -3,7 +3,7 @@
 //!
 //! * [`Engine`] holds a device (its own, picked by [`EngineOptions`], or the application's via
 //!   [`Engine::from_device`]), the pipeline cache and grow-only scratch buffers.
-//! * [`codegen`] turns an [`crate::Expr`] into WGSL: `fn phi` spliced into `wgsl/eval.wgsl`.
+//! * `codegen` turns an [`crate::Expr`] into WGSL: `fn phi` spliced into `wgsl/eval.wgsl`.
 //!   The source depends only on the model's structure, so models that differ only in numbers
 //!   share one compiled pipeline.
 //! * [`GpuEvaluator`] samples a [`crate::Domain`] by the separable method (no cosine per
@@ -39,7 +39,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-pub mod codegen;
+pub(crate) mod codegen;
 mod engine;
 mod error;
 mod eval;
@@ -48,7 +48,7 @@ pub mod foci;
 mod kernels;
 mod layout;
 mod mc;
-pub mod plan;
+pub(crate) mod plan;
 pub mod points;
 mod pool;
 pub(crate) mod readback;
@@ -59,6 +59,7 @@ pub(crate) mod shaders;
 pub mod supercell;
 mod tables;
 
+pub use codegen::{check_portable, check_range};
 pub use engine::{adapters_report, probe, quiet_loader, Engine, EngineOptions};
 pub use error::GpuError;
 pub use eval::GpuEvaluator;

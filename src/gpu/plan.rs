@@ -201,11 +201,6 @@ impl ModelPlan {
     pub fn coef_vec4_per_row(&self) -> u32 {
         self.groups.div_ceil(2) as u32
     }
-
-    /// Group counts per slot: part of what the kernel is compiled for.
-    pub fn group_counts(&self) -> Vec<usize> {
-        self.slots.iter().map(|s| s.kz.len()).collect()
-    }
 }
 
 /// One dispatch: a window of rows whose coefficients sit in one uniform window.

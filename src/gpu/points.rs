@@ -4,7 +4,7 @@
 //! Points have no grid, so surfaces are summed term by term, not by the separable method of
 //! [`super::GpuEvaluator`]: s = −C + Σ A cos(2π (f·r + q)) with f = h/λ and the phase q in
 //! turns, terms read from a storage buffer. Each lane takes four points, so the expression is
-//! the code generator's own `fn phi` on `vec4`s ([`super::codegen::generate`]). The gradient
+//! the code generator's own `fn phi` on `vec4`s (`codegen::generate`). The gradient
 //! comes from `fn phi_d`, generated here: forward mode on (value, ∂x, ∂y, ∂z), with the rules
 //! of [`Expr::eval_grad`] operation by operation (where min, max, abs or a difference switch
 //! branches, the gradient is that of the branch taken). Points go to the device in batches
@@ -120,7 +120,7 @@ pub fn kernel_source(workgroup: u32, nslot: usize, nparam: usize, phi: &str, bod
 /// code generator's `fn phi`, or with `gradient` values and gradients with `fn phi_d`.
 ///
 /// # Errors
-/// What [`codegen::generate`] refuses (a convolution, a kernel too large), and
+/// What `codegen::generate` refuses (a convolution, a kernel too large), and
 /// [`GpuError::Codegen`] if the WGSL fails naga's validation.
 pub fn generate(
     expr: &Expr,

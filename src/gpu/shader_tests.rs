@@ -377,7 +377,7 @@ fn the_hardware_marching_cubes_and_device_normals_kernels_validate_and_match_the
 #[test]
 fn the_marching_cubes_table_offsets_follow_the_tables() {
     use super::mc::*;
-    use crate::mesh::tables as t;
+    use crate::cpu::mc_tables as t;
     let lens = [
         t::TRI_COUNT.len(),
         t::TRI_EDGES.len() * t::MAX_TRIS,

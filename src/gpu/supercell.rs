@@ -36,8 +36,8 @@ use super::error::GpuError;
 use super::kernels::{self, Kernel};
 use super::plan::KernelForm;
 use super::readback::read_mapped;
-use crate::atoms::write::{AtomBatches, AtomRanges};
-use crate::atoms::{Atom, Supercell};
+use crate::crystal::{Atom, Supercell};
+use crate::crystal::{AtomBatches, AtomRanges};
 
 /// The supercell kernel.
 pub const SUPERCELL: &str = include_str!("../../wgsl/supercell.wgsl");

@@ -11,7 +11,7 @@
 //!
 //! Normals are computed on the device from the analytic gradient of the expression the
 //! caller names (the field's own): its points kernel ([`crate::gpu::points`]) evaluates ∇φ
-//! at each vertex, in f32, where the host's [`crate::mesh::mc::Gradient`] works in f64. Both
+//! at each vertex, in f32, where the host's [`crate::cpu::mc::Gradient`] works in f64. Both
 //! take the same point and the same rule; they differ by the points kernel's bound on the
 //! gradient divided by |∇φ|, which is f32 noise except near critical points of φ (|∇φ| → 0),
 //! where a normal is ill-defined on either side. A sheet's normals (the gradient of its
@@ -19,14 +19,14 @@
 
 use super::hardware::{self, Hw, Kernels, Slab, MODE_DEVICE};
 use super::{GpuMarcher, Params, WG};
+use crate::cpu::mc::Side;
+use crate::cpu::mc_tables::{MAX_CAP_TRIS, MAX_TRIS};
 use crate::gpu::engine::{lock, Engine, Inner};
 use crate::gpu::error::GpuError;
 use crate::gpu::kernels::{self, Kernel};
 use crate::gpu::points::{self, Batch, MAX_COORD};
 use crate::gpu::readback::read_mapped;
 use crate::gpu::GpuField;
-use crate::mesh::tables::{MAX_CAP_TRIS, MAX_TRIS};
-use crate::mesh::Side;
 use crate::model::{Expr, PeriodicSurface};
 
 const NORMALS_SOURCE: &str = include_str!("../../../wgsl/mc_normals.wgsl");

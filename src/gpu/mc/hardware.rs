@@ -25,13 +25,13 @@
 
 use super::{finish_host, reserve_mesh, unpack, Buffers, GpuMarcher, Mc, WG};
 use crate::budget::BudgetError;
+use crate::cpu::mc::{Gradient, MeshCount, Params, TileMesh};
+use crate::cpu::mc::{MeshError, Side};
 use crate::gpu::engine::Inner;
 use crate::gpu::error::GpuError;
 use crate::gpu::kernels::{self, Kernel};
 use crate::gpu::pool::Grow;
 use crate::gpu::readback::read_mapped;
-use crate::mesh::mc::{Gradient, MeshCount, Params, TileMesh};
-use crate::mesh::{MeshError, Side};
 
 /// The hardware passes, appended to `wgsl/mc.wgsl`.
 pub(super) const HW_SOURCE: &str = include_str!("../../../wgsl/mc_hw.wgsl");

@@ -17,7 +17,7 @@
 //!
 //! Both forms give the same mesh, positions bit for bit (the tests hold them so on lavapipe).
 //! Vertex normals of a mesh read back are computed on the host from the caller's
-//! [`crate::mesh::mc::Gradient`], by the same code as the CPU path: the gradient is a host
+//! [`crate::cpu::mc::Gradient`], by the same code as the CPU path: the gradient is a host
 //! object. [`GpuMarcher::record_mesh`] ([`device`]) records the hardware passes into the
 //! caller's encoder and keeps the mesh on the device, normals computed there from the
 //! expression's analytic gradient.
@@ -36,12 +36,12 @@ use super::readback::read_mapped;
 use super::scan::Scanner;
 use super::GpuEvaluator;
 use crate::budget::BudgetError;
-use crate::mesh::mc::MeshCount;
-use crate::mesh::mc::{corner_normal, edge_normal, Gradient, Params, TileMesh};
-use crate::mesh::tables::{
+use crate::cpu::mc::MeshCount;
+use crate::cpu::mc::{corner_normal, edge_normal, Gradient, Params, TileMesh};
+use crate::cpu::mc::{Key, MeshError, Side};
+use crate::cpu::mc_tables::{
     CAP_COUNT, CAP_TRIS, CORNER, EDGE_LOW, FACE_CORNERS, MAX_CAP_TRIS, MAX_TRIS, TRI_COUNT, TRI_EDGES,
 };
-use crate::mesh::{Key, MeshError, Side};
 
 /// Reserves room for exactly `n` more items in `v`: a failure is an error, never an abort.
 fn reserve<T>(v: &mut Vec<T>, n: usize, what: &'static str) -> Result<(), MeshError> {
@@ -94,7 +94,7 @@ fn assemble(tail: &str) -> String {
          const TABLE_VEC4: u32 = {TABLE_VEC4}u;\n\
          const CORNER_ITEM: u32 = {CORNER}u;\n\
          const MARGIN: f32 = {:?};\n\n",
-        crate::mesh::mc::EDGE_MARGIN as f32
+        crate::cpu::mc::EDGE_MARGIN as f32
     );
     kernels::source(&(consts + SOURCE + tail), WG)
 }
@@ -103,7 +103,7 @@ fn assemble(tail: &str) -> String {
 #[derive(Clone, Copy)]
 pub enum SlabField<'a> {
     /// Lattice planes in host memory, `(ny + 1) · (nz + 1)` values each, as
-    /// [`crate::mesh::mc::Slab`] holds them.
+    /// [`crate::cpu::mc::Slab`] holds them.
     Host(&'a [f32]),
     /// Sampled on the device. `wrap`: the field is periodic over the evaluator's domain, whose
     /// shape is the mesh's, and lattice point `shape` is sample 0; otherwise the evaluator's
@@ -284,7 +284,7 @@ impl GpuMarcher {
     }
 
     /// Meshes lattice planes `x0 .. x0 + planes` into `out` exactly as
-    /// [`crate::mesh::mc::extract`] does for the same samples: the same vertices in the same
+    /// [`crate::cpu::mc::extract`] does for the same samples: the same vertices in the same
     /// order (positions within 1e-5 cell units, computed in f32), the same triangles.
     ///
     /// # Errors
