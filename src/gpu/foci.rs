@@ -435,7 +435,10 @@ impl GpuFoci {
             };
             let buffer = inner.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("cand-gpu foci candidates"),
-                size: bytes.max(16).next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT),
+                // Room for one record at least: the binding of `Found` is never smaller than
+                // its first candidate, even with a capacity of 0.
+                size: (COUNT_BYTES + capacity.max(1) as u64 * RawCandidate::BYTES)
+                    .next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT),
                 usage: DeviceCandidates::USAGE | map,
                 mapped_at_creation: false,
             });

@@ -201,8 +201,8 @@ impl Renderer {
     }
 
     /// Every geometry pass of a tile in the hardware form, in one submission: returns the
-    /// passes recorded and, when `count` asks for it (one read-back after the last pass, not
-    /// one per layer), the atoms the indirect draws drew.
+    /// passes recorded and the atoms drawn, counted when `count` asks for it (one read-back
+    /// after the last pass, not one per layer), else those the passes may draw.
     pub(super) fn geometry_on_device(
         &mut self,
         p: usize,
@@ -210,7 +210,7 @@ impl Renderer {
         cull: &Culling,
         background: wgpu::Color,
         count: bool,
-    ) -> Result<(u32, Option<u64>), RenderError> {
+    ) -> Result<(u32, u64), RenderError> {
         use wgpu::util::DeviceExt;
         if self.cull_args.is_none() {
             self.cull_args = Some(CullArgs::new(&self.engine)?);
@@ -355,8 +355,11 @@ impl Renderer {
             (args, staging, inner.queue.submit([encoder.finish()]))
         })?;
         let passes = plan.layers.len() as u32 + 1;
+        let first: u64 = plan.first.iter().map(|(_, b)| b.cells() * cull.sites as u64).sum();
         let Some(staging) = staging else {
-            return Ok((passes, None));
+            // Not counted: every atom the passes may draw.
+            let scheduled: u64 = plan.args.iter().map(|a| a[1] as u64).sum();
+            return Ok((passes, first + scheduled));
         };
         let drawn = crate::gpu::readback::read_mapped(
             inner,
@@ -374,9 +377,8 @@ impl Renderer {
                     .sum::<u64>()
             },
         )?;
-        let first: u64 = plan.first.iter().map(|(_, b)| b.cells() * cull.sites as u64).sum();
         debug_assert_eq!(DRAW_ARGS_BYTES * 2, 32);
-        Ok((passes, Some(first + drawn)))
+        Ok((passes, first + drawn))
     }
 }
 

@@ -81,7 +81,7 @@ impl Renderer {
             let count = self.output.is_none();
             let (passes, drawn) = self.geometry_on_device(p, scene, &cull, background, count)?;
             t.cull_rounds += passes - 1;
-            t.atoms_drawn += drawn.unwrap_or(0);
+            t.atoms_drawn += drawn;
         } else {
             self.geometry_on_host(p, scene, &cull, background, t)?;
         }

@@ -11,9 +11,12 @@ pub struct Timings {
     pub stages: Vec<(&'static str, Duration)>,
     /// Atoms in the scene.
     pub atoms_total: u64,
-    /// Atoms sent to the rasteriser after culling (summed over tiles).
+    /// Atoms sent to the rasteriser after culling (summed over tiles). Where the device
+    /// decides the culling (the hardware kernel form) and nothing is read back
+    /// ([`super::Renderer::render_to`]), the atoms the passes may draw.
     pub atoms_drawn: u64,
-    /// Occlusion-culling rounds (render passes with queries read back), summed over tiles.
+    /// Occlusion-culling rounds, summed over tiles: render passes whose queries were read
+    /// back, or, where the device decides the culling, the layers tested on the device.
     pub cull_rounds: u32,
     /// Tiles the image was rendered in.
     pub tiles: u32,
