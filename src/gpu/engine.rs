@@ -58,6 +58,10 @@ pub(crate) struct Inner {
     /// The engine's one pipeline cache: every stage's pipelines by [`PipelineKey`].
     pipelines: Mutex<HashMap<PipelineKey, Vec<wgpu::ComputePipeline>>>,
     pub scratch: Mutex<Scratch>,
+    /// Grow-only buffers a stage's object left behind for the next one of its kind (by type):
+    /// a stage made once per run (a backend's marcher) then reuses the last run's device
+    /// buffers instead of allocating and growing them again.
+    parked: Mutex<HashMap<std::any::TypeId, Box<dyn std::any::Any + Send>>>,
 }
 
 impl std::fmt::Debug for Engine {
@@ -283,6 +287,7 @@ impl Engine {
                 pipeline_layout,
                 pipelines: Mutex::new(HashMap::new()),
                 scratch: Mutex::new(Scratch::default()),
+                parked: Mutex::new(HashMap::new()),
             }),
         }
     }
@@ -387,6 +392,19 @@ pub(crate) struct PipelineKey {
 }
 
 impl Inner {
+    /// What the last object of its kind [`park`](Self::park)ed, or a new `T`.
+    pub fn unpark<T: Default + Send + 'static>(&self) -> T {
+        lock(&self.parked)
+            .remove(&std::any::TypeId::of::<T>())
+            .and_then(|b| b.downcast::<T>().ok())
+            .map_or_else(T::default, |b| *b)
+    }
+
+    /// Leaves `t` for the next object of its kind on this engine.
+    pub fn park<T: Send + 'static>(&self, t: T) {
+        lock(&self.parked).insert(std::any::TypeId::of::<T>(), Box::new(t));
+    }
+
     /// The pipelines of `key`, compiled by `compile` the first time any stage asks for them.
     pub(crate) fn cached(
         &self,

@@ -216,6 +216,14 @@ pub(crate) fn table_words() -> Vec<u32> {
     w
 }
 
+impl Drop for GpuMarcher {
+    /// The buffers stay with the engine for the next marcher (see `Inner::park`).
+    fn drop(&mut self) {
+        let buffers = std::mem::take(self.buffers.get_mut().unwrap_or_else(|e| e.into_inner()));
+        self.engine.inner.park(buffers);
+    }
+}
+
 impl GpuMarcher {
     /// Compiles the passes and uploads the case tables.
     ///
@@ -259,7 +267,7 @@ impl GpuMarcher {
                 KernelForm::Software => None,
             },
             scanner,
-            buffers: Mutex::new(Buffers::default()),
+            buffers: Mutex::new(inner.unpark::<Buffers>()),
         })
     }
 
