@@ -55,6 +55,15 @@
 //! [`gpu::Engine::from_device`]. Every GPU stage then has a form that records into the
 //! application's `wgpu::CommandEncoder` and returns device buffers, with nothing submitted,
 //! waited for or read back; the blocking forms are those recordings submitted and read.
+//!
+//! - [`gpu::GpuEvaluator::record_to_device`]: the field, as a [`gpu::GpuField`];
+//! - [`gpu::GpuMarcher::record_mesh`]: its mesh as a [`gpu::DeviceMesh`], vertex and index
+//!   buffers with `VERTEX | INDEX | STORAGE` usage (layout in its docs) and an indirect draw
+//!   buffer, so the application draws it without a read-back;
+//! - [`gpu::GpuSupercell::record`]: atom positions as an instance buffer
+//!   ([`gpu::DeviceAtoms`]); [`gpu::GpuFoci::record_candidates`]: a foci search's candidates;
+//! - [`render::Renderer::render_to`]: the renderer's picture in the application's texture.
+//!
 //! `examples/embed.rs` samples and meshes a gyroid into buffers in its own encoder and draws
 //! them with its own pipeline (a test holds its picture against the CPU ray caster).
 
