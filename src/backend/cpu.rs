@@ -1,7 +1,7 @@
 //! The CPU reference as a [`Backend`]: f64 sampling rounded to f32, marching cubes, the foci
 //! search and the supercell's closed form, all on the host.
 
-use super::planes::{plane_len, HostPlanes};
+use super::planes::{host_cubes, HostPlanes};
 use super::{slab_planes, Atoms, Backend, MeshField, SlabMarcher};
 use crate::budget::BudgetError;
 use crate::cpu::foci::Focus;
@@ -32,8 +32,7 @@ impl Backend for Cpu {
         max_samples: u64,
     ) -> Result<Box<dyn SlabMarcher + 'a>, Error> {
         let (source, wrap) = HostPlanes::source(self, field)?;
-        let plane = plane_len(params.shape) as u64;
-        let step = (max_samples / plane).saturating_sub(1).clamp(1, params.shape[0].max(1));
+        let step = host_cubes(params.shape, max_samples);
         Ok(Box::new(CpuMarcher {
             planes: HostPlanes::new(source, wrap),
             params,

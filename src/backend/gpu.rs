@@ -1,7 +1,7 @@
 //! The GPU engine as a [`Backend`]: the model's field sampled on the device and meshed there,
 //! the foci search's grid and candidates on the device, supercells from atom indices there.
 
-use super::planes::{plane_len, HostPlanes, Source};
+use super::planes::{host_cubes, plane_len, HostPlanes, Source};
 use super::{slab_planes, Atoms, Backend, MeshField, SlabMarcher};
 use crate::budget::BudgetError;
 use crate::cpu::foci::Focus;
@@ -36,9 +36,7 @@ impl Backend for Engine {
         let marcher = GpuMarcher::new(self)?;
         let shape = params.shape;
         let device = marcher.max_planes(shape).saturating_sub(1).clamp(1, shape[0].max(1));
-        let host = (max_samples / plane_len(shape) as u64)
-            .saturating_sub(1)
-            .clamp(1, shape[0].max(1));
+        let host = host_cubes(shape, max_samples);
         let input = match field {
             // Sampled on the device, host memory holds only the slab's mesh.
             MeshField::Model {

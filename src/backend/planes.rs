@@ -65,6 +65,14 @@ impl Planes<'_> {
     }
 }
 
+/// Planes of cubes in a slab whose samples, held on the host, stay within `max_samples`: at
+/// least one, at most the mesh's.
+pub(crate) fn host_cubes(shape: [u64; 3], max_samples: u64) -> u64 {
+    (max_samples / plane_len(shape) as u64)
+        .saturating_sub(1)
+        .clamp(1, shape[0].max(1))
+}
+
 /// The values of one lattice plane: `(ny + 1) · (nz + 1)`.
 pub(crate) fn plane_len(shape: [u64; 3]) -> usize {
     ((shape[1] + 1) * (shape[2] + 1)) as usize
