@@ -4,7 +4,7 @@
 //! A [`Model`] (periodic surfaces and the operations of the paper's §3.2, usually read from
 //! a TOML model file) is sampled over a [`Domain`], meshed, turned into atoms at its foci or
 //! loci, replicated into supercells and rendered. Every stage that computes runs on a
-//! [`backend::Backend`]: the CPU reference ([`backend::Cpu`], f64) or the GPU engine
+//! [`backend::Backend`]: the CPU reference ([`cpu::Cpu`], f64) or the GPU engine
 //! ([`gpu::Engine`], WGSL on wgpu), which give the same results (bit for bit where the stage
 //! is combinatorial, within f32's share of the field where it samples).
 //!

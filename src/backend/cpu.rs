@@ -6,15 +6,12 @@ use super::{slab_planes, Atoms, Backend, MeshField, SlabMarcher};
 use crate::budget::BudgetError;
 use crate::cpu::foci::Focus;
 use crate::cpu::mc::{self, Gradient, MeshCount, Params, Scratch, Slab, TileMesh};
+use crate::cpu::Cpu;
 use crate::crystal::Supercell;
 use crate::grid::Domain;
 use crate::model::{Expr, FociField, Model, PeriodicSurface};
 use crate::stream::TileSource;
 use crate::Error;
-
-/// The CPU reference backend: every stage on the host, in f64 where it samples.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Cpu;
 
 impl Backend for Cpu {
     fn name(&self) -> String {

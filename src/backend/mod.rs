@@ -23,7 +23,7 @@ mod cpu;
 mod gpu;
 mod planes;
 
-pub use cpu::Cpu;
+pub use crate::cpu::Cpu;
 pub(crate) use planes::Planes;
 
 use crate::budget::BudgetError;

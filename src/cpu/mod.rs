@@ -11,6 +11,11 @@ pub mod points;
 
 pub use eval::{EvalError, Evaluator, Sample};
 
+/// The CPU reference as a [`crate::backend::Backend`]: every stage on the host, in f64 where
+/// it samples (the implementation is `backend/cpu.rs`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Cpu;
+
 /// The samples of `values` that are ±∞ or NaN.
 pub fn count_non_finite(values: &[f32]) -> u64 {
     // All exponent bits set: ±∞ or NaN. A bit test summed in u32 over chunks vectorises; a
