@@ -19,8 +19,8 @@ use cand_gpu::atoms::bonds::neighbours;
 use cand_gpu::atoms::Crystal;
 use cand_gpu::gpu::{Engine, EngineOptions, GpuError, KernelForm};
 use cand_gpu::render::{
-    self, reference, Antialias, Background, Camera, Color, DepthCue, Image, Lattice, MeshItem, Polylines, Projection,
-    RenderError, RenderSettings, RenderTarget, Renderer, Scene, Style, SurfaceMesh, View,
+    self, reference, Antialias, Background, Camera, Color, DepthCue, Image, Lattice, LatticeDraw, MeshItem, Polylines,
+    Projection, RenderError, RenderSettings, RenderTarget, Renderer, Scene, Style, SurfaceMesh, View,
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -268,9 +268,10 @@ fn diff(a: &Image, b: &Image) -> Diff {
     }
 }
 
+/// Renders `scene` both ways a lattice is drawn (the lattice walk and instances) and holds
+/// each against the CPU reference.
 fn assert_matches_reference(r: &mut Renderer, scene: &Scene, camera: &Camera, settings: &RenderSettings, name: &str) {
     let gpu_scene = r.upload(scene).unwrap();
-    let (gpu, _) = r.render(&gpu_scene, camera, settings).unwrap();
     // The reference takes the antialiasing the device gave (MSAA becomes supersampling on GL).
     let cpu = reference::ray_cast(
         scene,
@@ -280,25 +281,39 @@ fn assert_matches_reference(r: &mut Renderer, scene: &Scene, camera: &Camera, se
             ..*settings
         },
     );
-    save(&gpu, &format!("{name}_gpu"));
     save(&cpu, &format!("{name}_cpu"));
-    save(&difference(&gpu, &cpu), &format!("{name}_diff"));
-    let d = diff(&gpu, &cpu);
-    eprintln!(
-        "{name}: rms {:.3}, max {}, {:.3}% over 8 levels",
-        d.rms,
-        d.max,
-        100.0 * d.over8
-    );
-    assert!(
-        d.rms <= 2.0 && d.over8 <= 0.01,
-        "{name}: GPU and CPU differ: rms {:.3} (bound 2), {:.2}% of pixels over 8 levels (bound 1%), max {}; first at {:?}",
-        d.rms,
-        100.0 * d.over8,
-        d.max,
-        d.first
-    );
-    assert!(distinct_colors(&gpu) > 50, "{name}: the image is nearly blank");
+    for (draw, path) in [(LatticeDraw::Walk, "walk"), (LatticeDraw::Instanced, "instanced")] {
+        let settings = RenderSettings {
+            lattice: draw,
+            ..*settings
+        };
+        let (gpu, t) = r.render(&gpu_scene, camera, &settings).unwrap();
+        assert_eq!(
+            t.lattice_walk,
+            scene.lattice.is_some() && draw == LatticeDraw::Walk,
+            "{name}: which path drew"
+        );
+        let name = format!("{name}_{path}");
+        save(&gpu, &format!("{name}_gpu"));
+        save(&difference(&gpu, &cpu), &format!("{name}_diff"));
+        let d = diff(&gpu, &cpu);
+        eprintln!(
+            "{name}: rms {:.3}, max {}, {:.3}% over 8 levels",
+            d.rms,
+            d.max,
+            100.0 * d.over8
+        );
+        assert!(
+            d.rms <= 2.0 && d.over8 <= 0.01,
+            "{name}: GPU and CPU differ: rms {:.3} (bound 2), {:.2}% of pixels over 8 levels (bound 1%), max {}; \
+             first at {:?}",
+            d.rms,
+            100.0 * d.over8,
+            d.max,
+            d.first
+        );
+        assert!(distinct_colors(&gpu) > 50, "{name}: the image is nearly blank");
+    }
 }
 
 /// |a − b| × 8 per channel, on white where equal.
@@ -413,6 +428,126 @@ fn a_transparent_mesh_blends_like_the_reference() {
     assert_matches_reference(&mut r, &scene, &camera, &settings, "reference_transparent_mesh");
 }
 
+/// A random crystal: an oblique cell (angles 60–120°) with one to three sites of random
+/// species at random places.
+fn oblique_crystal(rng: &mut common::Rng) -> Crystal {
+    let a = rng.range(3.0, 5.0);
+    let b = [rng.range(-1.5, 1.5), rng.range(3.0, 5.0), 0.0];
+    let c = [rng.range(-1.5, 1.5), rng.range(-1.5, 1.5), rng.range(3.0, 5.0)];
+    let mut crystal = Crystal::orthorhombic([a, 1.0, 1.0]);
+    crystal.cell = [[a, 0.0, 0.0], b, c];
+    for _ in 0..rng.int(1, 3) {
+        let species = ["Na", "Cl", "Si", "O", "Cs"][rng.int(0, 4) as usize];
+        crystal.push(species, [0; 3].map(|_| rng.range(0.0, 0.999)));
+    }
+    crystal
+}
+
+#[test]
+fn the_lattice_walk_draws_what_the_instances_draw() {
+    let mut r = renderer_or_skip!();
+    let s = common::seed();
+    let mut rng = common::Rng(s);
+    for case in 0..6 {
+        let crystal = if case % 3 == 0 {
+            cscl()
+        } else {
+            oblique_crystal(&mut rng)
+        };
+        let reps = [0; 3].map(|_| rng.int(2, 9) as u32);
+        let mut lattice = Lattice::new(crystal.clone(), reps);
+        if case % 2 == 1 {
+            lattice.bonds = neighbours(&crystal, rng.range(3.0, 4.5));
+        }
+        let scene = Scene {
+            lattice: Some(lattice),
+            meshes: Vec::new(),
+            lines: Vec::new(),
+            style: Style {
+                depth_cue: if case % 2 == 0 {
+                    Style::default().depth_cue
+                } else {
+                    DepthCue::None
+                },
+                bond_radius: 0.25,
+                ..Style::default()
+            },
+        };
+        let dir = loop {
+            let d = [0; 3].map(|_| rng.int(-4, 4));
+            if d != [0; 3] {
+                break d;
+            }
+        };
+        let view_text = format!("{} {} {}", dir[0], dir[1], dir[2]);
+        let projection = if rng.int(0, 1) == 0 {
+            Projection::Orthographic
+        } else {
+            Projection::Perspective {
+                fov_y: rng.range(20.0, 50.0),
+            }
+        };
+        let (w, h) = (rng.int(120, 260) as u32, rng.int(90, 200) as u32);
+        let camera = scene
+            .camera(&View::parse(&view_text).unwrap(), projection, w, h)
+            .unwrap();
+        let what = format!(
+            "case {case} (CAND_TEST_SEED={s}): {} sites, {} bonds, {reps:?} cells, view {view_text}, \
+             {projection:?}, {w}×{h}",
+            crystal.sites.len(),
+            scene.lattice.as_ref().unwrap().bonds.len()
+        );
+        let gpu_scene = r.upload(&scene).unwrap();
+        let mut images = Vec::new();
+        for draw in [LatticeDraw::Walk, LatticeDraw::Instanced] {
+            let settings = RenderSettings {
+                lattice: draw,
+                cull: false,
+                ..RenderSettings::new(w, h)
+            };
+            let (image, t) = r.render(&gpu_scene, &camera, &settings).unwrap();
+            assert_eq!(t.lattice_walk, draw == LatticeDraw::Walk, "{what}: which path drew");
+            images.push(image);
+        }
+        save(&images[0], &format!("walk_{case}"));
+        save(&difference(&images[0], &images[1]), &format!("walk_{case}_diff"));
+        let d = diff(&images[0], &images[1]);
+        eprintln!("{what}: rms {:.3}, {:.3}% over 8 levels", d.rms, 100.0 * d.over8);
+        assert!(distinct_colors(&images[0]) > 20, "{what}: the image is nearly blank");
+        assert!(
+            d.rms <= 2.0 && d.over8 <= 0.01,
+            "{what}: the walk and the instances differ: rms {:.3} (bound 2), {:.2}% over 8 levels (bound 1%), \
+             first at {:?}",
+            d.rms,
+            100.0 * d.over8,
+            d.first
+        );
+    }
+}
+
+#[test]
+fn a_basis_that_reaches_over_many_cells_is_drawn_as_instances() {
+    let mut r = renderer_or_skip!();
+    let mut crystal = Crystal::orthorhombic([0.2; 3]);
+    crystal.push("Cs", [0.0; 3]);
+    let scene = Scene {
+        lattice: Some(Lattice::new(crystal, [3; 3])),
+        meshes: Vec::new(),
+        lines: Vec::new(),
+        style: Style::default(),
+    };
+    let camera = scene
+        .camera(&View::parse("111").unwrap(), Projection::Orthographic, 64, 64)
+        .unwrap();
+    let gpu_scene = r.upload(&scene).unwrap();
+    let (image, t) = r.render(&gpu_scene, &camera, &RenderSettings::new(64, 64)).unwrap();
+    // Cs (2.44 Å covalent radius, half of it drawn) over cells of 0.2 Å reaches six cells each
+    // way: 13³ cells hold each atom, over the walk's limit.
+    assert!(!t.lattice_walk);
+    assert!(t.to_string().contains("drawn as instances"), "{t}");
+    assert!(distinct_colors(&image) > 20);
+}
+
 // ---------------------------------------------------------------------------------------------
 // The default scene.
 
@@ -510,10 +645,14 @@ fn culling_does_not_change_the_picture() {
         let camera = scene
             .camera(&View::parse(view_text).unwrap(), projection, 240, 160)
             .unwrap();
-        let (culled, t) = r.render(&gpu_scene, &camera, &RenderSettings::new(240, 160)).unwrap();
+        let instanced = RenderSettings {
+            lattice: LatticeDraw::Instanced,
+            ..RenderSettings::new(240, 160)
+        };
+        let (culled, t) = r.render(&gpu_scene, &camera, &instanced).unwrap();
         let all = RenderSettings {
             cull: false,
-            ..RenderSettings::new(240, 160)
+            ..instanced
         };
         let (full, _) = r.render(&gpu_scene, &camera, &all).unwrap();
         save(&culled, &format!("cull_{}", view_text.replace(' ', "_")));
@@ -574,15 +713,19 @@ fn both_culling_forms_draw_the_same_blocks_and_picture() {
         let what =
             format!("case {case} (CAND_TEST_SEED={s}): {cells}³ cells, view {view_text}, {projection:?}, {w}×{h}");
         let mut images = Vec::new();
+        let instanced = RenderSettings {
+            lattice: LatticeDraw::Instanced,
+            ..RenderSettings::new(w, h)
+        };
         for r in forms.iter_mut() {
             let gpu_scene = r.upload(&scene).unwrap();
-            images.push(r.render(&gpu_scene, &camera, &RenderSettings::new(w, h)).unwrap());
+            images.push(r.render(&gpu_scene, &camera, &instanced).unwrap());
         }
         let [(soft, ts), (hard, th)] = [images.remove(0), images.remove(0)];
         let gpu_scene = forms[1].upload(&scene).unwrap();
         let all = RenderSettings {
             cull: false,
-            ..RenderSettings::new(w, h)
+            ..instanced
         };
         let (full, _) = forms[1].render(&gpu_scene, &camera, &all).unwrap();
         eprintln!(

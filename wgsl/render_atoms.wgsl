@@ -60,18 +60,6 @@ fn vs_atom(@builtin(vertex_index) v: u32, @builtin(instance_index) n: u32) -> At
     return out;
 }
 
-// Distance along the ray (unit direction) to the sphere's near side, or -1.
-fn hit_sphere(ray: Ray, c: vec3<f32>, r: f32) -> f32 {
-    let oc = ray.o - c;
-    let b = dot(oc, ray.d);
-    let k = dot(oc, oc) - r * r;
-    let disc = b * b - k;
-    if (disc < 0.0) {
-        return -1.0;
-    }
-    return -b - sqrt(disc);
-}
-
 //@EARLY_DEPTH
 @fragment
 fn fs_atom(in: AtomVary) -> ImpostorOut {

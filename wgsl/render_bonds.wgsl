@@ -52,48 +52,6 @@ fn vs_bond(@builtin(vertex_index) v: u32, @builtin(instance_index) n: u32) -> Bo
     return out;
 }
 
-struct CylinderHit {
-    t: f32,
-    n: vec3<f32>,
-    s: f32,
-}
-
-// The nearest hit of `ray` on the cylinder from a to b of radius r with flat caps; t < 0 for
-// none. `s` is the fraction along the axis.
-fn hit_cylinder(ray: Ray, a: vec3<f32>, b: vec3<f32>, r: f32) -> CylinderHit {
-    var best = CylinderHit(-1.0, vec3<f32>(0.0), 0.0);
-    let axis = b - a;
-    let len = length(axis);
-    let e = axis / len;
-    let oc = ray.o - a;
-    let de = dot(ray.d, e);
-    let oe = dot(oc, e);
-    let dp = ray.d - de * e;
-    let op = oc - oe * e;
-    let qa = dot(dp, dp);
-    let qb = dot(op, dp);
-    let qc = dot(op, op) - r * r;
-    let disc = qb * qb - qa * qc;
-    if (qa > 1e-12 && disc >= 0.0) {
-        let t = (-qb - sqrt(disc)) / qa;
-        let s = oe + t * de;
-        if (t > 0.0 && s >= 0.0 && s <= len) {
-            best = CylinderHit(t, (op + t * dp) / r, s / len);
-        }
-    }
-    if (abs(de) > 1e-12) {
-        for (var end = 0; end < 2; end = end + 1) {
-            let at = select(0.0, len, end == 1);
-            let t = (at - oe) / de;
-            let p = oc + t * ray.d - at * e;
-            if (t > 0.0 && dot(p, p) <= r * r && (best.t < 0.0 || t < best.t)) {
-                best = CylinderHit(t, select(-e, e, end == 1), f32(end));
-            }
-        }
-    }
-    return best;
-}
-
 //@EARLY_DEPTH
 @fragment
 fn fs_bond(in: BondVary) -> ImpostorOut {

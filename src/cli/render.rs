@@ -7,8 +7,9 @@ use cand_gpu::mesh::{MeshKind, MeshOptions, Mesher};
 use cand_gpu::output::check_paths;
 use cand_gpu::render::bonds::{lattice_bonds, max_bonds_per_cell, MAX_BONDS_CPU};
 use cand_gpu::render::{
-    default_camera, default_scene, Background, ClipBox, Color, ImageFormat, Lattice, MeshItem, Polylines, Projection,
-    RenderError, RenderSettings, Renderer, Scene, SurfaceMesh, View, DEFAULT_CELLS, DEFAULT_MODEL, DEFAULT_VIEW,
+    default_camera, default_scene, Background, ClipBox, Color, ImageFormat, Lattice, LatticeDraw, MeshItem, Polylines,
+    Projection, RenderError, RenderSettings, Renderer, Scene, SurfaceMesh, View, DEFAULT_CELLS, DEFAULT_MODEL,
+    DEFAULT_VIEW,
 };
 use cand_gpu::{budget, Domain, Model};
 use std::path::PathBuf;
@@ -67,8 +68,24 @@ pub struct Args {
     /// Colour of the tubes, #rrggbb (default #1f40cc, a deep blue).
     #[arg(long, value_name = "#rrggbb", requires = "lines", value_parser = hex_color)]
     pub line_color: Option<Color>,
+    /// How the lattice is drawn: `auto` (the walk where it can), `walk` (a ray per pixel walks
+    /// the cells it crosses: the cost follows the pixels, not the atoms) or `instanced` (a quad
+    /// per atom and a box per bond, occlusion-culled). `-v` says which drew.
+    #[arg(long, value_name = "auto|walk|instanced", default_value = "auto", value_parser = lattice_draw)]
+    pub lattice_draw: LatticeDraw,
     #[command(flatten)]
     pub common: Common,
+}
+
+fn lattice_draw(s: &str) -> Result<LatticeDraw, String> {
+    match s {
+        "auto" => Ok(LatticeDraw::Auto),
+        "walk" => Ok(LatticeDraw::Walk),
+        "instanced" => Ok(LatticeDraw::Instanced),
+        other => Err(format!(
+            "`{other}` is not a way to draw a lattice: use auto, walk or instanced"
+        )),
+    }
 }
 
 pub(super) fn size(s: &str) -> Result<(u32, u32), String> {
@@ -425,6 +442,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let scene_time = start.elapsed();
     let settings = RenderSettings {
         background: args.background,
+        lattice: args.lattice_draw,
         ..RenderSettings::new(width, height)
     };
     let projection = if args.ortho {

@@ -448,7 +448,7 @@ fn every_render_stage_validates_in_every_variant_and_matches_the_uniforms() {
         };
         for stage in Stage::ALL {
             let src = render_shaders::source(stage, &v);
-            if matches!(stage, Stage::Atoms | Stage::Bonds) {
+            if matches!(stage, Stage::Atoms | Stage::Bonds | Stage::Lattice) {
                 assert_eq!(
                     src.contains("@builtin(sample_mask)") && !src.contains("//@MASK"),
                     v.samples > 1
@@ -470,6 +470,27 @@ fn every_render_stage_validates_in_every_variant_and_matches_the_uniforms() {
                 );
             } else {
                 check_geometry(&mut m);
+            }
+            if stage == Stage::Lattice {
+                m.check(
+                    "Walk",
+                    size_of::<ru::Walk>(),
+                    &[
+                        ("to_world", at!(ru::Walk, to_world)),
+                        ("to_frac", at!(ru::Walk, to_frac)),
+                        ("lo", at!(ru::Walk, lo)),
+                        ("hi", at!(ru::Walk, hi)),
+                        ("inner_lo", at!(ru::Walk, inner_lo)),
+                        ("inner_hi", at!(ru::Walk, inner_hi)),
+                        ("counts", at!(ru::Walk, counts)),
+                        ("spread", at!(ru::Walk, spread)),
+                    ],
+                )
+                .check(
+                    "WalkSphere",
+                    size_of::<ru::WalkSphere>(),
+                    &[("centre", at!(ru::WalkSphere, centre)), ("at", at!(ru::WalkSphere, at))],
+                );
             }
             m.all_bound_checked(&[]);
         }

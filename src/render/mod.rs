@@ -77,6 +77,7 @@ mod timings;
 pub(crate) mod uniforms;
 mod upload;
 mod view;
+mod walk;
 
 pub use default::{
     bench_default, default_camera, default_scene, default_style, DEFAULT_CELLS, DEFAULT_MODEL, DEFAULT_PROJECTION,
@@ -85,7 +86,7 @@ pub use default::{
 pub use error::RenderError;
 pub use output::{padded_row_bytes, Image, ImageFormat, JPEG_MAX_SIDE};
 pub use renderer::{
-    Antialias, RenderSettings, RenderTarget, Renderer, AO_MAX_PIXELS, MAX_INSTANCES_PER_DRAW, MAX_QUERIES,
+    Antialias, LatticeDraw, RenderSettings, RenderTarget, Renderer, AO_MAX_PIXELS, MAX_INSTANCES_PER_DRAW, MAX_QUERIES,
 };
 pub use scene::{ClipBox, Lattice, MeshItem, Polylines, Scene, SurfaceMesh, FRAME_MARGIN};
 pub use style::{
@@ -95,3 +96,4 @@ pub use style::{
 pub use timings::{Progress, ProgressFn, Timings, REPORT_AFTER};
 pub use upload::GpuScene;
 pub use view::{Camera, Projection, View};
+pub use walk::MAX_WALK_ENTRIES;

@@ -70,7 +70,11 @@ impl Renderer {
             },
             Background::Transparent => wgpu::Color::TRANSPARENT,
         };
-        let cull = Culling::new(scene.lattice.as_ref(), camera, settings.cull);
+        // A lattice the walk draws needs no culling: it costs the pixels, not the atoms.
+        self.walk = self.walk_bind(scene, camera, settings, p)?;
+        t.lattice_walk = self.walk.is_some();
+        let instanced = scene.lattice.as_ref().filter(|_| self.walk.is_none());
+        let cull = Culling::new(instanced, camera, settings.cull);
         t.add("plan", start.elapsed());
 
         // Geometry passes: the outer layer, then every deeper layer's visible blocks, until
@@ -284,6 +288,12 @@ impl Renderer {
         }
         let offset = |i: usize| (i * stride) as u32;
         let mesh0 = 0u32;
+        if let (Some((walk, pipeline)), true) = (&self.walk, first) {
+            rp.set_pipeline(pipeline);
+            rp.set_bind_group(0, bind, &[0, mesh0]);
+            rp.set_bind_group(1, walk, &[]);
+            rp.draw(0..3, 0..1);
+        }
         if let (Some(l), Some(lb), true) = (&scene.lines, line_bind, first) {
             let at = offset(d.lines);
             rp.set_pipeline(&pipes.atoms);

@@ -23,6 +23,9 @@ pub const VERTEX_BYTES: u64 = 24;
 pub struct Layouts {
     pub geometry: wgpu::BindGroupLayout,
     geometry_pipeline: wgpu::PipelineLayout,
+    /// The lattice walk's own group (its uniform and the cells' entries), after `geometry`.
+    pub walk: wgpu::BindGroupLayout,
+    walk_pipeline: wgpu::PipelineLayout,
     /// Post pass, [single-sample depth, multisampled depth].
     pub post: [wgpu::BindGroupLayout; 2],
     post_pipeline: [wgpu::PipelineLayout; 2],
@@ -44,7 +47,8 @@ fn uniform(binding: u32, dynamic: bool, size: usize, visibility: wgpu::ShaderSta
 fn storage(binding: u32) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
-        visibility: wgpu::ShaderStages::VERTEX,
+        // The impostors read the basis per vertex, the lattice walk per fragment.
+        visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
         ty: wgpu::BindingType::Buffer {
             ty: wgpu::BufferBindingType::Storage { read_only: true },
             has_dynamic_offset: false,
@@ -70,6 +74,29 @@ impl Layouts {
         let geometry_pipeline = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("cand-gpu render geometry pipeline layout"),
             bind_group_layouts: &[Some(&geometry)],
+            immediate_size: 0,
+        });
+        let walk = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("cand-gpu render lattice walk bind group layout"),
+            entries: &[
+                uniform(
+                    0,
+                    false,
+                    std::mem::size_of::<uniforms::Walk>(),
+                    wgpu::ShaderStages::FRAGMENT,
+                ),
+                uniform(
+                    1,
+                    false,
+                    std::mem::size_of::<uniforms::WalkSphere>() * super::walk::MAX_WALK_ENTRIES,
+                    wgpu::ShaderStages::FRAGMENT,
+                ),
+                storage(2),
+            ],
+        });
+        let walk_pipeline = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("cand-gpu render lattice walk pipeline layout"),
+            bind_group_layouts: &[Some(&geometry), Some(&walk)],
             immediate_size: 0,
         });
         let post_layout = |multisampled: bool| {
@@ -120,6 +147,8 @@ impl Layouts {
         Layouts {
             geometry,
             geometry_pipeline,
+            walk,
+            walk_pipeline,
             post,
             post_pipeline,
         }
@@ -132,6 +161,7 @@ pub struct Pipelines {
     pub atoms: wgpu::RenderPipeline,
     pub bonds: wgpu::RenderPipeline,
     pub cull: wgpu::RenderPipeline,
+    pub lattice: wgpu::RenderPipeline,
     pub mesh_opaque: wgpu::RenderPipeline,
     pub mesh_blend: wgpu::RenderPipeline,
     pub post: wgpu::RenderPipeline,
@@ -145,17 +175,18 @@ impl Pipelines {
     /// validates every variant), device errors as [`GpuError`] values.
     pub fn new(engine: &Engine, layouts: &Layouts, variant: Variant) -> Result<Pipelines, GpuError> {
         let device = engine.device();
-        let module = |stage: Stage| -> Result<wgpu::ShaderModule, GpuError> {
-            let source = shaders::source(stage, &variant);
-            crate::gpu::shaders::validate(stage.file(), &source_for_naga(&source, variant))?;
-            Ok(device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(stage.file()),
-                source: wgpu::ShaderSource::Wgsl(source.into()),
-            }))
-        };
-        let [atoms_m, bonds_m, cull_m, mesh_m, post_m] =
-            [Stage::Atoms, Stage::Bonds, Stage::Cull, Stage::Mesh, Stage::Post].map(module);
-        let (atoms_m, bonds_m, cull_m, mesh_m, post_m) = (atoms_m?, bonds_m?, cull_m?, mesh_m?, post_m?);
+        let module = |stage: Stage| module(engine, stage.file(), shaders::source(stage, &variant), variant);
+        let [atoms_m, bonds_m, cull_m, lattice_m, mesh_m, post_m] = [
+            Stage::Atoms,
+            Stage::Bonds,
+            Stage::Cull,
+            Stage::Lattice,
+            Stage::Mesh,
+            Stage::Post,
+        ]
+        .map(module);
+        let (atoms_m, bonds_m, cull_m, lattice_m, mesh_m, post_m) =
+            (atoms_m?, bonds_m?, cull_m?, lattice_m?, mesh_m?, post_m?);
         let color = |blend: Option<wgpu::BlendState>, write_mask| {
             [Some(wgpu::ColorTargetState {
                 format: COLOR_FORMAT,
@@ -186,7 +217,8 @@ impl Pipelines {
             polygon_mode: wgpu::PolygonMode::Fill,
             conservative: false,
         };
-        let geometry = |label: &'static str,
+        let geometry = |layout: &wgpu::PipelineLayout,
+                        label: &'static str,
                         module: &wgpu::ShaderModule,
                         vs: &'static str,
                         fs: &'static str,
@@ -197,7 +229,7 @@ impl Pipelines {
             engine.inner.scoped(label, 0, || {
                 device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                     label: Some(label),
-                    layout: Some(&layouts.geometry_pipeline),
+                    layout: Some(layout),
                     vertex: wgpu::VertexState {
                         module,
                         entry_point: Some(vs),
@@ -220,6 +252,7 @@ impl Pipelines {
         };
         let all = wgpu::ColorWrites::ALL;
         let atoms = geometry(
+            &layouts.geometry_pipeline,
             "cand-gpu render atoms pipeline",
             &atoms_m,
             "vs_atom",
@@ -230,6 +263,7 @@ impl Pipelines {
             &color(None, all),
         )?;
         let bonds = geometry(
+            &layouts.geometry_pipeline,
             "cand-gpu render bonds pipeline",
             &bonds_m,
             "vs_bond",
@@ -240,6 +274,7 @@ impl Pipelines {
             &color(None, all),
         )?;
         let cull = geometry(
+            &layouts.geometry_pipeline,
             "cand-gpu render occlusion box pipeline",
             &cull_m,
             "vs_box",
@@ -249,6 +284,7 @@ impl Pipelines {
             depth(false),
             &color(None, wgpu::ColorWrites::empty()),
         )?;
+        let lattice = lattice_pipeline(engine, layouts, variant, &lattice_m)?;
         let vertex_layout = [Some(wgpu::VertexBufferLayout {
             array_stride: VERTEX_BYTES,
             step_mode: wgpu::VertexStepMode::Vertex,
@@ -256,6 +292,7 @@ impl Pipelines {
         })];
         let tris = primitive(wgpu::PrimitiveTopology::TriangleList, None);
         let mesh_opaque = geometry(
+            &layouts.geometry_pipeline,
             "cand-gpu render mesh pipeline",
             &mesh_m,
             "vs_mesh",
@@ -266,6 +303,7 @@ impl Pipelines {
             &color(None, all),
         )?;
         let mesh_blend = geometry(
+            &layouts.geometry_pipeline,
             "cand-gpu render transparent mesh pipeline",
             &mesh_m,
             "vs_mesh",
@@ -281,11 +319,76 @@ impl Pipelines {
             atoms,
             bonds,
             cull,
+            lattice,
             mesh_opaque,
             mesh_blend,
             post,
         })
     }
+}
+
+/// The lattice walk of `variant` from `module` (the loop form of [`Stage::Lattice`], or a basis
+/// baked in by [`shaders::baked_lattice`]).
+///
+/// # Errors
+/// Device errors as [`GpuError`] values.
+pub fn lattice_pipeline(
+    engine: &Engine,
+    layouts: &Layouts,
+    variant: Variant,
+    module: &wgpu::ShaderModule,
+) -> Result<wgpu::RenderPipeline, GpuError> {
+    let device = engine.device();
+    let label = "cand-gpu render lattice walk pipeline";
+    engine.inner.scoped(label, 0, || {
+        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some(label),
+            layout: Some(&layouts.walk_pipeline),
+            vertex: wgpu::VertexState {
+                module,
+                entry_point: Some("vs_walk"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: variant.samples,
+                mask: !0,
+                alpha_to_coverage_enabled: false,
+            },
+            fragment: Some(wgpu::FragmentState {
+                module,
+                entry_point: Some("fs_walk"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: COLOR_FORMAT,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
+    })
+}
+
+/// A shader module of the renderer's from `source`, validated by naga first.
+///
+/// # Errors
+/// [`GpuError::Codegen`] if naga refuses it (a bug: the tests validate every form).
+pub fn module(engine: &Engine, file: &str, source: String, variant: Variant) -> Result<wgpu::ShaderModule, GpuError> {
+    crate::gpu::shaders::validate(file, &source_for_naga(&source, variant))?;
+    Ok(engine.device().create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(file),
+        source: wgpu::ShaderSource::Wgsl(source.into()),
+    }))
 }
 
 /// The post pass of `variant` into a target of `format`; `module` is its shader for the

@@ -35,6 +35,21 @@ pub enum Antialias {
     Off,
 }
 
+/// How a [`Lattice`](super::Lattice) is drawn.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LatticeDraw {
+    /// The lattice walk, unless a cell would test over
+    /// [`MAX_WALK_ENTRIES`](super::MAX_WALK_ENTRIES) spheres and bonds (radii of many cells).
+    #[default]
+    Auto,
+    /// The lattice walk: a ray per pixel walks the cells it crosses and tests only the basis
+    /// that reaches into them, so the cost follows the pixels, not the atoms (falls back to
+    /// instances where `Auto` does).
+    Walk,
+    /// Instanced impostors, a quad per atom and a box per bond, with occlusion culling.
+    Instanced,
+}
+
 /// What an image should be: size, background, antialiasing, tiling and culling.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderSettings {
@@ -50,8 +65,10 @@ pub struct RenderSettings {
     /// device's `max_texture_dimension_2d`, if smaller). Larger images render tile by tile.
     pub tile: Option<u32>,
     /// Skip lattice cells that occlusion queries show to be hidden (the picture is the
-    /// same; off draws every atom).
+    /// same; off draws every atom). Instanced drawing only.
     pub cull: bool,
+    /// How the lattice is drawn.
+    pub lattice: LatticeDraw,
 }
 
 impl RenderSettings {
@@ -64,6 +81,7 @@ impl RenderSettings {
             antialias: Antialias::Auto,
             tile: None,
             cull: true,
+            lattice: LatticeDraw::Auto,
         }
     }
 }
@@ -112,6 +130,10 @@ pub struct Renderer {
     pub(super) post_pipelines: Vec<(Variant, wgpu::TextureFormat, wgpu::RenderPipeline)>,
     /// The caller's target while [`Renderer::render_to`] draws.
     pub(super) output: Option<Output>,
+    /// The lattice walk's bind group and pipeline while a tile that walks its lattice draws.
+    pub(super) walk: Option<(wgpu::BindGroup, wgpu::RenderPipeline)>,
+    /// Walk pipelines with a basis baked in: (variant, spheres, pipeline), the last few.
+    pub(super) baked: Vec<(Variant, Vec<uniforms::WalkSphere>, wgpu::RenderPipeline)>,
 }
 
 /// A caller's texture for [`Renderer::render_to`]: where the image goes, in which format, and
@@ -279,6 +301,8 @@ impl Renderer {
             cull_args: None,
             post_pipelines: Vec::new(),
             output: None,
+            walk: None,
+            baked: Vec::new(),
         };
         r.pipelines_for(r.variant(Antialias::Auto))?;
         Ok(r)

@@ -11,6 +11,8 @@ pub const ATOMS: &str = include_str!("../../wgsl/render_atoms.wgsl");
 pub const BONDS: &str = include_str!("../../wgsl/render_bonds.wgsl");
 /// Occlusion boxes.
 pub const CULL: &str = include_str!("../../wgsl/render_cull.wgsl");
+/// The lattice walk.
+pub const LATTICE: &str = include_str!("../../wgsl/render_lattice.wgsl");
 /// Two-sided meshes.
 pub const MESH: &str = include_str!("../../wgsl/render_mesh.wgsl");
 /// The post pass.
@@ -25,6 +27,8 @@ pub enum Stage {
     Bonds,
     /// `wgsl/render_cull.wgsl`.
     Cull,
+    /// `wgsl/render_lattice.wgsl`.
+    Lattice,
     /// `wgsl/render_mesh.wgsl`.
     Mesh,
     /// `wgsl/render_post.wgsl`.
@@ -34,7 +38,14 @@ pub enum Stage {
 impl Stage {
     /// Every stage (the shader tests validate each).
     #[cfg(test)]
-    pub const ALL: [Stage; 5] = [Stage::Atoms, Stage::Bonds, Stage::Cull, Stage::Mesh, Stage::Post];
+    pub const ALL: [Stage; 6] = [
+        Stage::Atoms,
+        Stage::Bonds,
+        Stage::Cull,
+        Stage::Lattice,
+        Stage::Mesh,
+        Stage::Post,
+    ];
 
     /// The file the stage's source comes from, for messages.
     pub fn file(self) -> &'static str {
@@ -42,6 +53,7 @@ impl Stage {
             Stage::Atoms => "wgsl/render_atoms.wgsl",
             Stage::Bonds => "wgsl/render_bonds.wgsl",
             Stage::Cull => "wgsl/render_cull.wgsl",
+            Stage::Lattice => "wgsl/render_lattice.wgsl",
             Stage::Mesh => "wgsl/render_mesh.wgsl",
             Stage::Post => "wgsl/render_post.wgsl",
         }
@@ -118,12 +130,14 @@ pub fn source_for_output(stage: Stage, variant: &Variant, encode: bool) -> Strin
         s.push_str(&POST.replace("DEPTH_TEXTURE", depth));
         return s;
     }
+    let _ = writeln!(s, "const MAX_WALK_SPHERES: u32 = {}u;", super::walk::MAX_WALK_ENTRIES);
     s.push_str(COMMON);
     s.push('\n');
     let body = match stage {
         Stage::Atoms => ATOMS,
         Stage::Bonds => BONDS,
         Stage::Cull => CULL,
+        Stage::Lattice => LATTICE,
         Stage::Mesh => MESH,
         Stage::Post => unreachable!("handled above"),
     };
@@ -133,11 +147,48 @@ pub fn source_for_output(stage: Stage, variant: &Variant, encode: bool) -> Strin
         ""
     };
     s.push_str(&body.replace("//@EARLY_DEPTH", early));
+    if stage == Stage::Lattice {
+        s = s.replace("//@TEST_SPHERES", &test_spheres(None));
+    }
     // The sample-mask lines stay comments unless the variant has MSAA.
     if variant.samples > 1 {
         s = s.replace("//@MASK ", "");
     }
     s
+}
+
+/// The lattice walk's sphere tests: a loop over the uniform array, or with `baked`, one test
+/// per sphere with its centre, radius and offset as constants in the code (for a basis of a
+/// few dozen spheres: a software rasteriser then reads nothing per test).
+fn test_spheres(baked: Option<&[super::uniforms::WalkSphere]>) -> String {
+    let mut s = String::from(
+        "fn test_spheres(cell: vec3<i32>, oc0: vec3<f32>, d: vec3<f32>, sp: f32, fat: bool, inner: bool, \
+         hit: ptr<function, Hit>, found: ptr<function, Found>) {\n",
+    );
+    match baked {
+        None => s.push_str(
+            "    for (var i = 0u; i < walk.counts.x; i = i + 1u) {\n        let e = spheres[i];\n        \
+             test_sphere(cell, oc0, d, sp, fat, inner, e.centre, e.at.xyz, i32(i), hit, found);\n    }\n",
+        ),
+        Some(items) => {
+            for (i, e) in items.iter().enumerate() {
+                let [x, y, z, r] = e.centre;
+                let [a, b, c, _] = e.at;
+                let _ = writeln!(
+                    s,
+                    "    test_sphere(cell, oc0, d, sp, fat, inner, vec4<f32>({x:?}, {y:?}, {z:?}, {r:?}), \
+                     vec3<i32>({a}, {b}, {c}), {i}, hit, found);"
+                );
+            }
+        }
+    }
+    s.push_str("}\n");
+    s
+}
+
+/// The lattice walk of `variant` with `spheres` baked in (see [`test_spheres`]).
+pub fn baked_lattice(variant: &Variant, spheres: &[super::uniforms::WalkSphere]) -> String {
+    source(Stage::Lattice, variant).replace(&test_spheres(None), &test_spheres(Some(spheres)))
 }
 
 #[cfg(test)]

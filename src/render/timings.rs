@@ -20,6 +20,8 @@ pub struct Timings {
     pub cull_rounds: u32,
     /// Tiles the image was rendered in.
     pub tiles: u32,
+    /// Whether the lattice was ray cast by the lattice walk (else drawn as instances).
+    pub lattice_walk: bool,
     /// The adapter that rendered.
     pub adapter: String,
 }
@@ -63,6 +65,7 @@ impl Timings {
         self.atoms_drawn += other.atoms_drawn;
         self.cull_rounds += other.cull_rounds;
         self.tiles += other.tiles;
+        self.lattice_walk |= other.lattice_walk;
         if self.adapter.is_empty() {
             self.adapter = other.adapter.clone();
         }
@@ -76,14 +79,19 @@ impl fmt::Display for Timings {
             writeln!(f, "  {s:<18} {:>9.3} s", t.as_secs_f64())?;
         }
         writeln!(f, "  {:<18} {:>9.3} s", "total", self.total().as_secs_f64())?;
+        let adapter = if self.adapter.is_empty() { "?" } else { &self.adapter };
+        if self.lattice_walk {
+            return write!(
+                f,
+                "  {} atoms ray cast by the lattice walk (a ray per pixel through the cells it crosses), \
+                 {} tile(s), on {adapter}",
+                self.atoms_total, self.tiles
+            );
+        }
         write!(
             f,
-            "  {} of {} atoms drawn after culling, {} culling rounds, {} tile(s), on {}",
-            self.atoms_drawn,
-            self.atoms_total,
-            self.cull_rounds,
-            self.tiles,
-            if self.adapter.is_empty() { "?" } else { &self.adapter }
+            "  {} of {} atoms drawn as instances after culling, {} culling rounds, {} tile(s), on {adapter}",
+            self.atoms_drawn, self.atoms_total, self.cull_rounds, self.tiles
         )
     }
 }

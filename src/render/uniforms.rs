@@ -110,6 +110,38 @@ pub struct Mesh {
     pub flags: [u32; 4],
 }
 
+/// The lattice walk's camera and cell grid (WGSL `struct Walk`, `wgsl/render_lattice.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Walk {
+    /// View space to world space relative to the scene centre (column-major).
+    pub to_world: [[f32; 4]; 4],
+    /// Rows of the inverse cell matrix (xyz each).
+    pub to_frac: [[f32; 4]; 3],
+    /// The walk's first cell (xyz).
+    pub lo: [i32; 4],
+    /// One past its last cell (xyz).
+    pub hi: [i32; 4],
+    /// The first cell whose every item belongs to the lattice (xyz).
+    pub inner_lo: [i32; 4],
+    /// One past the last such cell (xyz).
+    pub inner_hi: [i32; 4],
+    /// Spheres that reach into a cell (x), bond entries (y), the most cells a ray visits (z).
+    pub counts: [u32; 4],
+    /// How far apart a pixel's sample rays can be, per unit of distance or outright (x).
+    pub spread: [f32; 4],
+}
+
+/// A sphere of the lattice walk (WGSL `struct WalkSphere`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct WalkSphere {
+    /// Centre relative to the walked cell's corner (xyz), radius (w).
+    pub centre: [f32; 4],
+    /// Offset from the walked cell to the cell holding the atom (xyz), basis site (w).
+    pub at: [i32; 4],
+}
+
 /// The post pass (WGSL `struct Post`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]

@@ -24,6 +24,10 @@ pub(crate) struct LatticeInfo {
     /// draws: its atoms with their radii and its bonds.
     pub extent_lo: DVec3,
     pub extent_hi: DVec3,
+    /// Each basis site's fractional position and drawn radius, for the lattice walk.
+    pub basis: Vec<(DVec3, f64)>,
+    /// Each basis bond's fractional ends (the far one shifted) and radius.
+    pub bond_ends: Vec<(DVec3, DVec3, f64)>,
 }
 
 impl LatticeInfo {
@@ -91,6 +95,7 @@ impl GpuScene {
         };
         let mut site_data = Vec::new();
         let mut bond_data = Vec::new();
+        let (mut basis, mut bond_ends) = (Vec::new(), Vec::new());
         let lattice = match &scene.lattice {
             Some(l) if l.atoms() > 0 => {
                 let c = &l.crystal;
@@ -105,6 +110,7 @@ impl GpuScene {
                     let kind = &c.kinds[s.kind];
                     let r = style.radius(kind);
                     grow(s.frac, r);
+                    basis.push((v(s.frac), r));
                     site_data.push(uniforms::Site {
                         pos: frac_to_cart(&c.cell, s.frac).as_vec3().to_array(),
                         radius: r as f32,
@@ -116,6 +122,7 @@ impl GpuScene {
                     let fj = [0, 1, 2].map(|a| sj.frac[a] + b.shift[a] as f64);
                     grow(si.frac, style.bond_radius);
                     grow(fj, style.bond_radius);
+                    bond_ends.push((v(si.frac), v(fj), style.bond_radius));
                     let color =
                         |kind: usize| linear4(style.bond_color.unwrap_or_else(|| style.color(&c.kinds[kind])).linear());
                     bond_data.push(uniforms::Bond {
@@ -136,6 +143,8 @@ impl GpuScene {
                     bonds: l.bonds.len() as u32,
                     extent_lo: lo,
                     extent_hi: hi,
+                    basis: std::mem::take(&mut basis),
+                    bond_ends: std::mem::take(&mut bond_ends),
                 })
             }
             _ => None,

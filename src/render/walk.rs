@@ -1,0 +1,312 @@
+//! The lattice walk (`wgsl/render_lattice.wgsl`): a perfect lattice ray cast at the cost of
+//! its pixels. This module plans it for one camera: which basis spheres and bonds reach into
+//! a cell (as offsets from the cell to the cell holding each), the box of cells a ray walks,
+//! and the uniform.
+//!
+//! A sphere of radius r round fractional position f reaches along axis a at most r·|g_a|
+//! (g_a the reciprocal vector) from f: a cell c holds it when the cell holding the atom,
+//! c + o, has o_a in (−f_a − h_a, 1 − f_a + h_a) on every axis. A bond reaches as far as the
+//! box round its two ends.
+
+use glam::{DMat4, DVec3};
+
+use super::error::RenderError;
+use super::geom::{frac_to_cart, reciprocal};
+use super::renderer::{LatticeDraw, RenderSettings, Renderer};
+use super::uniforms;
+use super::upload::{GpuScene, LatticeInfo};
+use super::view::Camera;
+
+/// The most spheres one cell may test (they sit in a uniform array of this length), and the
+/// most bonds; a lattice whose items reach further (radii of many cells) is drawn instanced.
+pub const MAX_WALK_ENTRIES: usize = 1024;
+
+/// The most spheres baked into the walk's code as constants; more are read from the uniform
+/// array.
+pub const MAX_BAKED_SPHERES: usize = 64;
+
+/// Baked walk pipelines kept per renderer.
+const BAKED_KEPT: usize = 4;
+
+/// How far from a pixel's centre its sample rays lie, pixels: the standard 4× pattern lies
+/// within 0.4, and the rest allows for rays off the axis of a perspective view (the shader
+/// scales it by the distance).
+const SPREAD_PIXELS: f64 = 0.5;
+
+/// The walk of one lattice for one camera.
+pub(super) struct WalkPlan {
+    pub(super) uniform: uniforms::Walk,
+    /// The spheres that reach into a cell.
+    pub(super) spheres: Vec<uniforms::WalkSphere>,
+    /// The bonds that reach into a cell: (offset to the holding cell, basis bond).
+    pub(super) bonds: Vec<[i32; 4]>,
+}
+
+/// The offsets o (from a cell to the cell holding an item) of an item whose fractional box,
+/// relative to its own cell, is [lo, hi]: those with o + lo < 1 and o + hi > 0 on every axis.
+fn offsets(lo: DVec3, hi: DVec3) -> impl Iterator<Item = [i32; 3]> {
+    let first = [0, 1, 2].map(|k| (-hi[k]).floor() as i32 + 1);
+    let last = [0, 1, 2].map(|k| (1.0 - lo[k]).ceil() as i32 - 1);
+    (first[0]..=last[0])
+        .flat_map(move |x| (first[1]..=last[1]).flat_map(move |y| (first[2]..=last[2]).map(move |z| [x, y, z])))
+}
+
+/// The plan for `lattice` seen by `camera` at `settings`' size with supersampling `ss`;
+/// `None` when a cell would test more than [`MAX_WALK_ENTRIES`] spheres or bonds, or the
+/// cell is degenerate.
+pub(super) fn plan(
+    lattice: &LatticeInfo,
+    centre: DVec3,
+    camera: &Camera,
+    settings: &RenderSettings,
+    ss: u32,
+) -> Option<WalkPlan> {
+    let recip = reciprocal(&lattice.cell)?;
+    let reach = DVec3::from_array(recip.map(|g| g.length()));
+    let [_, hy] = camera.half_extent(settings.width as f64 / settings.height as f64);
+    let spread = SPREAD_PIXELS * 2.0 * hy / (settings.height * ss) as f64;
+    // Boxes grown a little, so that rounding never drops a cell an item touches.
+    let pad = DVec3::splat(1e-6);
+    // The range of offsets over every item, for the walk's box and its interior.
+    let (mut o_lo, mut o_hi) = ([i32::MAX; 3], [i32::MIN; 3]);
+    let mut seen = |o: [i32; 3]| {
+        for k in 0..3 {
+            o_lo[k] = o_lo[k].min(o[k]);
+            o_hi[k] = o_hi[k].max(o[k]);
+        }
+    };
+    let mut spheres = Vec::new();
+    for (i, &(f, r)) in lattice.basis.iter().enumerate() {
+        for o in offsets(f - r * reach - pad, f + r * reach + pad) {
+            seen(o);
+            let c = frac_to_cart(&lattice.cell, (f + DVec3::from_array(o.map(f64::from))).to_array());
+            spheres.push(uniforms::WalkSphere {
+                centre: [c.x as f32, c.y as f32, c.z as f32, r as f32],
+                at: [o[0], o[1], o[2], i as i32],
+            });
+            if spheres.len() > MAX_WALK_ENTRIES {
+                return None;
+            }
+        }
+    }
+    let mut bonds = Vec::new();
+    for (i, &(a, b, r)) in lattice.bond_ends.iter().enumerate() {
+        for o in offsets(a.min(b) - r * reach - pad, a.max(b) + r * reach + pad) {
+            seen(o);
+            bonds.push([o[0], o[1], o[2], i as i32]);
+            if bonds.len() > MAX_WALK_ENTRIES {
+                return None;
+            }
+        }
+    }
+    if spheres.is_empty() && bonds.is_empty() {
+        return None;
+    }
+    // A cell c is walked when some item it holds belongs to a cell q = c + o of the lattice,
+    // and every item it holds does when c + o lies in the lattice for every o.
+    let reps = lattice.reps.map(|r| r as i32);
+    let lo = [0, 1, 2].map(|k| -o_hi[k]);
+    let hi = [0, 1, 2].map(|k| reps[k] - o_lo[k]);
+    let inner_lo = [0, 1, 2].map(|k| -o_lo[k]);
+    let inner_hi = [0, 1, 2].map(|k| reps[k] - o_hi[k]);
+    let steps: i64 = (0..3).map(|k| (hi[k] - lo[k]) as i64).sum::<i64>() + 3;
+    let to_world = DMat4::from_cols_array_2d(&camera.view_matrix(centre.to_array())).inverse();
+    let v4 = |d: DVec3| d.as_vec3().extend(0.0).to_array();
+    let i4 = |a: [i32; 3]| [a[0], a[1], a[2], 0];
+    Some(WalkPlan {
+        uniform: uniforms::Walk {
+            to_world: to_world.as_mat4().to_cols_array_2d(),
+            to_frac: recip.map(v4),
+            lo: i4(lo),
+            hi: i4(hi),
+            inner_lo: i4(inner_lo),
+            inner_hi: i4(inner_hi),
+            counts: [
+                spheres.len() as u32,
+                bonds.len() as u32,
+                steps.min(u32::MAX as i64) as u32,
+                0,
+            ],
+            spread: [spread as f32, 0.0, 0.0, 0.0],
+        },
+        spheres,
+        bonds,
+    })
+}
+
+impl Renderer {
+    /// The lattice walk's bind group for `scene` seen by `camera`, or `None` where the
+    /// lattice is drawn as instances (no lattice, [`LatticeDraw::Instanced`], or a basis that
+    /// reaches too far for the walk).
+    pub(super) fn walk_bind(
+        &mut self,
+        scene: &GpuScene,
+        camera: &Camera,
+        settings: &RenderSettings,
+        p: usize,
+    ) -> Result<Option<(wgpu::BindGroup, wgpu::RenderPipeline)>, RenderError> {
+        let variant = self.pipelines[p].variant;
+        let Some(lattice) = scene
+            .lattice
+            .as_ref()
+            .filter(|_| settings.lattice != LatticeDraw::Instanced)
+        else {
+            return Ok(None);
+        };
+        let Some(plan) = plan(lattice, scene.centre, camera, settings, variant.ss) else {
+            return Ok(None);
+        };
+        let pipeline = self.walk_pipeline(p, &plan.spheres)?;
+        let device = self.engine.device();
+        let bind = self.engine.inner.scoped("planning the lattice walk", 0, || {
+            use wgpu::util::DeviceExt;
+            let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("cand-gpu render lattice walk uniforms"),
+                contents: bytemuck::bytes_of(&plan.uniform),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            // The uniform array has a fixed length; storage bindings cannot be empty.
+            let mut spheres = plan.spheres.clone();
+            spheres.resize(MAX_WALK_ENTRIES, uniforms::WalkSphere::default());
+            let spheres = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("cand-gpu render lattice walk spheres"),
+                contents: bytemuck::cast_slice(&spheres),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            let bonds = if plan.bonds.is_empty() {
+                vec![[0; 4]]
+            } else {
+                plan.bonds.clone()
+            };
+            let bonds = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("cand-gpu render lattice walk bonds"),
+                contents: bytemuck::cast_slice(&bonds),
+                usage: wgpu::BufferUsages::STORAGE,
+            });
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("cand-gpu render lattice walk bind group"),
+                layout: &self.layouts.walk,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: uniform.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: spheres.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: bonds.as_entire_binding(),
+                    },
+                ],
+            })
+        })?;
+        Ok(Some((bind, pipeline)))
+    }
+
+    /// The walk's pipeline for `spheres`: with them baked in when there are at most
+    /// [`MAX_BAKED_SPHERES`] (compiled once per basis and variant, the last few kept), else the
+    /// loop form of the variant.
+    fn walk_pipeline(
+        &mut self,
+        p: usize,
+        spheres: &[uniforms::WalkSphere],
+    ) -> Result<wgpu::RenderPipeline, RenderError> {
+        let variant = self.pipelines[p].variant;
+        if spheres.len() > MAX_BAKED_SPHERES {
+            return Ok(self.pipelines[p].lattice.clone());
+        }
+        if let Some((_, _, pipeline)) = self.baked.iter().find(|(v, s, _)| *v == variant && s[..] == *spheres) {
+            return Ok(pipeline.clone());
+        }
+        let source = super::shaders::baked_lattice(&variant, spheres);
+        let module = super::pipelines::module(&self.engine, "wgsl/render_lattice.wgsl (baked)", source, variant)?;
+        let pipeline = super::pipelines::lattice_pipeline(&self.engine, &self.layouts, variant, &module)?;
+        if self.baked.len() >= BAKED_KEPT {
+            self.baked.remove(0);
+        }
+        self.baked.push((variant, spheres.to_vec(), pipeline.clone()));
+        Ok(pipeline)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::Projection;
+
+    fn lattice(reps: [u32; 3], basis: Vec<(DVec3, f64)>) -> LatticeInfo {
+        let cell = [[2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0]];
+        LatticeInfo {
+            reps,
+            cell,
+            origin: DVec3::ZERO,
+            sites: basis.len() as u32,
+            bonds: 0,
+            extent_lo: DVec3::ZERO,
+            extent_hi: DVec3::ONE,
+            basis,
+            bond_ends: Vec::new(),
+        }
+    }
+
+    fn camera() -> Camera {
+        let points = [[0.0; 3], [8.0; 3]];
+        Camera::frame(
+            &points,
+            0.5,
+            [0.0, 0.0, -1.0],
+            [0.0, 1.0, 0.0],
+            Projection::Orthographic,
+            1.0,
+            0.04,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_corner_atom_reaches_the_eight_cells_round_it_and_a_centre_atom_its_own() {
+        // Radius 0.5 in a cell of 2: a quarter of the cell, far below the next cells.
+        let l = lattice([4; 3], vec![(DVec3::ZERO, 0.5), (DVec3::splat(0.5), 0.5)]);
+        let p = plan(&l, DVec3::ZERO, &camera(), &RenderSettings::new(64, 64), 1).unwrap();
+        let close = &p.spheres[..];
+        let corner: Vec<_> = close.iter().filter(|e| e.at[3] == 0).collect();
+        let centre: Vec<_> = close.iter().filter(|e| e.at[3] == 1).collect();
+        assert_eq!(centre.len(), 1);
+        assert_eq!(centre[0].at, [0, 0, 0, 1]);
+        assert_eq!(centre[0].centre, [1.0, 1.0, 1.0, 0.5]);
+        assert_eq!(corner.len(), 8);
+        assert!(corner.iter().all(|e| (0..3).all(|k| e.at[k] == 0 || e.at[k] == 1)));
+        // Each centre is relative to the walked cell: the corner atom of the cell at +x.
+        let x = corner.iter().find(|e| e.at[..3] == [1, 0, 0]).unwrap();
+        assert_eq!(x.centre, [2.0, 0.0, 0.0, 0.5]);
+        assert_eq!(p.uniform.counts[..2], [9, 0]);
+        // The corner atoms of the cells past the last reach back into the lattice's box.
+        assert_eq!(p.uniform.lo, [-1, -1, -1, 0]);
+        assert_eq!(p.uniform.hi, [4, 4, 4, 0]);
+        assert_eq!(p.uniform.inner_lo, [0, 0, 0, 0]);
+        assert_eq!(p.uniform.inner_hi, [3, 3, 3, 0]);
+    }
+
+    #[test]
+    fn radii_of_many_cells_fall_back_to_instances() {
+        let l = lattice([2; 3], vec![(DVec3::ZERO, 40.0)]);
+        assert!(plan(&l, DVec3::ZERO, &camera(), &RenderSettings::new(64, 64), 1).is_none());
+    }
+
+    #[test]
+    fn the_inverse_view_maps_the_view_axis_to_the_camera_direction() {
+        let c = camera();
+        let p = plan(
+            &lattice([1; 3], vec![(DVec3::ZERO, 0.5)]),
+            DVec3::ZERO,
+            &c,
+            &RenderSettings::new(8, 8),
+            1,
+        );
+        let m = glam::Mat4::from_cols_array_2d(&p.unwrap().uniform.to_world);
+        let d = m.transform_vector3(glam::Vec3::NEG_Z).as_dvec3();
+        assert!((d - DVec3::from_array(c.forward)).length() < 1e-6);
+    }
+}
