@@ -514,9 +514,11 @@ fn the_lattice_walk_draws_what_the_instances_draw() {
         let d = diff(&images[0], &images[1]);
         eprintln!("{what}: rms {:.3}, {:.3}% over 8 levels", d.rms, 100.0 * d.over8);
         assert!(distinct_colors(&images[0]) > 20, "{what}: the image is nearly blank");
+        // Each is held within 1% of pixels over 8 levels of the reference (above); outlines
+        // of thin bonds may differ in both directions, so between them up to 2%.
         assert!(
-            d.rms <= 2.0 && d.over8 <= 0.01,
-            "{what}: the walk and the instances differ: rms {:.3} (bound 2), {:.2}% over 8 levels (bound 1%), \
+            d.rms <= 2.0 && d.over8 <= 0.02,
+            "{what}: the walk and the instances differ: rms {:.3} (bound 2), {:.2}% over 8 levels (bound 2%), \
              first at {:?}",
             d.rms,
             100.0 * d.over8,

@@ -40,9 +40,19 @@ struct WalkSphere {
 }
 
 @group(1) @binding(0) var<uniform> walk: Walk;
+// A bond that reaches into a cell: the part of it outside the spheres of its atoms (the rest
+// is hidden in them), from `a` to `b` relative to the cell's corner, its radius (a.w) and the
+// fraction of the part where the colours change (b.w); the offset from the cell to the cell
+// holding the bond (at.xyz), the basis bond (at.w), and the offset to its far atom's cell.
+struct WalkBond {
+    a: vec4<f32>,
+    b: vec4<f32>,
+    at: vec4<i32>,
+    far: vec4<i32>,
+}
+
 @group(1) @binding(1) var<uniform> spheres: array<WalkSphere, MAX_WALK_SPHERES>;
-// xyz: the offset from the walked cell to the cell holding the bond, w: the basis bond.
-@group(1) @binding(2) var<storage, read> bond_entries: array<vec4<i32>>;
+@group(1) @binding(2) var<uniform> walk_bonds: array<WalkBond, MAX_WALK_BONDS>;
 
 const NONE: f32 = 3.0e38;
 
@@ -152,42 +162,50 @@ fn test_sphere(
 
 //@TEST_SPHERES
 
-// The bonds reaching into `cell`, tested against the ray (o, d), into `hit`; `fat` also
-// tests the outlines within the sample spread `sp`.
-fn test_bonds(cell: vec3<i32>, o: vec3<f32>, d: vec3<f32>, sp: f32, fat: bool, hit: ptr<function, Hit>) {
+// Tests item `k` of the walk's bonds (see `WalkBond`) against the ray (o, d) in `cell`, whose
+// corner is `corner`; `fat` also tests the outline within the sample spread `sp`.
+fn test_bond(
+    cell: vec3<i32>,
+    corner: vec3<f32>,
+    o: vec3<f32>,
+    d: vec3<f32>,
+    sp: f32,
+    fat: bool,
+    inner: bool,
+    a: vec4<f32>,
+    b: vec4<f32>,
+    at: vec4<i32>,
+    far: vec3<i32>,
+    hit: ptr<function, Hit>,
+) {
+    if (!inner && (!in_lattice(cell + at.xyz) || !in_lattice(cell + far))) {
+        return;
+    }
     let ray = Ray(o, d);
-    for (var i = 0u; i < walk.counts.y; i = i + 1u) {
-        let e = bond_entries[i];
-        let q = cell + e.xyz;
-        let bond = bonds[u32(e.w)];
-        if (!in_lattice(q) || !in_lattice(q + bond.shift.xyz)) {
-            continue;
+    let pa = corner + a.xyz;
+    let pb = corner + b.xyz;
+    let r = a.w;
+    if (fat) {
+        let wide = hit_cylinder(ray, pa, pb, r + sp);
+        if (wide.t <= 0.0) {
+            return;
         }
-        // The bond's ends are relative to the corner of the cell holding it.
-        let base = lattice_point(vec3<f32>(q));
-        let a = base + bond.a;
-        let b = base + bond.b;
-        let r = bond.radius;
-        if (fat) {
-            let wide = hit_cylinder(ray, a, b, r + sp);
-            if (wide.t <= 0.0) {
-                continue;
-            }
-            if (hit_cylinder(ray, a, b, max(r - sp, 0.0)).t <= 0.0) {
-                (*hit).edge = min((*hit).edge, wide.t);
-                (*hit).bond_edge = true;
-            }
-        }
-        let h = hit_cylinder(ray, a, b, r);
-        if (h.t > 0.0 && h.t < (*hit).t) {
-            let half = select(1u, 0u, h.s < 0.5);
-            (*hit).t = h.t;
-            (*hit).n = h.n;
-            (*hit).what = -1.0 - f32(2u * u32(e.w) + half);
-            (*hit).sphere = vec4<f32>(0.0);
+        if (hit_cylinder(ray, pa, pb, max(r - sp, 0.0)).t <= 0.0) {
+            (*hit).edge = min((*hit).edge, wide.t);
+            (*hit).bond_edge = true;
         }
     }
+    let h = hit_cylinder(ray, pa, pb, r);
+    if (h.t > 0.0 && h.t < (*hit).t) {
+        let half = select(1u, 0u, h.s < b.w);
+        (*hit).t = h.t;
+        (*hit).n = h.n;
+        (*hit).what = -1.0 - f32(2u * u32(at.w) + half);
+        (*hit).sphere = vec4<f32>(0.0);
+    }
 }
+
+//@TEST_BONDS
 
 // The linear colour of what a hit found: a basis site's, or one half of a basis bond's.
 fn base_color(k: f32) -> vec3<f32> {
@@ -242,9 +260,7 @@ fn walk_ray(rv: Ray, fat: bool) -> Hit {
         // The spread at the cell's far side bounds it over the cell.
         let sp = spread_at(t_in + exit);
         test_spheres(cell, oc0, d, sp, fat, inner, &hit, &found);
-        if (walk.counts.y > 0u) {
-            test_bonds(cell, entry, d, sp, fat, &hit);
-        }
+        test_bonds(cell, corner, entry, d, sp, fat, inner, &hit);
         if (hit.t <= exit || exit >= span) {
             break;
         }

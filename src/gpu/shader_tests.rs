@@ -490,6 +490,16 @@ fn every_render_stage_validates_in_every_variant_and_matches_the_uniforms() {
                     "WalkSphere",
                     size_of::<ru::WalkSphere>(),
                     &[("centre", at!(ru::WalkSphere, centre)), ("at", at!(ru::WalkSphere, at))],
+                )
+                .check(
+                    "WalkBond",
+                    size_of::<ru::WalkBond>(),
+                    &[
+                        ("a", at!(ru::WalkBond, a)),
+                        ("b", at!(ru::WalkBond, b)),
+                        ("at", at!(ru::WalkBond, at)),
+                        ("far", at!(ru::WalkBond, far)),
+                    ],
                 );
             }
             m.all_bound_checked(&[]);

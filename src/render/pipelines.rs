@@ -91,7 +91,12 @@ impl Layouts {
                     std::mem::size_of::<uniforms::WalkSphere>() * super::walk::MAX_WALK_ENTRIES,
                     wgpu::ShaderStages::FRAGMENT,
                 ),
-                storage(2),
+                uniform(
+                    2,
+                    false,
+                    std::mem::size_of::<uniforms::WalkBond>() * super::walk::MAX_WALK_BONDS,
+                    wgpu::ShaderStages::FRAGMENT,
+                ),
             ],
         });
         let walk_pipeline = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {

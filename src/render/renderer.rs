@@ -132,8 +132,9 @@ pub struct Renderer {
     pub(super) output: Option<Output>,
     /// The lattice walk's bind group and pipeline while a tile that walks its lattice draws.
     pub(super) walk: Option<(wgpu::BindGroup, wgpu::RenderPipeline)>,
-    /// Walk pipelines with a basis baked in: (variant, spheres, pipeline), the last few.
-    pub(super) baked: Vec<(Variant, Vec<uniforms::WalkSphere>, wgpu::RenderPipeline)>,
+    /// Walk pipelines with a basis baked in: (variant, the bytes of its spheres and bonds,
+    /// pipeline), the last few.
+    pub(super) baked: Vec<(Variant, Vec<u8>, wgpu::RenderPipeline)>,
 }
 
 /// A caller's texture for [`Renderer::render_to`]: where the image goes, in which format, and

@@ -3,6 +3,8 @@
 
 use std::fmt::Write as _;
 
+use super::uniforms::{WalkBond, WalkSphere};
+
 /// Structs, bindings and helpers the geometry stages share.
 pub const COMMON: &str = include_str!("../../wgsl/render_common.wgsl");
 /// Sphere impostors.
@@ -131,6 +133,7 @@ pub fn source_for_output(stage: Stage, variant: &Variant, encode: bool) -> Strin
         return s;
     }
     let _ = writeln!(s, "const MAX_WALK_SPHERES: u32 = {}u;", super::walk::MAX_WALK_ENTRIES);
+    let _ = writeln!(s, "const MAX_WALK_BONDS: u32 = {}u;", super::walk::MAX_WALK_BONDS);
     s.push_str(COMMON);
     s.push('\n');
     let body = match stage {
@@ -148,7 +151,9 @@ pub fn source_for_output(stage: Stage, variant: &Variant, encode: bool) -> Strin
     };
     s.push_str(&body.replace("//@EARLY_DEPTH", early));
     if stage == Stage::Lattice {
-        s = s.replace("//@TEST_SPHERES", &test_spheres(None));
+        s = s
+            .replace("//@TEST_SPHERES", &walk_tests(None))
+            .replace("//@TEST_BONDS", "");
     }
     // The sample-mask lines stay comments unless the variant has MSAA.
     if variant.samples > 1 {
@@ -157,27 +162,50 @@ pub fn source_for_output(stage: Stage, variant: &Variant, encode: bool) -> Strin
     s
 }
 
-/// The lattice walk's sphere tests: a loop over the uniform array, or with `baked`, one test
-/// per sphere with its centre, radius and offset as constants in the code (for a basis of a
-/// few dozen spheres: a software rasteriser then reads nothing per test).
-fn test_spheres(baked: Option<&[super::uniforms::WalkSphere]>) -> String {
+/// The lattice walk's sphere and bond tests: loops over the uniform arrays, or with `baked`,
+/// one test per item with its geometry as constants in the code (for a basis of a few dozen
+/// items: a software rasteriser then reads nothing per test).
+fn walk_tests(baked: Option<(&[WalkSphere], &[WalkBond])>) -> String {
     let mut s = String::from(
         "fn test_spheres(cell: vec3<i32>, oc0: vec3<f32>, d: vec3<f32>, sp: f32, fat: bool, inner: bool, \
          hit: ptr<function, Hit>, found: ptr<function, Found>) {\n",
     );
+    let v4 = |v: [f32; 4]| format!("vec4<f32>({:?}, {:?}, {:?}, {:?})", v[0], v[1], v[2], v[3]);
     match baked {
         None => s.push_str(
             "    for (var i = 0u; i < walk.counts.x; i = i + 1u) {\n        let e = spheres[i];\n        \
              test_sphere(cell, oc0, d, sp, fat, inner, e.centre, e.at.xyz, i32(i), hit, found);\n    }\n",
         ),
-        Some(items) => {
-            for (i, e) in items.iter().enumerate() {
-                let [x, y, z, r] = e.centre;
+        Some((spheres, _)) => {
+            for (i, e) in spheres.iter().enumerate() {
                 let [a, b, c, _] = e.at;
                 let _ = writeln!(
                     s,
-                    "    test_sphere(cell, oc0, d, sp, fat, inner, vec4<f32>({x:?}, {y:?}, {z:?}, {r:?}), \
-                     vec3<i32>({a}, {b}, {c}), {i}, hit, found);"
+                    "    test_sphere(cell, oc0, d, sp, fat, inner, {}, vec3<i32>({a}, {b}, {c}), {i}, hit, found);",
+                    v4(e.centre)
+                );
+            }
+        }
+    }
+    s.push_str(
+        "}\n\nfn test_bonds(cell: vec3<i32>, corner: vec3<f32>, o: vec3<f32>, d: vec3<f32>, sp: f32, fat: bool, \
+         inner: bool, hit: ptr<function, Hit>) {\n",
+    );
+    match baked {
+        None => s.push_str(
+            "    for (var i = 0u; i < walk.counts.y; i = i + 1u) {\n        let e = walk_bonds[i];\n        \
+             test_bond(cell, corner, o, d, sp, fat, inner, e.a, e.b, e.at, e.far.xyz, hit);\n    }\n",
+        ),
+        Some((_, bonds)) => {
+            for e in bonds {
+                let [x, y, z, k] = e.at;
+                let [u, v, w, _] = e.far;
+                let _ = writeln!(
+                    s,
+                    "    test_bond(cell, corner, o, d, sp, fat, inner, {}, {}, vec4<i32>({x}, {y}, {z}, {k}), \
+                     vec3<i32>({u}, {v}, {w}), hit);",
+                    v4(e.a),
+                    v4(e.b)
                 );
             }
         }
@@ -186,14 +214,47 @@ fn test_spheres(baked: Option<&[super::uniforms::WalkSphere]>) -> String {
     s
 }
 
-/// The lattice walk of `variant` with `spheres` baked in (see [`test_spheres`]).
-pub fn baked_lattice(variant: &Variant, spheres: &[super::uniforms::WalkSphere]) -> String {
-    source(Stage::Lattice, variant).replace(&test_spheres(None), &test_spheres(Some(spheres)))
+/// The lattice walk of `variant` with `spheres` and `bonds` baked in (see [`walk_tests`]).
+pub fn baked_lattice(variant: &Variant, spheres: &[WalkSphere], bonds: &[WalkBond]) -> String {
+    source(Stage::Lattice, variant).replace(&walk_tests(None), &walk_tests(Some((spheres, bonds))))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_baked_lattice_walk_validates_and_holds_its_items_as_constants() {
+        let spheres = [
+            WalkSphere {
+                centre: [1e-7, -2.5, 3.0, 0.82],
+                at: [-1, 0, 1, 0],
+            },
+            WalkSphere {
+                centre: [2.06, 2.06, 2.06, 1.952],
+                at: [0, 0, 0, 1],
+            },
+        ];
+        let bonds = [WalkBond {
+            a: [0.5, -0.25, 1e10, 0.2],
+            b: [1.5, 1.0, 2.0, 0.375],
+            at: [0, -1, 0, 3],
+            far: [1, -1, 0, 0],
+        }];
+        for samples in [1, 4] {
+            let v = Variant {
+                samples,
+                ..Variant::default()
+            };
+            let src = baked_lattice(&v, &spheres, &bonds);
+            assert!(src.contains("vec4<f32>(2.06, 2.06, 2.06, 1.952), vec3<i32>(0, 0, 0), 1, hit, found"));
+            assert!(src.contains("vec4<i32>(0, -1, 0, 3), vec3<i32>(1, -1, 0), hit"));
+            assert!(!src.contains("spheres[i]") && !src.contains("walk_bonds[i]"));
+            crate::gpu::shaders::validate("baked walk", &src).unwrap();
+            // Without items both loops vanish.
+            crate::gpu::shaders::validate("empty walk", &baked_lattice(&v, &[], &[])).unwrap();
+        }
+    }
 
     #[test]
     fn the_post_pass_validates_for_every_output() {

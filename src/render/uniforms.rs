@@ -142,6 +142,21 @@ pub struct WalkSphere {
     pub at: [i32; 4],
 }
 
+/// A bond of the lattice walk (WGSL `struct WalkBond`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct WalkBond {
+    /// Start of the part outside the atoms' spheres, relative to the walked cell's corner
+    /// (xyz), radius (w).
+    pub a: [f32; 4],
+    /// Its end (xyz), and the fraction along it where the colours change (w).
+    pub b: [f32; 4],
+    /// Offset from the walked cell to the cell holding the bond (xyz), basis bond (w).
+    pub at: [i32; 4],
+    /// Offset from the walked cell to the cell of the bond's far atom (xyz).
+    pub far: [i32; 4],
+}
+
 /// The post pass (WGSL `struct Post`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]

@@ -26,8 +26,9 @@ pub(crate) struct LatticeInfo {
     pub extent_hi: DVec3,
     /// Each basis site's fractional position and drawn radius, for the lattice walk.
     pub basis: Vec<(DVec3, f64)>,
-    /// Each basis bond's fractional ends (the far one shifted) and radius.
-    pub bond_ends: Vec<(DVec3, DVec3, f64)>,
+    /// Each basis bond's fractional ends (the far one shifted), the shift to its far atom's
+    /// cell, its radius and the drawn radii of its two atoms.
+    pub bond_ends: Vec<(DVec3, DVec3, [i32; 3], f64, [f64; 2])>,
 }
 
 impl LatticeInfo {
@@ -122,7 +123,8 @@ impl GpuScene {
                     let fj = [0, 1, 2].map(|a| sj.frac[a] + b.shift[a] as f64);
                     grow(si.frac, style.bond_radius);
                     grow(fj, style.bond_radius);
-                    bond_ends.push((v(si.frac), v(fj), style.bond_radius));
+                    let radius = |s: &crate::crystal::Site| style.radius(&c.kinds[s.kind]);
+                    bond_ends.push((v(si.frac), v(fj), b.shift, style.bond_radius, [radius(si), radius(sj)]));
                     let color =
                         |kind: usize| linear4(style.bond_color.unwrap_or_else(|| style.color(&c.kinds[kind])).linear());
                     bond_data.push(uniforms::Bond {

@@ -17,13 +17,16 @@ use super::uniforms;
 use super::upload::{GpuScene, LatticeInfo};
 use super::view::Camera;
 
-/// The most spheres one cell may test (they sit in a uniform array of this length), and the
-/// most bonds; a lattice whose items reach further (radii of many cells) is drawn instanced.
+/// The most spheres one cell may test (they sit in a uniform array of this length); a lattice
+/// whose atoms reach further (radii of many cells) is drawn instanced.
 pub const MAX_WALK_ENTRIES: usize = 1024;
 
-/// The most spheres baked into the walk's code as constants; more are read from the uniform
-/// array.
-pub const MAX_BAKED_SPHERES: usize = 64;
+/// The most bonds one cell may test.
+pub const MAX_WALK_BONDS: usize = 512;
+
+/// The most spheres, and the most bonds, baked into the walk's code as constants; more are
+/// read from the uniform arrays.
+pub const MAX_BAKED: usize = 64;
 
 /// Baked walk pipelines kept per renderer.
 const BAKED_KEPT: usize = 4;
@@ -38,8 +41,8 @@ pub(super) struct WalkPlan {
     pub(super) uniform: uniforms::Walk,
     /// The spheres that reach into a cell.
     pub(super) spheres: Vec<uniforms::WalkSphere>,
-    /// The bonds that reach into a cell: (offset to the holding cell, basis bond).
-    pub(super) bonds: Vec<[i32; 4]>,
+    /// The bonds that reach into a cell.
+    pub(super) bonds: Vec<uniforms::WalkBond>,
 }
 
 /// The offsets o (from a cell to the cell holding an item) of an item whose fractional box,
@@ -90,11 +93,37 @@ pub(super) fn plan(
         }
     }
     let mut bonds = Vec::new();
-    for (i, &(a, b, r)) in lattice.bond_ends.iter().enumerate() {
-        for o in offsets(a.min(b) - r * reach - pad, a.max(b) + r * reach + pad) {
+    for (i, &(a, b, shift, r, [ra, rb])) in lattice.bond_ends.iter().enumerate() {
+        // Only the part outside both atoms shows: the rest, caps included, lies inside a
+        // sphere that is drawn (a bond is drawn only with both its atoms).
+        let (pa, pb) = (
+            frac_to_cart(&lattice.cell, a.to_array()),
+            frac_to_cart(&lattice.cell, b.to_array()),
+        );
+        let length = (pb - pa).length();
+        let hidden = |rs: f64| if rs > r { (rs * rs - r * r).sqrt() } else { 0.0 };
+        let (sa, sb) = (hidden(ra), hidden(rb));
+        if length <= 0.0 || sa + sb >= length {
+            continue;
+        }
+        let e = (pb - pa) / length;
+        let (qa, qb) = (pa + e * sa, pb - e * sb);
+        let split = ((0.5 * length - sa) / (length - sa - sb)).clamp(0.0, 1.0);
+        let to_frac = |p: DVec3| DVec3::from_array(recip.map(|g| g.dot(p)));
+        let (fa, fb) = (to_frac(qa), to_frac(qb));
+        for o in offsets(fa.min(fb) - r * reach - pad, fa.max(fb) + r * reach + pad) {
+            let far = [0, 1, 2].map(|k| o[k] + shift[k]);
             seen(o);
-            bonds.push([o[0], o[1], o[2], i as i32]);
-            if bonds.len() > MAX_WALK_ENTRIES {
+            seen(far);
+            let step = frac_to_cart(&lattice.cell, o.map(f64::from));
+            let (ca, cb) = (qa + step, qb + step);
+            bonds.push(uniforms::WalkBond {
+                a: [ca.x as f32, ca.y as f32, ca.z as f32, r as f32],
+                b: [cb.x as f32, cb.y as f32, cb.z as f32, split as f32],
+                at: [o[0], o[1], o[2], i as i32],
+                far: [far[0], far[1], far[2], 0],
+            });
+            if bonds.len() > MAX_WALK_BONDS {
                 return None;
             }
         }
@@ -156,7 +185,7 @@ impl Renderer {
         let Some(plan) = plan(lattice, scene.centre, camera, settings, variant.ss) else {
             return Ok(None);
         };
-        let pipeline = self.walk_pipeline(p, &plan.spheres)?;
+        let pipeline = self.walk_pipeline(p, &plan)?;
         let device = self.engine.device();
         let bind = self.engine.inner.scoped("planning the lattice walk", 0, || {
             use wgpu::util::DeviceExt;
@@ -165,7 +194,7 @@ impl Renderer {
                 contents: bytemuck::bytes_of(&plan.uniform),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
-            // The uniform array has a fixed length; storage bindings cannot be empty.
+            // The uniform arrays have a fixed length.
             let mut spheres = plan.spheres.clone();
             spheres.resize(MAX_WALK_ENTRIES, uniforms::WalkSphere::default());
             let spheres = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -173,15 +202,12 @@ impl Renderer {
                 contents: bytemuck::cast_slice(&spheres),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
-            let bonds = if plan.bonds.is_empty() {
-                vec![[0; 4]]
-            } else {
-                plan.bonds.clone()
-            };
+            let mut bonds = plan.bonds.clone();
+            bonds.resize(MAX_WALK_BONDS, uniforms::WalkBond::default());
             let bonds = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("cand-gpu render lattice walk bonds"),
                 contents: bytemuck::cast_slice(&bonds),
-                usage: wgpu::BufferUsages::STORAGE,
+                usage: wgpu::BufferUsages::UNIFORM,
             });
             device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("cand-gpu render lattice walk bind group"),
@@ -205,28 +231,25 @@ impl Renderer {
         Ok(Some((bind, pipeline)))
     }
 
-    /// The walk's pipeline for `spheres`: with them baked in when there are at most
-    /// [`MAX_BAKED_SPHERES`] (compiled once per basis and variant, the last few kept), else the
-    /// loop form of the variant.
-    fn walk_pipeline(
-        &mut self,
-        p: usize,
-        spheres: &[uniforms::WalkSphere],
-    ) -> Result<wgpu::RenderPipeline, RenderError> {
+    /// The walk's pipeline for `plan`: with its spheres and bonds baked in when there are at
+    /// most [`MAX_BAKED`] of each (compiled once per basis and variant, the last few kept),
+    /// else the loop form of the variant.
+    fn walk_pipeline(&mut self, p: usize, plan: &WalkPlan) -> Result<wgpu::RenderPipeline, RenderError> {
         let variant = self.pipelines[p].variant;
-        if spheres.len() > MAX_BAKED_SPHERES {
+        if plan.spheres.len() > MAX_BAKED || plan.bonds.len() > MAX_BAKED {
             return Ok(self.pipelines[p].lattice.clone());
         }
-        if let Some((_, _, pipeline)) = self.baked.iter().find(|(v, s, _)| *v == variant && s[..] == *spheres) {
+        let key = [bytemuck::cast_slice(&plan.spheres), bytemuck::cast_slice(&plan.bonds)].concat();
+        if let Some((_, _, pipeline)) = self.baked.iter().find(|(v, k, _)| *v == variant && *k == key) {
             return Ok(pipeline.clone());
         }
-        let source = super::shaders::baked_lattice(&variant, spheres);
+        let source = super::shaders::baked_lattice(&variant, &plan.spheres, &plan.bonds);
         let module = super::pipelines::module(&self.engine, "wgsl/render_lattice.wgsl (baked)", source, variant)?;
         let pipeline = super::pipelines::lattice_pipeline(&self.engine, &self.layouts, variant, &module)?;
         if self.baked.len() >= BAKED_KEPT {
             self.baked.remove(0);
         }
-        self.baked.push((variant, spheres.to_vec(), pipeline.clone()));
+        self.baked.push((variant, key, pipeline.clone()));
         Ok(pipeline)
     }
 }
