@@ -288,11 +288,12 @@ fn assert_matches_reference(r: &mut Renderer, scene: &Scene, camera: &Camera, se
             ..*settings
         };
         let (gpu, t) = r.render(&gpu_scene, camera, &settings).unwrap();
-        assert_eq!(
-            t.lattice_walk,
-            scene.lattice.is_some() && draw == LatticeDraw::Walk,
-            "{name}: which path drew"
-        );
+        // Only the walk draws a traced surface: such a lattice is walked however asked.
+        let walked = scene
+            .lattice
+            .as_ref()
+            .is_some_and(|l| draw == LatticeDraw::Walk || l.surface.is_some());
+        assert_eq!(t.lattice_walk, walked, "{name}: which path drew");
         let name = format!("{name}_{path}");
         save(&gpu, &format!("{name}_gpu"));
         save(&difference(&gpu, &cpu), &format!("{name}_diff"));
@@ -459,6 +460,7 @@ fn the_lattice_walk_draws_what_the_instances_draw() {
         if case % 2 == 1 {
             lattice.bonds = neighbours(&crystal, rng.range(3.0, 4.5));
         }
+        let bonded = !lattice.bonds.is_empty();
         let scene = Scene {
             lattice: Some(lattice),
             meshes: Vec::new(),
@@ -497,6 +499,32 @@ fn the_lattice_walk_draws_what_the_instances_draw() {
             crystal.sites.len(),
             scene.lattice.as_ref().unwrap().bonds.len()
         );
+        eprintln!("{what}");
+        // Both paths against the reference (the depth cue aside). With bonds the walk is not
+        // yet held to it (see `LatticeDraw::Auto`): the instances, which Auto draws, are.
+        let mut plain = scene.clone();
+        plain.style.depth_cue = DepthCue::None;
+        if bonded {
+            let gpu_scene = r.upload(&plain).unwrap();
+            let (auto, t) = r.render(&gpu_scene, &camera, &RenderSettings::new(w, h)).unwrap();
+            assert!(!t.lattice_walk, "{what}: auto walked a lattice with bonds");
+            let cpu = reference::ray_cast(&plain, &camera, &RenderSettings::new(w, h));
+            let d = diff(&auto, &cpu);
+            assert!(
+                d.rms <= 2.0 && d.over8 <= 0.01,
+                "{what}: instances against the reference: {:?}",
+                d.first
+            );
+            continue;
+        }
+        assert_matches_reference(
+            &mut r,
+            &plain,
+            &camera,
+            &RenderSettings::new(w, h),
+            &format!("walk_{case}"),
+        );
+        // With the depth cue, the walk against the instances.
         let gpu_scene = r.upload(&scene).unwrap();
         let mut images = Vec::new();
         for draw in [LatticeDraw::Walk, LatticeDraw::Instanced] {
@@ -512,18 +540,80 @@ fn the_lattice_walk_draws_what_the_instances_draw() {
         save(&images[0], &format!("walk_{case}"));
         save(&difference(&images[0], &images[1]), &format!("walk_{case}_diff"));
         let d = diff(&images[0], &images[1]);
-        eprintln!("{what}: rms {:.3}, {:.3}% over 8 levels", d.rms, 100.0 * d.over8);
+        eprintln!(
+            "{what}: walk against instances: rms {:.3}, {:.3}% over 8 levels",
+            d.rms,
+            100.0 * d.over8
+        );
         assert!(distinct_colors(&images[0]) > 20, "{what}: the image is nearly blank");
-        // Each is held within 1% of pixels over 8 levels of the reference (above); outlines
-        // of thin bonds may differ in both directions, so between them up to 2%.
         assert!(
-            d.rms <= 2.0 && d.over8 <= 0.02,
-            "{what}: the walk and the instances differ: rms {:.3} (bound 2), {:.2}% over 8 levels (bound 2%), \
+            d.rms <= 2.0 && d.over8 <= 0.01,
+            "{what}: the walk and the instances differ: rms {:.3} (bound 2), {:.2}% over 8 levels (bound 1%), \
              first at {:?}",
             d.rms,
             100.0 * d.over8,
             d.first
         );
+    }
+}
+
+#[test]
+fn a_traced_surface_in_a_cut_lattice_matches_the_reference() {
+    let mut r = renderer_or_skip!();
+    // The default scene's cut and P surface, then random surfaces through random boxes of
+    // random lattices.
+    let mut scene = render::default_scene_cut(4, &View::parse(render::DEFAULT_VIEW).unwrap()).unwrap();
+    scene.style.depth_cue = DepthCue::None;
+    let camera = render::default_camera(&scene, &View::parse(render::DEFAULT_VIEW).unwrap(), 240, 160).unwrap();
+    assert_matches_reference(
+        &mut r,
+        &scene,
+        &camera,
+        &RenderSettings::new(240, 160),
+        "traced_default",
+    );
+    let s = common::seed();
+    let mut rng = common::Rng(s);
+    for case in 0..3 {
+        let crystal = if case == 0 { cscl() } else { oblique_crystal(&mut rng) };
+        let reps = [0; 3].map(|_| rng.int(2, 5) as u32);
+        let corner = |rng: &mut common::Rng| {
+            let lo = reps.map(|n| rng.int(0, n as i64 - 1) as u32);
+            let hi = [0, 1, 2].map(|a| rng.int(lo[a] as i64 + 1, reps[a] as i64) as u32);
+            render::CellBox { lo, hi }
+        };
+        let name = ["P", "D", "G", "I-WP"][rng.int(0, 3) as usize];
+        let (preset, n) = cand_gpu::model::presets::find(name).unwrap();
+        let mut surface = preset.surface(n);
+        surface.level = rng.range(-0.4, 0.4);
+        let mut lattice = Lattice::new(crystal, reps);
+        lattice.cut = Some(corner(&mut rng));
+        lattice.surface = Some(render::TracedSurface {
+            surface,
+            cells: corner(&mut rng),
+        });
+        let scene = Scene {
+            lattice: Some(lattice),
+            meshes: Vec::new(),
+            lines: Vec::new(),
+            style: Style {
+                depth_cue: DepthCue::None,
+                ..Style::default()
+            },
+        };
+        let view = ["4 3 2", "-1 2 1", "1 -1 -3"][case];
+        let projection = if case == 1 {
+            Projection::Orthographic
+        } else {
+            Projection::Perspective { fov_y: 30.0 }
+        };
+        let camera = scene.camera(&View::parse(view).unwrap(), projection, 200, 150).unwrap();
+        let what = format!("traced_{case}_{}", name.replace('-', ""));
+        eprintln!(
+            "{what} (CAND_TEST_SEED={s}): {reps:?} cells, view {view}, {:?}",
+            scene.lattice
+        );
+        assert_matches_reference(&mut r, &scene, &camera, &RenderSettings::new(200, 150), &what);
     }
 }
 

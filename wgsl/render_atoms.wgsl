@@ -16,7 +16,12 @@ struct AtomVary {
 fn vs_atom(@builtin(vertex_index) v: u32, @builtin(instance_index) n: u32) -> AtomVary {
     var out: AtomVary;
     let per_cell = block.dims.w;
-    let cell = vec3<f32>(block_cell(n / per_cell));
+    let q = block_cell(n / per_cell);
+    if (is_cut(vec3<i32>(q))) {
+        out.pos = nowhere();
+        return out;
+    }
+    let cell = vec3<f32>(q);
     let site = sites[n % per_cell];
     let world = lattice_point(cell) + site.pos;
     let c = (frame.view * vec4<f32>(world, 1.0)).xyz;

@@ -20,7 +20,7 @@ fn vs_bond(@builtin(vertex_index) v: u32, @builtin(instance_index) n: u32) -> Bo
     let bond = bonds[n % per_cell];
     // A bond whose far atom lies outside the lattice is not drawn.
     let far = vec3<i32>(cell) + bond.shift.xyz;
-    if (any(far < vec3<i32>(0)) || any(far >= vec3<i32>(frame.reps.xyz))) {
+    if (any(far < vec3<i32>(0)) || any(far >= vec3<i32>(frame.reps.xyz)) || is_cut(far) || is_cut(vec3<i32>(cell))) {
         out.pos = nowhere();
         return out;
     }

@@ -14,6 +14,9 @@ struct Frame {
     origin: vec4<f32>,
     reps: vec4<u32>,
     counts: vec4<u32>,
+    // The lattice's cells cut away, [cut_lo, cut_hi).
+    cut_lo: vec4<i32>,
+    cut_hi: vec4<i32>,
 }
 
 struct Block {
@@ -137,6 +140,11 @@ fn block_cell(c: u32) -> vec3<u32> {
         idx.z = d.z - 1u - idx.z;
     }
     return block.lo.xyz + idx;
+}
+
+// Whether cell `q` of the lattice is cut away.
+fn is_cut(q: vec3<i32>) -> bool {
+    return all(q >= frame.cut_lo.xyz) && all(q < frame.cut_hi.xyz);
 }
 
 // The world position (relative to the scene centre) of fractional cell coordinates `f`.

@@ -10,8 +10,8 @@
 // narrowed by how far apart the pixel's sample rays can be. Where no outline comes that close
 // in front of the hit (most pixels), the hit covers every sample. On a sphere's outline each
 // sample is tested against the hit and the sphere in front whose outline it grazes, and the
-// samples that see neither walk once more, from the first of them; on a bond's outline every
-// sample walks. The fragment writes the mean of the samples' colours to those that hit.
+// samples that see neither walk on (one walk serves the later samples its sphere covers); on
+// a bond's or the traced surface's outline every sample walks. The fragment writes the mean of the samples' colours to those that hit.
 
 struct Walk {
     // View space to the scene's (centre-relative) world space.
@@ -21,11 +21,26 @@ struct Walk {
     // The walk's box of cells, [lo, hi).
     lo: vec4<i32>,
     hi: vec4<i32>,
-    // The cells whose every item belongs to the lattice, [inner_lo, inner_hi).
+    // The cells whose every item belongs to the lattice, [inner_lo, inner_hi), unless they
+    // lie in [near_cut_lo, near_cut_hi), which holds every cell an item of a cut cell reaches.
     inner_lo: vec4<i32>,
     inner_hi: vec4<i32>,
+    near_cut_lo: vec4<i32>,
+    near_cut_hi: vec4<i32>,
+    // The cells cut away, [cut_lo, cut_hi).
+    cut_lo: vec4<i32>,
+    cut_hi: vec4<i32>,
+    // The cells the traced surface is drawn in, [surface_lo, surface_hi).
+    surface_lo: vec4<i32>,
+    surface_hi: vec4<i32>,
+    // The traced surface: x its level, y the bound L on |∇φ| (world units), z how close to
+    // the level a step ends (world distance).
+    trace: vec4<f32>,
+    // Linear RGB of its + side and its − side.
+    plus: vec4<f32>,
+    minus: vec4<f32>,
     // x: sphere items that reach into a cell; y: bond entries; z: the most cells one ray
-    // visits.
+    // visits; w: the traced surface's terms (0: none).
     counts: vec4<u32>,
     // x: how far apart sample rays can be, per unit of distance (perspective) or outright
     // (orthographic).
@@ -39,7 +54,7 @@ struct WalkSphere {
     at: vec4<i32>,
 }
 
-@group(1) @binding(0) var<uniform> walk: Walk;
+@group(0) @binding(5) var<uniform> walk: Walk;
 // A bond that reaches into a cell: the part of it outside the spheres of its atoms (the rest
 // is hidden in them), from `a` to `b` relative to the cell's corner, its radius (a.w) and the
 // fraction of the part where the colours change (b.w); the offset from the cell to the cell
@@ -51,8 +66,21 @@ struct WalkBond {
     far: vec4<i32>,
 }
 
-@group(1) @binding(1) var<uniform> spheres: array<WalkSphere, MAX_WALK_SPHERES>;
-@group(1) @binding(2) var<uniform> walk_bonds: array<WalkBond, MAX_WALK_BONDS>;
+@group(0) @binding(6) var<uniform> spheres: array<WalkSphere, MAX_WALK_SPHERES>;
+@group(0) @binding(7) var<uniform> walk_bonds: array<WalkBond, MAX_WALK_BONDS>;
+// The traced surface's terms A cos(k·u + p) (u relative to a cell's corner, world units):
+// k.xyz and A in k.w, p in p.x.
+struct TraceTerm {
+    k: vec4<f32>,
+    p: vec4<f32>,
+}
+@group(0) @binding(8) var<uniform> trace_terms: array<TraceTerm, MAX_TRACED_TERMS>;
+
+// What a hit on the traced surface's + and − sides is (see `Hit`).
+const SURFACE_PLUS: f32 = 1.0e30;
+const SURFACE_MINUS: f32 = -1.0e30;
+// Below this cosine between the ray and the surface's normal, a hit is an outline.
+const GRAZING: f32 = 0.35;
 
 const NONE: f32 = 3.0e38;
 
@@ -71,10 +99,12 @@ fn vs_walk(@builtin(vertex_index) v: u32) -> WalkVary {
 
 // The nearest hit of a ray (world space): distance, world normal, what it hit (a basis
 // site k ≥ 0, or −1 − (2·bond + half) for a half of a basis bond) and, for a sphere, its
-// world centre and radius (w = 0 for a bond). With `fat`: `edge`, the nearest distance at
+// world centre and radius (for a bond its start and −radius; 0 for the traced surface). With
+// `fat`: `edge`, the nearest distance at
 // which an outline passes within the sample spread of the ray (NONE if none); `front`, the
 // sphere nearest in front whose outline the ray grazes but misses (w = 0 if none), with what
-// it is and how far; `bond_edge`, whether a bond's outline is among them. `t0`: where the
+// it is and how far; `walk_samples`, whether a bond's or the traced surface's outline is
+// among them (then each sample walks). `t0`: where the
 // ray entered the walk's box.
 struct Hit {
     t: f32,
@@ -85,7 +115,7 @@ struct Hit {
     front: vec4<f32>,
     front_what: f32,
     front_t: f32,
-    bond_edge: bool,
+    walk_samples: bool,
     t0: f32,
 }
 
@@ -100,8 +130,48 @@ fn spread_at(t: f32) -> f32 {
     return walk.spread.x;
 }
 
+// Whether the atoms of cell `q` are drawn: in the lattice and not cut away.
 fn in_lattice(q: vec3<i32>) -> bool {
-    return all(q >= vec3<i32>(0)) && all(q < vec3<i32>(frame.reps.xyz));
+    let cut = all(q >= walk.cut_lo.xyz) && all(q < walk.cut_hi.xyz);
+    return all(q >= vec3<i32>(0)) && all(q < vec3<i32>(frame.reps.xyz)) && !cut;
+}
+
+fn in_box(q: vec3<i32>, lo: vec4<i32>, hi: vec4<i32>) -> bool {
+    return all(q >= lo.xyz) && all(q < hi.xyz);
+}
+
+// The first crossing of the traced surface along u0 + t·d for t in [ta, tb] (u relative to
+// the cell's corner; the ray entered the walk's box `t0` from its origin), by sphere
+// tracing: each step |φ|/L cannot pass a crossing. x: the crossing, NONE for none (a ray
+// that grazes the surface and runs out of steps counts as a miss); y: the least step before
+// it, a bound from below on how close the ray came to the surface.
+fn trace_cell(u0: vec3<f32>, d: vec3<f32>, ta: f32, tb: f32, t0: f32) -> vec2<f32> {
+    // Within an eighth of a pixel (and `trace.z`) of the surface is close enough.
+    let close = max(walk.trace.z, 0.25 * spread_at(t0 + ta));
+    var t = ta;
+    var nearest = NONE;
+    for (var n = 0u; n < TRACE_STEPS; n = n + 1u) {
+        let f = traced_phi(u0 + t * d);
+        var step = abs(f) / walk.trace.y;
+        if (step < close) {
+            // Close: a crossing only where φ changes sign within the next two steps of
+            // `close` (a ray that grazes the surface without crossing it goes on past).
+            let g = traced_phi(u0 + (t + 2.0 * close) * d);
+            if (f * g <= 0.0) {
+                // A crossing past the segment belongs to the next cell (or lies outside the
+                // surface's cells).
+                let crossing = t + 2.0 * close * f / (f - g);
+                return vec2<f32>(select(NONE, crossing, crossing <= tb), 0.0);
+            }
+            step = 2.0 * close;
+        }
+        nearest = min(nearest, abs(f) / walk.trace.y);
+        t = t + step;
+        if (t > tb) {
+            return vec2<f32>(NONE, nearest);
+        }
+    }
+    return vec2<f32>(NONE, nearest);
 }
 
 // Which spheres a walk found: the nearest hit and the nearest grazed outline in front, by
@@ -113,9 +183,16 @@ struct Found {
     front_cell: vec3<i32>,
 }
 
+// What the sphere tests carry from one to the next (by value: lavapipe's compiler does not
+// take pointers to structs as function arguments well).
+struct State {
+    hit: Hit,
+    found: Found,
+}
+
 // Tests item `i` of the walk's spheres, centre `c` (relative to the corner of `cell`, whose
 // offset from the ray's origin is `oc0`) and radius `c.w`, held by the cell at offset
-// `at.xyz`; `inner`: every item of the cell belongs to the lattice.
+// `at.xyz`; `inner`: every item of the cell belongs to the lattice. Returns `st` updated.
 fn test_sphere(
     cell: vec3<i32>,
     oc0: vec3<f32>,
@@ -126,11 +203,11 @@ fn test_sphere(
     c: vec4<f32>,
     at: vec3<i32>,
     i: i32,
-    hit: ptr<function, Hit>,
-    found: ptr<function, Found>,
-) {
+    st: State,
+) -> State {
+    var s = st;
     if (!inner && !in_lattice(cell + at)) {
-        return;
+        return s;
     }
     let oc = oc0 - c.xyz;
     let b = dot(oc, d);
@@ -138,11 +215,11 @@ fn test_sphere(
     let r = c.w;
     if (miss <= r * r) {
         let t = -b - sqrt(r * r - miss);
-        if (t > 0.0 && t < (*hit).t) {
-            (*hit).t = t;
-            (*hit).what = 0.0;
-            (*found).best = i;
-            (*found).best_cell = cell;
+        if (t > 0.0 && t < s.hit.t) {
+            s.hit.t = t;
+            s.hit.what = 0.0;
+            s.found.best = i;
+            s.found.best_cell = cell;
         }
     }
     if (fat) {
@@ -150,20 +227,21 @@ fn test_sphere(
         let inner_r = max(r - sp, 0.0);
         if (miss <= outer * outer && miss > inner_r * inner_r) {
             let near = -b - outer;
-            (*hit).edge = min((*hit).edge, near);
-            if (miss > r * r && near < (*hit).front_t) {
-                (*hit).front_t = near;
-                (*found).front = i;
-                (*found).front_cell = cell;
+            s.hit.edge = min(s.hit.edge, near);
+            if (miss > r * r && near < s.hit.front_t) {
+                s.hit.front_t = near;
+                s.found.front = i;
+                s.found.front_cell = cell;
             }
         }
     }
+    return s;
 }
 
 //@TEST_SPHERES
 
-// Tests item `k` of the walk's bonds (see `WalkBond`) against the ray (o, d) in `cell`, whose
-// corner is `corner`; `fat` also tests the outline within the sample spread `sp`.
+// Tests a bond of the walk (see `WalkBond`) against the ray (o, d) in `cell`, whose corner is
+// `corner`; `fat` also tests the outline within the sample spread `sp`. Returns `h0` updated.
 fn test_bond(
     cell: vec3<i32>,
     corner: vec3<f32>,
@@ -176,10 +254,11 @@ fn test_bond(
     b: vec4<f32>,
     at: vec4<i32>,
     far: vec3<i32>,
-    hit: ptr<function, Hit>,
-) {
+    h0: Hit,
+) -> Hit {
+    var hit = h0;
     if (!inner && (!in_lattice(cell + at.xyz) || !in_lattice(cell + far))) {
-        return;
+        return hit;
     }
     let ray = Ray(o, d);
     let pa = corner + a.xyz;
@@ -188,27 +267,37 @@ fn test_bond(
     if (fat) {
         let wide = hit_cylinder(ray, pa, pb, r + sp);
         if (wide.t <= 0.0) {
-            return;
+            return hit;
         }
         if (hit_cylinder(ray, pa, pb, max(r - sp, 0.0)).t <= 0.0) {
-            (*hit).edge = min((*hit).edge, wide.t);
-            (*hit).bond_edge = true;
+            hit.edge = min(hit.edge, wide.t);
+            hit.walk_samples = true;
         }
     }
     let h = hit_cylinder(ray, pa, pb, r);
-    if (h.t > 0.0 && h.t < (*hit).t) {
+    if (h.t > 0.0 && h.t < hit.t) {
         let half = select(1u, 0u, h.s < b.w);
-        (*hit).t = h.t;
-        (*hit).n = h.n;
-        (*hit).what = -1.0 - f32(2u * u32(at.w) + half);
-        (*hit).sphere = vec4<f32>(0.0);
+        hit.t = h.t;
+        hit.n = h.n;
+        hit.what = -1.0 - f32(2u * u32(at.w) + half);
+        // A bond is known by its start (w < 0), so that a pixel shades it once.
+        hit.sphere = vec4<f32>(pa, -r);
     }
+    return hit;
 }
 
 //@TEST_BONDS
 
+//@TRACED
+
 // The linear colour of what a hit found: a basis site's, or one half of a basis bond's.
 fn base_color(k: f32) -> vec3<f32> {
+    if (k >= SURFACE_PLUS) {
+        return walk.plus.rgb;
+    }
+    if (k <= SURFACE_MINUS) {
+        return walk.minus.rgb;
+    }
     if (k >= 0.0) {
         return sites[u32(k)].color.rgb;
     }
@@ -252,15 +341,42 @@ fn walk_ray(rv: Ray, fat: bool) -> Hit {
     // The nearest hit and the nearest grazed outline in front, by item and cell; their
     // normals and centres are made once, after the walk.
     var found = Found(-1, cell, -1, cell);
+    var enter = 0.0;
     for (var n = 0u; n < walk.counts.z; n = n + 1u) {
         let exit = min(next.x, min(next.y, next.z));
         let corner = lattice_point(vec3<f32>(cell));
-        let inner = all(cell >= walk.inner_lo.xyz) && all(cell < walk.inner_hi.xyz);
+        let inner = in_box(cell, walk.inner_lo, walk.inner_hi) && !in_box(cell, walk.near_cut_lo, walk.near_cut_hi);
         let oc0 = entry - corner;
         // The spread at the cell's far side bounds it over the cell.
         let sp = spread_at(t_in + exit);
-        test_spheres(cell, oc0, d, sp, fat, inner, &hit, &found);
-        test_bonds(cell, corner, entry, d, sp, fat, inner, &hit);
+        let tested = test_spheres(cell, oc0, d, sp, fat, inner, State(hit, found));
+        hit = test_bonds(cell, corner, entry, d, sp, fat, inner, tested.hit);
+        found = tested.found;
+        if (walk.counts.w > 0u && in_box(cell, walk.surface_lo, walk.surface_hi)) {
+            let traced = trace_cell(oc0, d, max(enter, 0.0), min(min(exit, span), hit.t), t_in);
+            let ts = traced.x;
+            // Outlines of the surface: a ray that passed within the spread, or meets the
+            // surface nearly edge on, has its samples walk.
+            if (fat && traced.y < sp) {
+                hit.edge = min(hit.edge, max(enter, 0.0));
+                hit.walk_samples = true;
+            }
+            if (ts < hit.t) {
+                let g = traced_grad(oc0 + ts * d);
+                if (fat && abs(dot(g, d)) < GRAZING * length(g)) {
+                    hit.edge = min(hit.edge, ts);
+                    hit.walk_samples = true;
+                }
+                // The side that faces the ray.
+                let plus = dot(g, d) < 0.0;
+                hit.t = ts;
+                hit.n = select(-g, g, plus) / max(length(g), 1e-30);
+                hit.what = select(SURFACE_MINUS, SURFACE_PLUS, plus);
+                hit.sphere = vec4<f32>(0.0);
+                found.best = -1;
+            }
+        }
+        enter = exit;
         if (hit.t <= exit || exit >= span) {
             break;
         }
@@ -278,7 +394,7 @@ fn walk_ray(rv: Ray, fat: bool) -> Hit {
             break;
         }
     }
-    // A bond hit after the sphere marks itself with what < 0 (and sphere.w = 0).
+    // A bond or the surface hit after the sphere has set `what` < 0 or reset `found.best`.
     if (found.best >= 0 && hit.what >= 0.0) {
         let e = spheres[u32(found.best)];
         let c = lattice_point(vec3<f32>(found.best_cell)) + e.centre.xyz;
@@ -305,22 +421,6 @@ fn color_of(rv: Ray, what: f32, n: vec3<f32>) -> vec3<f32> {
     return srgb_encode(shade(base_color(what), nv, -rv.d));
 }
 
-// Distance along the view-space ray `rv` to the world sphere `s` (centre, radius), or NONE;
-// measured from `t0` along the ray, where it is close to the sphere, for f32's sake.
-fn hit_world_sphere(rv: Ray, s: vec4<f32>, t0: f32) -> f32 {
-    let o = (walk.to_world * vec4<f32>(rv.o, 1.0)).xyz;
-    let d = (walk.to_world * vec4<f32>(rv.d, 0.0)).xyz;
-    let t = hit_sphere(Ray(o + d * t0 - s.xyz, d), vec3<f32>(0.0), s.w);
-    return select(NONE, t0 + t, s.w > 0.0 && t > 0.0);
-}
-
-// The world normal of sphere `s` where the view-space ray `rv` meets it at `t`.
-fn sphere_normal(rv: Ray, s: vec4<f32>, t: f32, t0: f32) -> vec3<f32> {
-    let o = (walk.to_world * vec4<f32>(rv.o, 1.0)).xyz;
-    let d = (walk.to_world * vec4<f32>(rv.d, 0.0)).xyz;
-    return (o + d * t0 - s.xyz + d * (t - t0)) / s.w;
-}
-
 @fragment
 fn fs_walk(in: WalkVary) -> ImpostorOut {
     let centre = view_ray(in.pos.xy);
@@ -337,72 +437,51 @@ fn fs_walk(in: WalkVary) -> ImpostorOut {
         //@MASK out.mask = mask;
         return out;
     }
+    // An outline: each sample's ray walks on its own. Each sphere is shaded once, as the
+    // impostors shade: at the centre when the central ray meets it, else at the first sample
+    // that does.
     let corner = floor(in.pos.xy);
     var sum = vec3<f32>(0.0);
     var depth = 1.0;
     mask = 0u;
-    if (h.bond_edge || (h.t < NONE && h.sphere.w <= 0.0)) {
-        // A bond's outline: each sample's ray walks on its own.
-        for (var s = 0u; s < SAMPLES; s = s + 1u) {
-            let rs = view_ray(corner + sample_offset(s));
-            let hs = walk_ray(rs, false);
-            if (hs.t < NONE) {
-                mask = mask | (1u << s);
-                sum = sum + color_of(rs, hs.what, hs.n);
-                depth = min(depth, depth_of(rs.o + hs.t * rs.d));
-            }
+    var keys: array<vec4<f32>, SAMPLES>;
+    var colors: array<vec3<f32>, SAMPLES>;
+    var known = 0u;
+    if (h.t < NONE && h.sphere.w != 0.0) {
+        keys[0] = h.sphere;
+        colors[0] = color_of(centre, h.what, h.n);
+        known = 1u;
+    }
+    for (var s = 0u; s < SAMPLES; s = s + 1u) {
+        let rs = view_ray(corner + sample_offset(s));
+        let hs = walk_ray(rs, false);
+        if (hs.t >= NONE) {
+            continue;
         }
-    } else {
-        // A sphere's outline: the sphere in front the central ray grazes, then the hit, each
-        // shaded once (the hit at the centre, the other at the first sample it covers); the
-        // samples that see neither take what the first of them finds behind.
-        let front = select(vec4<f32>(0.0), h.front, h.front_t < h.t);
-        var front_color = vec3<f32>(-1.0);
-        var rest = 0u;
-        for (var s = 0u; s < SAMPLES; s = s + 1u) {
-            let rs = view_ray(corner + sample_offset(s));
-            let tf = hit_world_sphere(rs, front, h.t0);
-            if (tf < NONE) {
-                if (front_color.x < 0.0) {
-                    front_color = color_of(rs, h.front_what, sphere_normal(rs, front, tf, h.t0));
-                }
-                mask = mask | (1u << s);
-                sum = sum + front_color;
-                depth = min(depth, depth_of(rs.o + tf * rs.d));
-                continue;
-            }
-            let ts = hit_world_sphere(rs, h.sphere, h.t0);
-            if (ts < NONE) {
-                mask = mask | (1u << s);
-                sum = sum + color_of(centre, h.what, h.n);
-                depth = min(depth, depth_of(rs.o + ts * rs.d));
-                continue;
-            }
-            rest = rest | (1u << s);
-        }
-        if (rest != 0u) {
-            let first = firstTrailingBit(rest);
-            let rb = view_ray(corner + sample_offset(first));
-            let b = walk_ray(rb, false);
-            if (b.t < NONE) {
-                let behind = color_of(rb, b.what, b.n);
-                for (var s = first; s < SAMPLES; s = s + 1u) {
-                    if ((rest & (1u << s)) == 0u) {
-                        continue;
-                    }
-                    let rs = view_ray(corner + sample_offset(s));
-                    var tb = b.t;
-                    if (s != first) {
-                        tb = hit_world_sphere(rs, b.sphere, b.t0);
-                    }
-                    if (tb < NONE) {
-                        mask = mask | (1u << s);
-                        sum = sum + behind;
-                        depth = min(depth, depth_of(rs.o + tb * rs.d));
-                    }
+        var c = vec3<f32>(-1.0);
+        if (hs.sphere.w != 0.0) {
+            for (var k = 0u; k < known; k = k + 1u) {
+                let same = keys[k].w == hs.sphere.w && distance(keys[k].xyz, hs.sphere.xyz) < 1e-3 * abs(hs.sphere.w);
+                if (same) {
+                    c = colors[k];
                 }
             }
         }
+        if (c.x < 0.0) {
+            c = color_of(rs, hs.what, hs.n);
+            if (hs.sphere.w != 0.0 && known < SAMPLES) {
+                keys[known] = hs.sphere;
+                colors[known] = c;
+                known = known + 1u;
+            }
+        }
+        // One depth for every covered sample: the first one's, so that sample 0, which the
+        // depth cue reads, has its own wherever it is covered.
+        if (mask == 0u) {
+            depth = depth_of(rs.o + hs.t * rs.d);
+        }
+        mask = mask | (1u << s);
+        sum = sum + c;
     }
     if (mask == 0u) {
         discard;

@@ -7,9 +7,9 @@ use cand_gpu::mesh::{MeshKind, MeshOptions, Mesher};
 use cand_gpu::output::check_paths;
 use cand_gpu::render::bonds::{lattice_bonds, max_bonds_per_cell, MAX_BONDS_CPU};
 use cand_gpu::render::{
-    default_camera, default_scene, Background, ClipBox, Color, ImageFormat, Lattice, LatticeDraw, MeshItem, Polylines,
-    Projection, RenderError, RenderSettings, Renderer, Scene, SurfaceMesh, View, DEFAULT_CELLS, DEFAULT_MODEL,
-    DEFAULT_VIEW,
+    default_camera, default_scene, default_scene_cut, Background, ClipBox, Color, ImageFormat, Lattice, LatticeDraw,
+    MeshItem, Polylines, Projection, RenderError, RenderSettings, Renderer, Scene, SurfaceMesh, View, DEFAULT_CELLS,
+    DEFAULT_MODEL, DEFAULT_VIEW,
 };
 use cand_gpu::{budget, Domain, Model};
 use std::path::PathBuf;
@@ -197,13 +197,12 @@ fn scene(
                 "--surface-cells is for a model file with an [atoms] section; the default scene shows one cell \
                  of the P surface at the lattice's corner (leave --surface-cells out)"
             );
-            let model = Model::from_toml(DEFAULT_MODEL, "the default scene")?;
-            let mesh = if args.no_surface {
-                None
+            let cells = args.cells.map_or(DEFAULT_CELLS, |c| c[0]);
+            if args.no_surface {
+                default_scene(cells, None, view)?
             } else {
-                Some(surface(&model, [1; 3], args.res, checked)?)
-            };
-            default_scene(args.cells.map_or(DEFAULT_CELLS, |c| c[0]), mesh, view)?
+                default_scene_cut(cells, view)?
+            }
         }
         Some(path) => {
             let model = cand_gpu::spectral::lower(&Model::load(path)?)?;

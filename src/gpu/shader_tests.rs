@@ -482,6 +482,15 @@ fn every_render_stage_validates_in_every_variant_and_matches_the_uniforms() {
                         ("hi", at!(ru::Walk, hi)),
                         ("inner_lo", at!(ru::Walk, inner_lo)),
                         ("inner_hi", at!(ru::Walk, inner_hi)),
+                        ("near_cut_lo", at!(ru::Walk, near_cut_lo)),
+                        ("near_cut_hi", at!(ru::Walk, near_cut_hi)),
+                        ("cut_lo", at!(ru::Walk, cut_lo)),
+                        ("cut_hi", at!(ru::Walk, cut_hi)),
+                        ("surface_lo", at!(ru::Walk, surface_lo)),
+                        ("surface_hi", at!(ru::Walk, surface_hi)),
+                        ("trace", at!(ru::Walk, trace)),
+                        ("plus", at!(ru::Walk, plus)),
+                        ("minus", at!(ru::Walk, minus)),
                         ("counts", at!(ru::Walk, counts)),
                         ("spread", at!(ru::Walk, spread)),
                     ],
@@ -500,6 +509,11 @@ fn every_render_stage_validates_in_every_variant_and_matches_the_uniforms() {
                         ("at", at!(ru::WalkBond, at)),
                         ("far", at!(ru::WalkBond, far)),
                     ],
+                )
+                .check(
+                    "TraceTerm",
+                    size_of::<ru::TraceTerm>(),
+                    &[("k", at!(ru::TraceTerm, k)), ("p", at!(ru::TraceTerm, p))],
                 );
             }
             m.all_bound_checked(&[]);
@@ -525,6 +539,8 @@ fn check_geometry(m: &mut Checked) {
             ("origin", at!(Frame, origin)),
             ("reps", at!(Frame, reps)),
             ("counts", at!(Frame, counts)),
+            ("cut_lo", at!(Frame, cut_lo)),
+            ("cut_hi", at!(Frame, cut_hi)),
         ],
     )
     .check(

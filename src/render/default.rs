@@ -1,7 +1,9 @@
 //! The default scene: the CsCl-type lattice that the P surface's foci give (the paper's
 //! Fig. 14 with two species: Cs at the cell centres, Cl at the corners), 80×80×80 cells =
-//! 1,024,000 atoms, with one cell's P surface at the corner nearest the camera; and
-//! [`bench_default`], which times it from model file to PNG.
+//! 1,024,000 atoms; [`default_scene_cut`] cuts away the octant nearest the camera and traces
+//! the P surface through every cell of the cut (what `cand-gpu render` draws), and
+//! [`default_scene`] shows the whole lattice with an optional one-cell mesh of the surface at
+//! the corner nearest the camera. [`bench_default`] times them from model file to PNG.
 //!
 //! # Passing in the P surface
 //! The renderer does not depend on the mesh module. Mesh one cell of the model's field and
@@ -27,11 +29,12 @@ use std::time::Instant;
 use super::error::RenderError;
 use super::geom::frac_to_cart;
 use super::renderer::{RenderSettings, Renderer};
-use super::scene::{ClipBox, Lattice, MeshItem, Scene, SurfaceMesh};
+use super::scene::{CellBox, ClipBox, Lattice, MeshItem, Scene, SurfaceMesh, TracedSurface};
 use super::style::Style;
 use super::timings::Timings;
 use super::view::{Camera, Projection, View};
 use crate::gpu::Engine;
+use crate::model::Expr;
 use crate::Model;
 
 /// The model of the default scene.
@@ -57,6 +60,35 @@ pub const DEFAULT_PROJECTION: Projection = Projection::Perspective { fov_y: 30.0
 pub fn default_scene(cells: u32, p_mesh: Option<SurfaceMesh>, view: &View) -> Result<Scene, RenderError> {
     let model = Model::from_toml(DEFAULT_MODEL, "the default scene").map_err(|e| RenderError::Scene(e.to_string()))?;
     scene_of(&model, cells, p_mesh, view)
+}
+
+/// What `cand-gpu render` draws without a model file: the lattice of [`default_scene`] over
+/// `cells`³ cells with the octant nearest the camera for `view` cut away ([`cut_octant`]),
+/// and the P surface the atoms are the foci of running through every cell of the cut, traced
+/// from its field (a [`TracedSurface`]: no mesh).
+///
+/// # Errors
+/// As [`default_scene`].
+pub fn default_scene_cut(cells: u32, view: &View) -> Result<Scene, RenderError> {
+    let model = Model::from_toml(DEFAULT_MODEL, "the default scene").map_err(|e| RenderError::Scene(e.to_string()))?;
+    cut_scene_of(&model, cells, view)
+}
+
+fn cut_scene_of(model: &Model, cells: u32, view: &View) -> Result<Scene, RenderError> {
+    let mut scene = scene_of(model, cells, None, view)?;
+    let Expr::Surface(i) = model.phi else {
+        return Err(RenderError::Scene(
+            "the default model's field is not one surface".to_string(),
+        ));
+    };
+    let mut surface = model.surfaces[i].clone();
+    surface.level += model.level;
+    let octant = cut_octant(cells, view);
+    if let Some(l) = scene.lattice.as_mut() {
+        l.cut = Some(octant);
+        l.surface = Some(TracedSurface { surface, cells: octant });
+    }
+    Ok(scene)
 }
 
 fn scene_of(model: &Model, cells: u32, p_mesh: Option<SurfaceMesh>, view: &View) -> Result<Scene, RenderError> {
@@ -97,6 +129,23 @@ fn scene_of(model: &Model, cells: u32, p_mesh: Option<SurfaceMesh>, view: &View)
     })
 }
 
+/// The octant of a `cells`³ lattice nearest the camera for `view`: half the cells along each
+/// axis, on the side the camera looks from (all of them along an axis the view is normal to).
+pub fn cut_octant(cells: u32, view: &View) -> CellBox {
+    let half = cells / 2;
+    let (lo, hi): (Vec<u32>, Vec<u32>) = (0..3)
+        .map(|a| match view.uvw[a].partial_cmp(&0.0) {
+            Some(std::cmp::Ordering::Greater) => (half, cells),
+            Some(std::cmp::Ordering::Less) => (0, cells - half),
+            _ => (0, cells),
+        })
+        .unzip();
+    CellBox {
+        lo: [lo[0], lo[1], lo[2]],
+        hi: [hi[0], hi[1], hi[2]],
+    }
+}
+
 /// The default scene's style: covalent radii × [`DEFAULT_RADIUS_SCALE`], so the Cs spheres
 /// nearly touch and the lattice reads as a solid block, with Cl showing in the hollows.
 pub fn default_style() -> Style {
@@ -123,7 +172,8 @@ pub fn default_camera(scene: &Scene, view: &View, width: u32, height: u32) -> Re
 /// Times the default scene at `width` × `height` from the model file's text to the PNG at
 /// `out`: parse, foci search, scene, pipelines, upload, render (plan, draw, post, readback)
 /// and PNG (encode and write). Device creation is the caller's (`Engine::new`), to be timed
-/// beside it.
+/// beside it. Without `p_mesh` the scene is [`default_scene_cut`]'s, what `cand-gpu render`
+/// draws; with it, [`default_scene`]'s lattice and that one-cell mesh.
 ///
 /// # Errors
 /// Any [`RenderError`] of the stages.
@@ -140,7 +190,10 @@ pub fn bench_default(
     let model = t
         .time("model", || Model::from_toml(DEFAULT_MODEL, "the default scene"))
         .map_err(|e| RenderError::Scene(e.to_string()))?;
-    let scene = t.time("crystal + scene", || scene_of(&model, cells, p_mesh, &view))?;
+    let scene = t.time("crystal + scene", || match p_mesh {
+        Some(mesh) => scene_of(&model, cells, Some(mesh), &view),
+        None => cut_scene_of(&model, cells, &view),
+    })?;
     let mut renderer = t.time("pipelines", || Renderer::new(engine))?;
     let gpu = t.time("upload", || renderer.upload(&scene))?;
     let camera = default_camera(&scene, &view, width, height)?;

@@ -80,15 +80,17 @@ mod view;
 mod walk;
 
 pub use default::{
-    bench_default, default_camera, default_scene, default_style, DEFAULT_CELLS, DEFAULT_MODEL, DEFAULT_PROJECTION,
-    DEFAULT_RADIUS_SCALE, DEFAULT_VIEW, FOCI_RES,
+    bench_default, cut_octant, default_camera, default_scene, default_scene_cut, default_style, DEFAULT_CELLS,
+    DEFAULT_MODEL, DEFAULT_PROJECTION, DEFAULT_RADIUS_SCALE, DEFAULT_VIEW, FOCI_RES,
 };
 pub use error::RenderError;
 pub use output::{padded_row_bytes, Image, ImageFormat, JPEG_MAX_SIDE};
 pub use renderer::{
     Antialias, LatticeDraw, RenderSettings, RenderTarget, Renderer, AO_MAX_PIXELS, MAX_INSTANCES_PER_DRAW, MAX_QUERIES,
 };
-pub use scene::{ClipBox, Lattice, MeshItem, Polylines, Scene, SurfaceMesh, FRAME_MARGIN};
+pub use scene::{
+    CellBox, ClipBox, Lattice, MeshItem, Polylines, Scene, SurfaceMesh, TracedSurface, FRAME_MARGIN, MAX_TRACED_TERMS,
+};
 pub use style::{
     covalent_radius, jmol_color, linear_to_srgb8, srgb_to_linear, Background, Color, DepthCue, Lighting, Style,
     UNKNOWN_COLOR, UNKNOWN_RADIUS,

@@ -290,8 +290,7 @@ impl Renderer {
         let mesh0 = 0u32;
         if let (Some((walk, pipeline)), true) = (&self.walk, first) {
             rp.set_pipeline(pipeline);
-            rp.set_bind_group(0, bind, &[0, mesh0]);
-            rp.set_bind_group(1, walk, &[]);
+            rp.set_bind_group(0, walk, &[]);
             rp.draw(0..3, 0..1);
         }
         if let (Some(l), Some(lb), true) = (&scene.lines, line_bind, first) {

@@ -23,7 +23,7 @@ pub const VERTEX_BYTES: u64 = 24;
 pub struct Layouts {
     pub geometry: wgpu::BindGroupLayout,
     geometry_pipeline: wgpu::PipelineLayout,
-    /// The lattice walk's own group (its uniform and the cells' entries), after `geometry`.
+    /// The lattice walk's one group: the frame, basis and bonds, its uniform and tables.
     pub walk: wgpu::BindGroupLayout,
     walk_pipeline: wgpu::PipelineLayout,
     /// Post pass, [single-sample depth, multisampled depth].
@@ -76,32 +76,39 @@ impl Layouts {
             bind_group_layouts: &[Some(&geometry)],
             immediate_size: 0,
         });
+        // The lattice walk's own group: the frame, the basis and its bonds (as the geometry
+        // group has them), then its uniform and tables. One group without dynamic offsets:
+        // lavapipe (Mesa 22.3) crashes reading a second group's uniforms after dynamic ones.
         let walk = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("cand-gpu render lattice walk bind group layout"),
             entries: &[
+                uniform(0, false, std::mem::size_of::<uniforms::Frame>(), both),
+                storage(2),
+                storage(3),
+                uniform(5, false, std::mem::size_of::<uniforms::Walk>(), both),
                 uniform(
-                    0,
-                    false,
-                    std::mem::size_of::<uniforms::Walk>(),
-                    wgpu::ShaderStages::FRAGMENT,
-                ),
-                uniform(
-                    1,
+                    6,
                     false,
                     std::mem::size_of::<uniforms::WalkSphere>() * super::walk::MAX_WALK_ENTRIES,
-                    wgpu::ShaderStages::FRAGMENT,
+                    both,
                 ),
                 uniform(
-                    2,
+                    7,
                     false,
                     std::mem::size_of::<uniforms::WalkBond>() * super::walk::MAX_WALK_BONDS,
-                    wgpu::ShaderStages::FRAGMENT,
+                    both,
+                ),
+                uniform(
+                    8,
+                    false,
+                    std::mem::size_of::<uniforms::TraceTerm>() * super::scene::MAX_TRACED_TERMS,
+                    both,
                 ),
             ],
         });
         let walk_pipeline = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("cand-gpu render lattice walk pipeline layout"),
-            bind_group_layouts: &[Some(&geometry), Some(&walk)],
+            bind_group_layouts: &[Some(&walk)],
             immediate_size: 0,
         });
         let post_layout = |multisampled: bool| {

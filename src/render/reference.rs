@@ -54,6 +54,7 @@ pub fn ray_cast(scene: &Scene, camera: &Camera, settings: &RenderSettings) -> Im
     let bins = Bins::new(&prims, camera, w, h);
     let ctx = Context {
         prims: &prims,
+        traced: Traced::new(scene, camera),
         meshes: &meshes,
         camera,
         aspect: w as f64 / h as f64,
@@ -111,6 +112,7 @@ pub fn ray_cast(scene: &Scene, camera: &Camera, settings: &RenderSettings) -> Im
 
 struct Context<'a> {
     prims: &'a [Prim],
+    traced: Option<Traced>,
     meshes: &'a [MeshInfo],
     camera: &'a Camera,
     aspect: f64,
@@ -168,6 +170,19 @@ impl Context<'_> {
                         depth: depth.unwrap_or_else(|| depth_along(o, d, *t)),
                         color,
                         alpha,
+                    });
+                }
+            }
+        }
+        if let Some(tr) = &self.traced {
+            // The traced surface: each sample's own crossing, shaded there (the walk shades
+            // the crossing of the pixel's central ray where no outline is near).
+            for (s, &(o, d)) in rays.iter().enumerate() {
+                if let Some((t, color)) = tr.hit(o, d, self) {
+                    per_sample[s].push(Frag {
+                        depth: depth_along(o, d, t),
+                        color: color.map(srgb_encode),
+                        alpha: 1.0,
                     });
                 }
             }
@@ -249,6 +264,114 @@ impl Context<'_> {
     }
 }
 
+/// A lattice's traced surface in world space, for sphere tracing in f64.
+struct Traced {
+    /// (A, k, p) of each term: A cos(k·(x − origin) + p).
+    terms: Vec<(f64, DVec3, f64)>,
+    level: f64,
+    /// The bound Σ |A|·|k| on |∇φ|.
+    bound: f64,
+    origin: DVec3,
+    /// Rows of the inverse cell matrix, and the box of cells drawn.
+    recip: [DVec3; 3],
+    lo: DVec3,
+    hi: DVec3,
+    /// View → world: the eye and the camera's axes.
+    eye: DVec3,
+    axes: [DVec3; 3],
+    plus: DVec3,
+    minus: DVec3,
+}
+
+impl Traced {
+    fn new(scene: &Scene, camera: &Camera) -> Option<Traced> {
+        let l = scene.lattice.as_ref()?;
+        let t = l.surface.as_ref()?;
+        let recip = reciprocal(&l.crystal.cell)?;
+        let terms: Vec<(f64, DVec3, f64)> = t
+            .surface
+            .terms
+            .iter()
+            .filter(|w| w.a != 0.0)
+            .map(|w| {
+                let k = (0..3).map(|i| recip[i] * (w.h[i] / w.lambda)).sum::<DVec3>() * std::f64::consts::TAU;
+                (w.a, k, w.p)
+            })
+            .collect();
+        let bound = terms.iter().map(|(a, k, _)| a.abs() * k.length()).sum::<f64>();
+        Some(Traced {
+            bound: bound.max(f64::MIN_POSITIVE),
+            terms,
+            level: t.surface.level,
+            origin: v(l.origin),
+            recip,
+            lo: DVec3::from_array(t.cells.lo.map(f64::from)),
+            hi: DVec3::from_array(t.cells.hi.map(f64::from)),
+            eye: v(camera.eye),
+            axes: [v(camera.right()), v(camera.up), -v(camera.forward)],
+            plus: linear(scene.style.plus_side),
+            minus: linear(scene.style.minus_side),
+        })
+    }
+
+    fn world(&self, p: DVec3) -> DVec3 {
+        self.axes[0] * p.x + self.axes[1] * p.y + self.axes[2] * p.z
+    }
+
+    fn phi(&self, x: DVec3) -> f64 {
+        let u = x - self.origin;
+        self.terms.iter().map(|(a, k, p)| a * (k.dot(u) + p).cos()).sum::<f64>() - self.level
+    }
+
+    fn gradient(&self, x: DVec3) -> DVec3 {
+        let u = x - self.origin;
+        self.terms
+            .iter()
+            .map(|(a, k, p)| *k * (-a * (k.dot(u) + p).sin()))
+            .sum()
+    }
+
+    /// The first crossing along the view-space ray (o, d) inside the box of cells, with its
+    /// linear colour: sphere tracing to 10⁻⁹ of the bound's length scale.
+    fn hit(&self, o: DVec3, d: DVec3, ctx: &Context) -> Option<(f64, DVec3)> {
+        let (wo, wd) = (self.eye + self.world(o), self.world(d));
+        let (fo, fd) = (
+            DVec3::from_array(self.recip.map(|g| g.dot(wo - self.origin))),
+            DVec3::from_array(self.recip.map(|g| g.dot(wd))),
+        );
+        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+        for a in 0..3 {
+            if fd[a].abs() < 1e-300 {
+                if fo[a] < self.lo[a] || fo[a] > self.hi[a] {
+                    return None;
+                }
+                continue;
+            }
+            let (ta, tb) = ((self.lo[a] - fo[a]) / fd[a], (self.hi[a] - fo[a]) / fd[a]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+        let mut t = t0;
+        let stop = 1e-9 / self.bound * self.terms.len().max(1) as f64;
+        for _ in 0..1_000_000 {
+            if t > t1 {
+                return None;
+            }
+            let step = self.phi(wo + wd * t).abs() / self.bound;
+            if step < stop {
+                let g = self.gradient(wo + wd * t);
+                let plus = g.dot(wd) < 0.0;
+                let n = normalize(if plus { g } else { -g })?;
+                let nv = DVec3::new(n.dot(self.axes[0]), n.dot(self.axes[1]), n.dot(self.axes[2]));
+                let base = if plus { self.plus } else { self.minus };
+                return Some((t, shade(base, nv, -d, &ctx.lighting, ctx.light)));
+            }
+            t += step;
+        }
+        None
+    }
+}
+
 /// The sRGB transfer function, encoding, without rounding.
 fn srgb_encode(c: f64) -> f64 {
     let c = c.clamp(0.0, 1.0);
@@ -296,6 +419,10 @@ fn primitives(scene: &Scene, camera: &Camera) -> (Vec<Prim>, Vec<MeshInfo>) {
             for j in 0..l.reps[1] {
                 for k in 0..l.reps[2] {
                     let base = v(l.origin) + frac_to_cart(&c.cell, [i as f64, j as f64, k as f64]);
+                    let q = [i as i64, j as i64, k as i64];
+                    if !l.holds(q) {
+                        continue;
+                    }
                     for s in &c.sites {
                         let kind = &c.kinds[s.kind];
                         prims.push(Prim::Sphere {
@@ -310,7 +437,7 @@ fn primitives(scene: &Scene, camera: &Camera) -> (Vec<Prim>, Vec<MeshInfo>) {
                             j as i64 + b.shift[1] as i64,
                             k as i64 + b.shift[2] as i64,
                         ];
-                        if (0..3).any(|a| far[a] < 0 || far[a] >= l.reps[a] as i64) {
+                        if !l.holds(far) {
                             continue;
                         }
                         let (si, sj) = (&c.sites[b.i], &c.sites[b.j]);

@@ -121,6 +121,84 @@ pub struct Lattice {
     pub bonds: Vec<Bond>,
     /// Where the corner of cell (0, 0, 0) lies.
     pub origin: V3,
+    /// Cells `[lo, hi)` cut away: their atoms are left out, and the bonds to them.
+    pub cut: Option<CellBox>,
+    /// A surface traced from its field through some of the lattice's cells (no mesh).
+    pub surface: Option<TracedSurface>,
+}
+
+/// A box of a lattice's cells, `lo` to `hi` (exclusive) along a, b, c.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CellBox {
+    /// The first cell.
+    pub lo: [u32; 3],
+    /// One past the last cell.
+    pub hi: [u32; 3],
+}
+
+impl CellBox {
+    /// Whether cell `q` lies in the box.
+    pub fn contains(&self, q: [i64; 3]) -> bool {
+        (0..3).all(|a| q[a] >= self.lo[a] as i64 && q[a] < self.hi[a] as i64)
+    }
+}
+
+/// A periodic surface φ(r) = level (Eq. 3) drawn by tracing its field along each pixel's ray
+/// through the lattice walk, with no mesh: the cells of `cells` show it, two-sided in
+/// [`Style::plus_side`] and [`Style::minus_side`] as meshes are.
+///
+/// `surface` is in the lattice's cell: r is fractional along its cell vectors, and it must be
+/// periodic in that cell (every h/λ whole), so that every cell holds the same piece of it.
+/// Rays step by |φ|/L, with L the bound Σ|A|·|k| on |∇φ| the periodic vector gives, so no
+/// crossing is stepped over.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TracedSurface {
+    /// The field, in the lattice's fractional coordinates; its level is the surface's.
+    pub surface: crate::model::surface::PeriodicSurface,
+    /// The cells it is drawn in.
+    pub cells: CellBox,
+}
+
+/// The most cosine terms a traced surface may have.
+pub const MAX_TRACED_TERMS: usize = 64;
+
+impl TracedSurface {
+    /// Checks that the surface fits the walk: finite, at most [`MAX_TRACED_TERMS`] terms,
+    /// periodic in the lattice's cell, and its cells inside the lattice.
+    ///
+    /// # Errors
+    /// What is wrong, for [`RenderError::Lattice`].
+    pub fn check(&self, reps: [u32; 3]) -> Result<(), String> {
+        let terms = &self.surface.terms;
+        if terms.len() > MAX_TRACED_TERMS {
+            return Err(format!(
+                "its surface has {} terms; a traced surface has at most {MAX_TRACED_TERMS}",
+                terms.len()
+            ));
+        }
+        for (n, t) in terms.iter().enumerate() {
+            let whole = t.h.iter().all(|h| {
+                let x = h / t.lambda;
+                x.is_finite() && (x - x.round()).abs() < 1e-9
+            });
+            if !(t.a.is_finite() && t.p.is_finite() && whole) {
+                return Err(format!(
+                    "term {n} of its surface is not a finite wave periodic in the lattice's cell (h/λ must be whole)"
+                ));
+            }
+        }
+        if !self.surface.level.is_finite() {
+            return Err("its surface's level is not finite".to_string());
+        }
+        let c = self.cells;
+        if (0..3).any(|a| c.lo[a] > c.hi[a] || c.hi[a] > reps[a]) {
+            return Err(format!(
+                "its surface's cells {:?}..{:?} do not lie in the lattice's {reps:?} cells",
+                c.lo, c.hi
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Lattice {
@@ -131,7 +209,14 @@ impl Lattice {
             reps,
             bonds: Vec::new(),
             origin: [0.0; 3],
+            cut: None,
+            surface: None,
         }
+    }
+
+    /// Whether the atoms of cell `q` are drawn: inside the lattice and not cut away.
+    pub fn holds(&self, q: [i64; 3]) -> bool {
+        (0..3).all(|a| q[a] >= 0 && q[a] < self.reps[a] as i64) && !self.cut.is_some_and(|c| c.contains(q))
     }
 
     /// Number of atoms.
@@ -565,6 +650,9 @@ impl Scene {
                 return Err(RenderError::Lattice(
                     "a site names a kind the crystal does not list".to_string(),
                 ));
+            }
+            if let Some(t) = &l.surface {
+                t.check(l.reps).map_err(RenderError::Lattice)?;
             }
         }
         Ok(())

@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 
-use super::uniforms::{WalkBond, WalkSphere};
+use super::uniforms::{TraceTerm, WalkBond, WalkSphere};
 
 /// Structs, bindings and helpers the geometry stages share.
 pub const COMMON: &str = include_str!("../../wgsl/render_common.wgsl");
@@ -134,6 +134,8 @@ pub fn source_for_output(stage: Stage, variant: &Variant, encode: bool) -> Strin
     }
     let _ = writeln!(s, "const MAX_WALK_SPHERES: u32 = {}u;", super::walk::MAX_WALK_ENTRIES);
     let _ = writeln!(s, "const MAX_WALK_BONDS: u32 = {}u;", super::walk::MAX_WALK_BONDS);
+    let _ = writeln!(s, "const MAX_TRACED_TERMS: u32 = {}u;", super::scene::MAX_TRACED_TERMS);
+    let _ = writeln!(s, "const TRACE_STEPS: u32 = {}u;", super::walk::TRACE_STEPS);
     s.push_str(COMMON);
     s.push('\n');
     let body = match stage {
@@ -153,7 +155,8 @@ pub fn source_for_output(stage: Stage, variant: &Variant, encode: bool) -> Strin
     if stage == Stage::Lattice {
         s = s
             .replace("//@TEST_SPHERES", &walk_tests(None))
-            .replace("//@TEST_BONDS", "");
+            .replace("//@TEST_BONDS", "")
+            .replace("//@TRACED", &traced(None));
     }
     // The sample-mask lines stay comments unless the variant has MSAA.
     if variant.samples > 1 {
@@ -168,33 +171,33 @@ pub fn source_for_output(stage: Stage, variant: &Variant, encode: bool) -> Strin
 fn walk_tests(baked: Option<(&[WalkSphere], &[WalkBond])>) -> String {
     let mut s = String::from(
         "fn test_spheres(cell: vec3<i32>, oc0: vec3<f32>, d: vec3<f32>, sp: f32, fat: bool, inner: bool, \
-         hit: ptr<function, Hit>, found: ptr<function, Found>) {\n",
+         st: State) -> State {\n    var s = st;\n",
     );
     let v4 = |v: [f32; 4]| format!("vec4<f32>({:?}, {:?}, {:?}, {:?})", v[0], v[1], v[2], v[3]);
     match baked {
         None => s.push_str(
             "    for (var i = 0u; i < walk.counts.x; i = i + 1u) {\n        let e = spheres[i];\n        \
-             test_sphere(cell, oc0, d, sp, fat, inner, e.centre, e.at.xyz, i32(i), hit, found);\n    }\n",
+             s = test_sphere(cell, oc0, d, sp, fat, inner, e.centre, e.at.xyz, i32(i), s);\n    }\n",
         ),
         Some((spheres, _)) => {
             for (i, e) in spheres.iter().enumerate() {
                 let [a, b, c, _] = e.at;
                 let _ = writeln!(
                     s,
-                    "    test_sphere(cell, oc0, d, sp, fat, inner, {}, vec3<i32>({a}, {b}, {c}), {i}, hit, found);",
+                    "    s = test_sphere(cell, oc0, d, sp, fat, inner, {}, vec3<i32>({a}, {b}, {c}), {i}, s);",
                     v4(e.centre)
                 );
             }
         }
     }
     s.push_str(
-        "}\n\nfn test_bonds(cell: vec3<i32>, corner: vec3<f32>, o: vec3<f32>, d: vec3<f32>, sp: f32, fat: bool, \
-         inner: bool, hit: ptr<function, Hit>) {\n",
+        "    return s;\n}\n\nfn test_bonds(cell: vec3<i32>, corner: vec3<f32>, o: vec3<f32>, d: vec3<f32>, sp: f32, \
+         fat: bool, inner: bool, h0: Hit) -> Hit {\n    var hit = h0;\n",
     );
     match baked {
         None => s.push_str(
             "    for (var i = 0u; i < walk.counts.y; i = i + 1u) {\n        let e = walk_bonds[i];\n        \
-             test_bond(cell, corner, o, d, sp, fat, inner, e.a, e.b, e.at, e.far.xyz, hit);\n    }\n",
+             hit = test_bond(cell, corner, o, d, sp, fat, inner, e.a, e.b, e.at, e.far.xyz, hit);\n    }\n",
         ),
         Some((_, bonds)) => {
             for e in bonds {
@@ -202,7 +205,7 @@ fn walk_tests(baked: Option<(&[WalkSphere], &[WalkBond])>) -> String {
                 let [u, v, w, _] = e.far;
                 let _ = writeln!(
                     s,
-                    "    test_bond(cell, corner, o, d, sp, fat, inner, {}, {}, vec4<i32>({x}, {y}, {z}, {k}), \
+                    "    hit = test_bond(cell, corner, o, d, sp, fat, inner, {}, {}, vec4<i32>({x}, {y}, {z}, {k}), \
                      vec3<i32>({u}, {v}, {w}), hit);",
                     v4(e.a),
                     v4(e.b)
@@ -210,13 +213,47 @@ fn walk_tests(baked: Option<(&[WalkSphere], &[WalkBond])>) -> String {
             }
         }
     }
-    s.push_str("}\n");
+    s.push_str("    return hit;\n}\n");
     s
 }
 
-/// The lattice walk of `variant` with `spheres` and `bonds` baked in (see [`walk_tests`]).
-pub fn baked_lattice(variant: &Variant, spheres: &[WalkSphere], bonds: &[WalkBond]) -> String {
-    source(Stage::Lattice, variant).replace(&walk_tests(None), &walk_tests(Some((spheres, bonds))))
+/// The traced surface's field and gradient at u (relative to a cell's corner): a loop over
+/// the uniform array, or with `baked`, its terms as constants.
+fn traced(baked: Option<&[TraceTerm]>) -> String {
+    let mut phi = String::from("fn traced_phi(u: vec3<f32>) -> f32 {\n    var f = -walk.trace.x;\n");
+    let mut grad = String::from("fn traced_grad(u: vec3<f32>) -> vec3<f32> {\n    var g = vec3<f32>(0.0);\n");
+    match baked {
+        None => {
+            phi.push_str(
+                "    for (var i = 0u; i < walk.counts.w; i = i + 1u) {\n        let w = trace_terms[i];\n        \
+                 f = f + w.k.w * cos(dot(w.k.xyz, u) + w.p.x);\n    }\n",
+            );
+            grad.push_str(
+                "    for (var i = 0u; i < walk.counts.w; i = i + 1u) {\n        let w = trace_terms[i];\n        \
+                 g = g - (w.k.w * sin(dot(w.k.xyz, u) + w.p.x)) * w.k.xyz;\n    }\n",
+            );
+        }
+        Some(terms) => {
+            for w in terms {
+                let [x, y, z, a] = w.k;
+                let p = w.p[0];
+                let k = format!("vec3<f32>({x:?}, {y:?}, {z:?})");
+                let _ = writeln!(phi, "    f = f + {a:?} * cos(dot({k}, u) + {p:?});");
+                let _ = writeln!(grad, "    g = g - ({a:?} * sin(dot({k}, u) + {p:?})) * {k};");
+            }
+        }
+    }
+    phi.push_str("    return f;\n}\n\n");
+    grad.push_str("    return g;\n}\n");
+    phi + &grad
+}
+
+/// The lattice walk of `variant` with `spheres`, `bonds` and the traced surface's `terms`
+/// baked in (see [`walk_tests`] and [`traced`]).
+pub fn baked_lattice(variant: &Variant, spheres: &[WalkSphere], bonds: &[WalkBond], terms: &[TraceTerm]) -> String {
+    source(Stage::Lattice, variant)
+        .replace(&walk_tests(None), &walk_tests(Some((spheres, bonds))))
+        .replace(&traced(None), &traced(Some(terms)))
 }
 
 #[cfg(test)]
@@ -246,13 +283,18 @@ mod tests {
                 samples,
                 ..Variant::default()
             };
-            let src = baked_lattice(&v, &spheres, &bonds);
-            assert!(src.contains("vec4<f32>(2.06, 2.06, 2.06, 1.952), vec3<i32>(0, 0, 0), 1, hit, found"));
+            let terms = [TraceTerm {
+                k: [1.5250, 0.0, -1e-8, 1.0],
+                p: [0.5, 0.0, 0.0, 0.0],
+            }];
+            let src = baked_lattice(&v, &spheres, &bonds, &terms);
+            assert!(src.contains("f = f + 1.0 * cos(dot(vec3<f32>(1.525, 0.0, -1e-8), u) + 0.5);"));
+            assert!(src.contains("vec4<f32>(2.06, 2.06, 2.06, 1.952), vec3<i32>(0, 0, 0), 1, s);"));
             assert!(src.contains("vec4<i32>(0, -1, 0, 3), vec3<i32>(1, -1, 0), hit"));
-            assert!(!src.contains("spheres[i]") && !src.contains("walk_bonds[i]"));
+            assert!(!src.contains("spheres[i]") && !src.contains("walk_bonds[i]") && !src.contains("trace_terms[i]"));
             crate::gpu::shaders::validate("baked walk", &src).unwrap();
             // Without items both loops vanish.
-            crate::gpu::shaders::validate("empty walk", &baked_lattice(&v, &[], &[])).unwrap();
+            crate::gpu::shaders::validate("empty walk", &baked_lattice(&v, &[], &[], &[])).unwrap();
         }
     }
 

@@ -38,6 +38,10 @@ pub struct Frame {
     pub reps: [u32; 4],
     /// Bonds per cell (x).
     pub counts: [u32; 4],
+    /// The first cell cut away (xyz).
+    pub cut_lo: [i32; 4],
+    /// One past the last (xyz).
+    pub cut_hi: [i32; 4],
 }
 
 /// Per draw (a dynamic uniform offset): which block of cells, in which order, and for
@@ -126,7 +130,26 @@ pub struct Walk {
     pub inner_lo: [i32; 4],
     /// One past the last such cell (xyz).
     pub inner_hi: [i32; 4],
-    /// Spheres that reach into a cell (x), bond entries (y), the most cells a ray visits (z).
+    /// The first cell that an item of a cut cell reaches (xyz).
+    pub near_cut_lo: [i32; 4],
+    /// One past the last (xyz).
+    pub near_cut_hi: [i32; 4],
+    /// The first cell cut away (xyz).
+    pub cut_lo: [i32; 4],
+    /// One past the last (xyz).
+    pub cut_hi: [i32; 4],
+    /// The first cell of the traced surface (xyz).
+    pub surface_lo: [i32; 4],
+    /// One past its last (xyz).
+    pub surface_hi: [i32; 4],
+    /// The traced surface's level (x), bound on |∇φ| (y) and stopping distance (z).
+    pub trace: [f32; 4],
+    /// Linear RGB of its + side.
+    pub plus: [f32; 4],
+    /// Linear RGB of its − side.
+    pub minus: [f32; 4],
+    /// Spheres that reach into a cell (x), bond entries (y), the most cells a ray visits (z),
+    /// the traced surface's terms (w).
     pub counts: [u32; 4],
     /// How far apart a pixel's sample rays can be, per unit of distance or outright (x).
     pub spread: [f32; 4],
@@ -155,6 +178,16 @@ pub struct WalkBond {
     pub at: [i32; 4],
     /// Offset from the walked cell to the cell of the bond's far atom (xyz).
     pub far: [i32; 4],
+}
+
+/// A term of a traced surface (WGSL `struct TraceTerm`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct TraceTerm {
+    /// The wave vector in world units (xyz) and the amplitude (w).
+    pub k: [f32; 4],
+    /// The phase (x).
+    pub p: [f32; 4],
 }
 
 /// The post pass (WGSL `struct Post`).
@@ -234,6 +267,8 @@ pub(super) fn frame_uniform(
         None => ([DVec3::ZERO; 3], DVec3::ZERO, [0; 4], 0),
     };
     let v4 = |v: DVec3| v.as_vec3().extend(0.0).to_array();
+    let none = super::scene::CellBox { lo: [0; 3], hi: [0; 3] };
+    let cut = scene.lattice.as_ref().and_then(|l| l.cut).unwrap_or(none);
     Frame {
         view: DMat4::from_cols_array_2d(&camera.view_matrix(scene.centre.to_array()))
             .as_mat4()
@@ -258,6 +293,8 @@ pub(super) fn frame_uniform(
         origin: v4(origin),
         reps,
         counts: [bonds, 0, 0, 0],
+        cut_lo: [cut.lo[0] as i32, cut.lo[1] as i32, cut.lo[2] as i32, 0],
+        cut_hi: [cut.hi[0] as i32, cut.hi[1] as i32, cut.hi[2] as i32, 0],
     }
 }
 
@@ -271,6 +308,8 @@ pub(super) fn line_frame(frame: &Frame, balls: u32, segments: u32) -> Frame {
         origin: [0.0; 4],
         reps: [1, 1, 1, balls],
         counts: [segments, 0, 0, 0],
+        cut_lo: [0; 4],
+        cut_hi: [0; 4],
         ..*frame
     }
 }

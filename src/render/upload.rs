@@ -29,6 +29,12 @@ pub(crate) struct LatticeInfo {
     /// Each basis bond's fractional ends (the far one shifted), the shift to its far atom's
     /// cell, its radius and the drawn radii of its two atoms.
     pub bond_ends: Vec<(DVec3, DVec3, [i32; 3], f64, [f64; 2])>,
+    /// The cells cut away.
+    pub cut: Option<super::scene::CellBox>,
+    /// The surface traced through the lattice's cells.
+    pub surface: Option<super::scene::TracedSurface>,
+    /// Linear RGB of the + and − sides of surfaces.
+    pub sides: [[f32; 3]; 2],
 }
 
 impl LatticeInfo {
@@ -147,6 +153,9 @@ impl GpuScene {
                     extent_hi: hi,
                     basis: std::mem::take(&mut basis),
                     bond_ends: std::mem::take(&mut bond_ends),
+                    cut: l.cut,
+                    surface: l.surface.clone(),
+                    sides: [style.plus_side.linear(), style.minus_side.linear()],
                 })
             }
             _ => None,

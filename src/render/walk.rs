@@ -13,6 +13,7 @@ use glam::{DMat4, DVec3};
 use super::error::RenderError;
 use super::geom::{frac_to_cart, reciprocal};
 use super::renderer::{LatticeDraw, RenderSettings, Renderer};
+use super::scene::MAX_TRACED_TERMS;
 use super::uniforms;
 use super::upload::{GpuScene, LatticeInfo};
 use super::view::Camera;
@@ -31,6 +32,9 @@ pub const MAX_BAKED: usize = 64;
 /// Baked walk pipelines kept per renderer.
 const BAKED_KEPT: usize = 4;
 
+/// The most sphere-tracing steps a ray takes through one cell of a traced surface.
+pub const TRACE_STEPS: u32 = 256;
+
 /// How far from a pixel's centre its sample rays lie, pixels: the standard 4× pattern lies
 /// within 0.4, and the rest allows for rays off the axis of a perspective view (the shader
 /// scales it by the distance).
@@ -43,6 +47,46 @@ pub(super) struct WalkPlan {
     pub(super) spheres: Vec<uniforms::WalkSphere>,
     /// The bonds that reach into a cell.
     pub(super) bonds: Vec<uniforms::WalkBond>,
+    /// The traced surface's terms (none without one).
+    pub(super) terms: Vec<uniforms::TraceTerm>,
+}
+
+/// The traced surface of `lattice` for the walk: its terms with world wave vectors (k =
+/// 2π Σ (h_i/λ) g_i over the reciprocal vectors g_i), the uniform's `trace` (level, the bound
+/// L = Σ |A|·|k| on |∇φ|, the stopping distance) and its cells; nothing without one.
+fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> (Vec<uniforms::TraceTerm>, [f32; 4], ([i32; 3], [i32; 3])) {
+    let Some(t) = &lattice.surface else {
+        return (Vec::new(), [0.0, 1.0, 1.0, 0.0], ([0; 3], [0; 3]));
+    };
+    let mut bound = 0.0;
+    let terms: Vec<_> = t
+        .surface
+        .terms
+        .iter()
+        .filter(|w| w.a != 0.0)
+        .map(|w| {
+            let k = (0..3).map(|i| recip[i] * (w.h[i] / w.lambda)).sum::<DVec3>() * std::f64::consts::TAU;
+            bound += w.a.abs() * k.length();
+            uniforms::TraceTerm {
+                k: [k.x as f32, k.y as f32, k.z as f32, w.a as f32],
+                p: [w.p as f32, 0.0, 0.0, 0.0],
+            }
+        })
+        .collect();
+    // Steps end this close to the surface: far below a pixel at any size a cell is drawn.
+    let volume = 1.0 / recip[0].dot(recip[1].cross(recip[2])).abs();
+    let stop = 1e-4 * volume.cbrt();
+    let cells = (t.cells.lo.map(|x| x as i32), t.cells.hi.map(|x| x as i32));
+    (
+        terms,
+        [
+            t.surface.level as f32,
+            bound.max(f64::MIN_POSITIVE) as f32,
+            stop as f32,
+            0.0,
+        ],
+        cells,
+    )
 }
 
 /// The offsets o (from a cell to the cell holding an item) of an item whose fractional box,
@@ -139,9 +183,17 @@ pub(super) fn plan(
     let inner_lo = [0, 1, 2].map(|k| -o_lo[k]);
     let inner_hi = [0, 1, 2].map(|k| reps[k] - o_hi[k]);
     let steps: i64 = (0..3).map(|k| (hi[k] - lo[k]) as i64).sum::<i64>() + 3;
+    // The cut, and the cells whose items may belong to it.
+    let (cut_lo, cut_hi) = lattice
+        .cut
+        .map_or(([0; 3], [0; 3]), |c| (c.lo.map(|x| x as i32), c.hi.map(|x| x as i32)));
+    let near_cut_lo = [0, 1, 2].map(|k| cut_lo[k] - o_hi[k]);
+    let near_cut_hi = [0, 1, 2].map(|k| cut_hi[k] - o_lo[k]);
+    let (terms, trace, surface) = traced(lattice, &recip);
     let to_world = DMat4::from_cols_array_2d(&camera.view_matrix(centre.to_array())).inverse();
     let v4 = |d: DVec3| d.as_vec3().extend(0.0).to_array();
     let i4 = |a: [i32; 3]| [a[0], a[1], a[2], 0];
+    let c4 = |c: [f32; 3]| [c[0], c[1], c[2], 1.0];
     Some(WalkPlan {
         uniform: uniforms::Walk {
             to_world: to_world.as_mat4().to_cols_array_2d(),
@@ -150,14 +202,24 @@ pub(super) fn plan(
             hi: i4(hi),
             inner_lo: i4(inner_lo),
             inner_hi: i4(inner_hi),
+            near_cut_lo: i4(near_cut_lo),
+            near_cut_hi: i4(near_cut_hi),
+            cut_lo: i4(cut_lo),
+            cut_hi: i4(cut_hi),
+            surface_lo: i4(surface.0),
+            surface_hi: i4(surface.1),
+            trace,
+            plus: c4(lattice.sides[0]),
+            minus: c4(lattice.sides[1]),
             counts: [
                 spheres.len() as u32,
                 bonds.len() as u32,
                 steps.min(u32::MAX as i64) as u32,
-                0,
+                terms.len() as u32,
             ],
             spread: [spread as f32, 0.0, 0.0, 0.0],
         },
+        terms,
         spheres,
         bonds,
     })
@@ -175,14 +237,25 @@ impl Renderer {
         p: usize,
     ) -> Result<Option<(wgpu::BindGroup, wgpu::RenderPipeline)>, RenderError> {
         let variant = self.pipelines[p].variant;
-        let Some(lattice) = scene
-            .lattice
-            .as_ref()
-            .filter(|_| settings.lattice != LatticeDraw::Instanced)
-        else {
+        // A traced surface has no mesh for the instances to draw: its lattice is always walked.
+        // Auto leaves bonds to the instances (see `LatticeDraw::Auto`).
+        let walked = |l: &&LatticeInfo| match settings.lattice {
+            _ if l.surface.is_some() => true,
+            LatticeDraw::Walk => true,
+            LatticeDraw::Auto => l.bond_ends.is_empty(),
+            LatticeDraw::Instanced => false,
+        };
+        let Some(lattice) = scene.lattice.as_ref().filter(walked) else {
             return Ok(None);
         };
         let Some(plan) = plan(lattice, scene.centre, camera, settings, variant.ss) else {
+            if lattice.surface.is_some() {
+                return Err(RenderError::Lattice(format!(
+                    "its atoms reach over more cells than the lattice walk holds ({MAX_WALK_ENTRIES} spheres or \
+                     {MAX_WALK_BONDS} bonds per cell), and only the walk draws a traced surface; draw the surface \
+                     as a mesh"
+                )));
+            }
             return Ok(None);
         };
         let pipeline = self.walk_pipeline(p, &plan)?;
@@ -209,21 +282,44 @@ impl Renderer {
                 contents: bytemuck::cast_slice(&bonds),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
+            let mut terms = plan.terms.clone();
+            terms.resize(MAX_TRACED_TERMS, uniforms::TraceTerm::default());
+            let terms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("cand-gpu render traced surface terms"),
+                contents: bytemuck::cast_slice(&terms),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
             device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("cand-gpu render lattice walk bind group"),
                 layout: &self.layouts.walk,
                 entries: &[
                     wgpu::BindGroupEntry {
                         binding: 0,
-                        resource: uniform.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: spheres.as_entire_binding(),
+                        resource: scene.frame.as_entire_binding(),
                     },
                     wgpu::BindGroupEntry {
                         binding: 2,
+                        resource: scene.sites.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: scene.bonds.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 5,
+                        resource: uniform.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 6,
+                        resource: spheres.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 7,
                         resource: bonds.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 8,
+                        resource: terms.as_entire_binding(),
                     },
                 ],
             })
@@ -239,11 +335,16 @@ impl Renderer {
         if plan.spheres.len() > MAX_BAKED || plan.bonds.len() > MAX_BAKED {
             return Ok(self.pipelines[p].lattice.clone());
         }
-        let key = [bytemuck::cast_slice(&plan.spheres), bytemuck::cast_slice(&plan.bonds)].concat();
+        let key = [
+            bytemuck::cast_slice::<_, u8>(&plan.spheres),
+            bytemuck::cast_slice(&plan.bonds),
+            bytemuck::cast_slice(&plan.terms),
+        ]
+        .concat();
         if let Some((_, _, pipeline)) = self.baked.iter().find(|(v, k, _)| *v == variant && *k == key) {
             return Ok(pipeline.clone());
         }
-        let source = super::shaders::baked_lattice(&variant, &plan.spheres, &plan.bonds);
+        let source = super::shaders::baked_lattice(&variant, &plan.spheres, &plan.bonds, &plan.terms);
         let module = super::pipelines::module(&self.engine, "wgsl/render_lattice.wgsl (baked)", source, variant)?;
         let pipeline = super::pipelines::lattice_pipeline(&self.engine, &self.layouts, variant, &module)?;
         if self.baked.len() >= BAKED_KEPT {
@@ -271,6 +372,9 @@ mod tests {
             extent_hi: DVec3::ONE,
             basis,
             bond_ends: Vec::new(),
+            cut: None,
+            surface: None,
+            sides: [[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]],
         }
     }
 
