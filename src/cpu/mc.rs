@@ -1,26 +1,37 @@
 //! The CPU reference marching cubes over one slab of samples: classify, scan, emit.
 //!
-//! The GPU port mirrors these passes, their order and their numbering:
+//! The GPU port mirrors these passes' order and numbering. The CPU works a row of lattice
+//! points (plane i, row j, all k) at a time, in the manner of Flying Edges, as bit words of
+//! 64 points: what it keeps per point is one inside bit and four crossing bits, and runs of
+//! points or cubes where nothing crosses are skipped a word at a time.
 //!
-//! 1. **classify** (one pass per lattice point and per cube): a point's *mask* says which of
-//!    its slots hold a vertex ([`X_EDGE`], [`Y_EDGE`], [`Z_EDGE`]: the edge from the point
-//!    along that axis crosses the level; [`CORNER_VERTEX`]: a sample on the domain boundary
-//!    that is inside, when capping). A cube's *case* has bit `c` set when corner `c` is
-//!    inside; its triangle count is [`TRI_COUNT`] plus the caps of its faces on the boundary.
-//! 2. **scan**: per plane of x, the count of *in-plane* vertices (y, z, corner slots) and of
+//! 1. **inside bits**: bit k of a row's word w says that point 64 w + k is inside; the
+//!    samples that are ±∞ or NaN are counted in the same pass.
+//! 2. **classify**: per row and word, a point's slots that hold a vertex as four words
+//!    ([`X_EDGE`], [`Y_EDGE`], [`Z_EDGE`]: the edge from the point along that axis crosses
+//!    the level, the XOR of two rows' inside bits or of a row and itself one point on;
+//!    [`CORNER_VERTEX`]: a sample on the domain boundary that is inside, when capping). A
+//!    cube's *case* has bit `c` set when corner `c` is inside; the cubes of a word whose eight
+//!    corners are not all alike (and, when capping, those on the boundary) are found by a few
+//!    ANDs and ORs of the four rows around them, and only those are visited: the triangle
+//!    count is [`TRI_COUNT`] plus the caps of its faces on the boundary.
+//! 3. **scan**: per plane of x, the count of *in-plane* vertices (y, z, corner slots) and of
 //!    x-edge vertices, and per plane of cubes the triangle count, prefix-summed. Vertices are
 //!    ordered by the key (plane i, group, j, k, slot) with group 0 = the in-plane slots of
 //!    plane i and group 1 = its x-edges. So a slab's vertices are one contiguous run of the
 //!    global order, and the next slab begins with the in-plane vertices of the plane the two
 //!    share: each vertex is made once, by the slab owning its edge, and numbered the same
 //!    however the domain is cut into slabs.
-//! 3. **emit vertices**: the position by linear interpolation along the edge (kept
-//!    [`EDGE_MARGIN`] from either sample, so that vertices on distinct edges never coincide and
-//!    no triangle degenerates when a sample lies exactly on the level); the normal from the
-//!    analytic gradient at that position.
-//! 4. **emit triangles**: per cube in (i, j, k) order, its [`TRI_EDGES`], then the caps of its
+//! 4. **emit vertices**: per row, the set bits of its words in order; the position by linear
+//!    interpolation along the edge (kept [`EDGE_MARGIN`] from either sample, so that vertices
+//!    on distinct edges never coincide and no triangle degenerates when a sample lies exactly
+//!    on the level); the normal from the analytic gradient at that position, from per-axis
+//!    tables of the terms when the field is one cosine sum ([`Gradient::cosine_sum`]). Each
+//!    word keeps the index of its first in-plane and first x vertex.
+//! 5. **emit triangles**: per cube in (i, j, k) order, its [`TRI_EDGES`], then the caps of its
 //!    boundary faces in face order; a cube edge maps to the vertex of the edge's owning point
-//!    ([`EDGE_LOW`]) and axis.
+//!    ([`EDGE_LOW`]) and axis, the word's first index plus the vertices of the points below
+//!    it in the word (a population count).
 //!
 //! Inside means φ ≤ level ([`Side::Below`]) or φ ≥ level ([`Side::Above`]); NaN is outside.
 //!
@@ -41,8 +52,10 @@
 //! * Slabs across x that share their boundary plane (carried over, not re-sampled), and the
 //!   far face of a periodic field read as sample 0.
 
+use super::mc_normals::SepGradient;
 use super::mc_tables::{corner_offset, square_case, CAP_COUNT, CAP_TRIS, CORNER, EDGE_LOW, TRI_COUNT, TRI_EDGES};
 use crate::budget::BudgetError;
+use crate::model::PeriodicSurface;
 use rayon::prelude::*;
 use std::path::PathBuf;
 
@@ -63,6 +76,14 @@ pub const EDGE_MARGIN: f64 = 1e-3;
 pub trait Gradient: Sync {
     /// The gradient at `r` (cell units), with respect to `r`.
     fn at(&self, r: [f64; 3]) -> [f64; 3];
+
+    /// `Some((φ, sign))` when the gradient is `sign · ∇φ` of the cosine sum φ: marching cubes
+    /// then takes the normals from per-axis tables of its terms, which give what
+    /// [`at`](Self::at) gives to rounding without a sine per term and vertex. `None` (the
+    /// default): [`at`](Self::at) per vertex.
+    fn cosine_sum(&self) -> Option<(&PeriodicSurface, f64)> {
+        None
+    }
 }
 
 /// What one extraction needs to know besides the samples.
@@ -96,14 +117,14 @@ pub struct Slab<'a> {
     pub planes: usize,
 }
 
-/// Per-slab working memory, reused from slab to slab.
+/// Per-slab working memory, reused from slab to slab: per row of lattice points (plane, j)
+/// and per 64-point word of it, the inside bits, the crossing and cap-corner bits, and the
+/// index of the word's first vertex of each kind.
 #[derive(Debug, Default)]
 pub struct Scratch {
-    inside: Vec<u8>,
-    mask: Vec<u8>,
-    case: Vec<u8>,
-    ix: Vec<u32>,
-    iyz: Vec<u32>,
+    inside: Vec<u64>,
+    edges: Vec<[u64; 4]>,
+    first: Vec<[u32; 2]>,
 }
 
 /// The mesh of one slab: vertices in key order, triangles as indices into them.
@@ -165,7 +186,7 @@ impl MeshCount {
 /// # Errors
 /// [`MeshError::Allocation`] when the scratch cannot be had.
 pub fn count(slab: &Slab, p: &Params, scratch: &mut Scratch) -> Result<MeshCount, MeshError> {
-    let counts = classify(slab, p, scratch)?;
+    let (counts, _) = classify(slab, p, scratch)?;
     Ok(total(&counts))
 }
 
@@ -214,19 +235,16 @@ pub fn extract_checked(
     out: &mut TileMesh,
     check: &mut dyn FnMut(MeshCount) -> Result<(), BudgetError>,
 ) -> Result<(), MeshError> {
-    let (ny, nz) = ((p.shape[1] + 1) as usize, (p.shape[2] + 1) as usize);
-    let plane = ny * nz;
+    let g = Rows::new(p);
     let planes = slab.planes;
-    out.non_finite = super::count_non_finite(slab.values);
-    let counts = classify(slab, p, scratch)?;
+    let (counts, non_finite) = classify(slab, p, scratch)?;
+    out.non_finite = non_finite;
 
-    // 2. scan
+    // 3. scan
     let mut vbase = Vec::with_capacity(planes + 1);
-    let mut tbase = Vec::with_capacity(planes + 1);
     let (mut v, mut t) = (0u64, 0u64);
     for c in &counts {
         vbase.push(v);
-        tbase.push(t);
         v += c.in_plane as u64 + c.x_edges as u64;
         t += c.tris as u64;
     }
@@ -248,16 +266,9 @@ pub fn extract_checked(
     let keys = if p.keys { v as usize } else { 0 };
     grow(&mut out.keys, keys, 0, "the vertex keys of a mesh")?;
     grow(&mut out.triangles, t as usize, [0; 3], "the triangles of a mesh")?;
-    let Scratch {
-        inside,
-        mask,
-        case,
-        ix,
-        iyz,
-    } = scratch;
-    let inside: &[u8] = inside;
+    let Scratch { inside, edges, first } = scratch;
 
-    // 3. emit vertices
+    // 4. emit vertices
     let lens: Vec<usize> = counts.iter().map(|c| (c.in_plane + c.x_edges) as usize).collect();
     let pos = split(&mut out.positions, &lens);
     let nrm = split(
@@ -271,46 +282,36 @@ pub fn extract_checked(
         &mut out.keys,
         &lens.iter().map(|&l| if p.keys { l } else { 0 }).collect::<Vec<_>>(),
     );
-    let mask: &[u8] = mask;
+    let sep = gradient
+        .and_then(|g| g.cosine_sum())
+        .map(|(s, sign)| SepGradient::new(s, sign, p.res, slab.x0, planes, g.ny, g.nz));
+    let ctx = Ctx {
+        values: slab.values,
+        inside,
+        edges,
+        p,
+        g,
+        x0: slab.x0,
+        gradient,
+        sep: sep.as_ref(),
+    };
     pos.into_par_iter()
         .zip(nrm)
         .zip(keys)
-        .zip(ix.par_chunks_mut(plane).zip(iyz.par_chunks_mut(plane)))
+        .zip(first.par_chunks_mut(g.ny * g.words))
         .enumerate()
-        .for_each(|(i, (((pos, nrm), keys), (ix, iyz)))| {
-            let out = PlaneOut {
-                pos,
-                nrm,
-                keys,
-                ix,
-                iyz,
-            };
-            let ctx = Ctx {
-                values: slab.values,
-                inside,
-                mask,
-                p,
-                ny,
-                nz,
-            };
-            ctx.emit_vertices(
-                i,
-                slab.x0 + i as u64,
-                vbase[i] as u32,
-                counts[i].in_plane as usize,
-                gradient,
-                out,
-            );
+        .for_each(|(i, (((pos, nrm), keys), first))| {
+            let out = PlaneOut { pos, nrm, keys, first };
+            ctx.emit_vertices(i, vbase[i] as u32, counts[i].in_plane as usize, out);
         });
 
-    // 4. emit triangles
+    // 5. emit triangles
     let tlens: Vec<usize> = counts.iter().map(|c| c.tris as usize).collect();
     let tris = split(&mut out.triangles, &tlens);
-    let (ix, iyz): (&[u32], &[u32]) = (ix, iyz);
-    let case: &[u8] = case;
+    let first: &[[u32; 2]] = first;
     tris.into_par_iter().enumerate().for_each(|(i, tris)| {
         if i + 1 < planes {
-            emit_triangles(i, slab.x0 + i as u64, ny, nz, p, case, mask, ix, iyz, tris);
+            ctx.emit_triangles(i, first, tris);
         }
     });
     Ok(())
@@ -329,44 +330,268 @@ fn grow<T: Clone>(v: &mut Vec<T>, n: usize, fill: T, what: &'static str) -> Resu
     Ok(())
 }
 
-/// Passes 1 (inside bits) and 2 (classify) over a slab: the scratch's inside bits, masks and
-/// cases, and the counts of each plane.
-fn classify(slab: &Slab, p: &Params, scratch: &mut Scratch) -> Result<Vec<PlaneCount>, MeshError> {
-    let (ny, nz) = ((p.shape[1] + 1) as usize, (p.shape[2] + 1) as usize);
-    let plane = ny * nz;
+/// The rows of a slab: `ny` rows of `nz` lattice points a plane, `words` bit words a row.
+#[derive(Clone, Copy, Debug)]
+struct Rows {
+    ny: usize,
+    nz: usize,
+    words: usize,
+}
+
+impl Rows {
+    fn new(p: &Params) -> Self {
+        let (ny, nz) = ((p.shape[1] + 1) as usize, (p.shape[2] + 1) as usize);
+        Rows {
+            ny,
+            nz,
+            words: nz.div_ceil(64),
+        }
+    }
+
+    /// The first word of row `j` of plane `i`.
+    #[inline]
+    fn at(&self, i: usize, j: usize) -> usize {
+        (i * self.ny + j) * self.words
+    }
+}
+
+/// The bits of word `w` of a row that stand for points below `n`.
+#[inline]
+fn below(w: usize, n: usize) -> u64 {
+    let lo = w * 64;
+    if n >= lo + 64 {
+        !0
+    } else if n <= lo {
+        0
+    } else {
+        (1u64 << (n - lo)) - 1
+    }
+}
+
+/// The bits of word `w` that stand for points 0 and `n − 1`.
+#[inline]
+fn ends(w: usize, n: usize) -> u64 {
+    let one = |k: usize| if k / 64 == w { 1u64 << (k % 64) } else { 0 };
+    one(0) | one(n - 1)
+}
+
+/// Word `w` of `row` moved down one point: its bit b is point 64 w + b + 1.
+#[inline]
+fn next_point(row: &[u64], w: usize) -> u64 {
+    row[w] >> 1 | row.get(w + 1).map_or(0, |&h| h << 63)
+}
+
+/// Passes 1 (inside bits) and 2 (classify) over a slab: the scratch's inside and crossing
+/// bits, the counts of each plane and the samples that are ±∞ or NaN.
+fn classify(slab: &Slab, p: &Params, scratch: &mut Scratch) -> Result<(Vec<PlaneCount>, u64), MeshError> {
+    let g = Rows::new(p);
+    let plane = g.ny * g.nz;
     let planes = slab.planes;
     assert_eq!(slab.values.len(), planes * plane, "a slab holds whole planes");
-    let Scratch {
-        inside,
-        mask,
-        case,
-        ix,
-        iyz,
-    } = scratch;
-    let n = planes * plane;
+    let Scratch { inside, edges, first } = scratch;
+    let n = planes * g.ny * g.words;
     let what = "the working memory of a mesh slab";
     grow(inside, n, 0, what)?;
-    grow(mask, n, 0, what)?;
-    grow(case, planes * (ny - 1) * (nz - 1), 0, what)?;
-    grow(ix, n, 0, what)?;
-    grow(iyz, n, 0, what)?;
+    grow(edges, n, [0; 4], what)?;
+    grow(first, n, [0; 2], what)?;
 
-    // Inside as one sign test: −v ≤ −level for the upper side; NaN compares false.
+    // 1. inside bits, as one sign test: −v ≤ −level for the upper side; NaN compares false.
     let sign = if p.side == Side::Below { 1.0f32 } else { -1.0 };
     let lv = sign * p.level as f32;
-    slab.values
+    let non_finite = slab
+        .values
         .par_chunks(plane)
-        .zip(inside.par_chunks_mut(plane))
-        .for_each(|(v, b)| b.iter_mut().zip(v).for_each(|(b, &v)| *b = (sign * v <= lv) as u8));
+        .zip(inside.par_chunks_mut(g.ny * g.words))
+        .map(|(v, b)| {
+            let mut nf = 0u64;
+            for (v, b) in v.chunks(g.nz).zip(b.chunks_mut(g.words)) {
+                for (v, b) in v.chunks(64).zip(b.iter_mut()) {
+                    let (bits, n) = word_bits(v, sign, lv);
+                    *b = bits;
+                    nf += n as u64;
+                }
+            }
+            nf
+        })
+        .sum();
 
-    // 1. classify
-    let inside: &[u8] = inside;
-    Ok(mask
-        .par_chunks_mut(plane)
-        .zip(case.par_chunks_mut((ny - 1) * (nz - 1)))
+    // 2. classify
+    let inside: &[u64] = inside;
+    let counts = edges
+        .par_chunks_mut(g.ny * g.words)
         .enumerate()
-        .map(|(i, (m, c))| classify_plane(inside, i, planes, slab.x0 + i as u64, ny, nz, p, m, c))
-        .collect())
+        .map(|(i, e)| classify_plane(inside, i, planes, slab.x0 + i as u64, g, p, e))
+        .collect();
+    Ok((counts, non_finite))
+}
+
+/// Bit k: whether `sign · v[k] ≤ lv` (NaN is not), for at most 64 values; and how many of
+/// them are ±∞ or NaN.
+#[inline]
+fn word_bits(v: &[f32], sign: f32, lv: f32) -> (u64, u32) {
+    #[cfg(target_arch = "x86_64")]
+    if let Ok(v) = <&[f32; 64]>::try_from(v) {
+        return word_bits_sse2(v, sign, lv);
+    }
+    word_bits_scalar(v, sign, lv)
+}
+
+/// [`word_bits`] a value at a time: the definition.
+fn word_bits_scalar(v: &[f32], sign: f32, lv: f32) -> (u64, u32) {
+    // All exponent bits set: ±∞ or NaN.
+    const EXPONENT: u32 = 0x7f80_0000;
+    let (mut bits, mut nf) = (0u64, 0u32);
+    for (k, &x) in v.iter().enumerate() {
+        bits |= ((sign * x <= lv) as u64) << k;
+        nf += (x.to_bits() & EXPONENT == EXPONENT) as u32;
+    }
+    (bits, nf)
+}
+
+/// [`word_bits`] four values at a time: the same product, the same ordered comparison (false
+/// for NaN), the same exponent test.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn word_bits_sse2(v: &[f32; 64], sign: f32, lv: f32) -> (u64, u32) {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is part of x86-64, and every load reads four values within `v`.
+    unsafe {
+        let (s, l) = (_mm_set1_ps(sign), _mm_set1_ps(lv));
+        let e = _mm_set1_epi32(0x7f80_0000);
+        let (mut bits, mut nf) = (0u64, 0u32);
+        for q in 0..16 {
+            let x = _mm_loadu_ps(v.as_ptr().add(4 * q));
+            bits |= (_mm_movemask_ps(_mm_cmple_ps(_mm_mul_ps(s, x), l)) as u64) << (4 * q);
+            let f = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(
+                _mm_and_si128(_mm_castps_si128(x), e),
+                e,
+            )));
+            if f != 0 {
+                nf += f.count_ones();
+            }
+        }
+        (bits, nf)
+    }
+}
+
+/// The inside bits of the four rows of points around a row of cubes, corner `c = dx + 2 dy`
+/// of each cube at `c` (the corners at z + 1 are the same rows, one point on).
+struct CubeRow<'a>([&'a [u64]; 4]);
+
+impl<'a> CubeRow<'a> {
+    fn new(inside: &'a [u64], i: usize, j: usize, g: Rows) -> Self {
+        let row = |i: usize, j: usize| &inside[g.at(i, j)..][..g.words];
+        CubeRow([row(i, j), row(i + 1, j), row(i, j + 1), row(i + 1, j + 1)])
+    }
+
+    /// Word `w` of each corner's bits: bit b of item c is corner c of cube 64 w + b.
+    #[inline]
+    fn corners(&self, w: usize) -> [u64; 8] {
+        let r = &self.0;
+        [
+            r[0][w],
+            r[1][w],
+            r[2][w],
+            r[3][w],
+            next_point(r[0], w),
+            next_point(r[1], w),
+            next_point(r[2], w),
+            next_point(r[3], w),
+        ]
+    }
+}
+
+/// The cubes of a word whose corners are not all alike (some of the `cubes` of the row).
+#[inline]
+fn mixed(c: &[u64; 8], w: usize, cubes: usize) -> u64 {
+    let any = c.iter().fold(0, |a, &x| a | x);
+    let all = c.iter().fold(!0, |a, &x| a & x);
+    any & !all & below(w, cubes)
+}
+
+/// The case of cube b of a word: bit c set when corner c is inside.
+#[inline]
+fn case_of(c: &[u64; 8], b: usize) -> u8 {
+    let mut cs = 0;
+    for (n, &x) in c.iter().enumerate() {
+        cs |= ((x >> b & 1) as u8) << n;
+    }
+    cs
+}
+
+/// The cubes of word `w` of row `j` of cubes in plane `gx` that have a face on the domain
+/// boundary (they make caps, whatever their case).
+#[inline]
+fn boundary_cubes(gx: u64, j: usize, w: usize, g: Rows, shape0: u64) -> u64 {
+    if gx == 0 || gx + 1 == shape0 || j == 0 || j + 2 == g.ny {
+        below(w, g.nz - 1)
+    } else {
+        ends(w, g.nz - 1)
+    }
+}
+
+/// Pass 2 over plane `i` of the slab: the crossing and cap-corner bits of its rows, per word
+/// [x, y, z, corner], and its counts of in-plane and x vertices and of triangles.
+#[allow(clippy::too_many_arguments)]
+fn classify_plane(
+    inside: &[u64],
+    i: usize,
+    planes: usize,
+    gx: u64,
+    g: Rows,
+    p: &Params,
+    edges: &mut [[u64; 4]],
+) -> PlaneCount {
+    let (ny, nz, nw) = (g.ny, g.nz, g.words);
+    let row = |i: usize, j: usize| &inside[g.at(i, j)..][..nw];
+    let bx = gx == 0 || gx == p.shape[0];
+    let last = i + 1 == planes;
+    let mut count = PlaneCount::default();
+    for j in 0..ny {
+        let a = row(i, j);
+        let whole = bx || j == 0 || j + 1 == ny;
+        for w in 0..nw {
+            let x = if last { 0 } else { a[w] ^ row(i + 1, j)[w] };
+            let y = if j + 1 < ny { a[w] ^ row(i, j + 1)[w] } else { 0 };
+            let z = (a[w] ^ next_point(a, w)) & below(w, nz - 1);
+            let c = match (p.caps, whole) {
+                (false, _) => 0,
+                (true, true) => a[w],
+                (true, false) => a[w] & ends(w, nz),
+            };
+            edges[j * nw + w] = [x, y, z, c];
+            count.x_edges += x.count_ones();
+            count.in_plane += y.count_ones() + z.count_ones() + c.count_ones();
+        }
+    }
+    if last {
+        return count;
+    }
+    for j in 0..ny - 1 {
+        let cubes = CubeRow::new(inside, i, j, g);
+        for w in 0..nw {
+            let c = cubes.corners(w);
+            let mut active = mixed(&c, w, nz - 1);
+            if p.caps {
+                active |= boundary_cubes(gx, j, w, g, p.shape[0]);
+            }
+            while active != 0 {
+                let b = active.trailing_zeros() as usize;
+                active &= active - 1;
+                let cs = case_of(&c, b);
+                count.tris += TRI_COUNT[cs as usize] as u32;
+                if p.caps {
+                    let faces = boundary_faces(gx, j, w * 64 + b, ny, nz, p.shape[0]);
+                    for f in 0..6 {
+                        if faces >> f & 1 == 1 {
+                            count.tris += CAP_COUNT[f][square_case(cs, f)] as u32;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    count
 }
 
 /// Cuts `v` into consecutive pieces of the given lengths.
@@ -391,171 +616,82 @@ fn boundary_faces(gx: u64, j: usize, k: usize, ny: usize, nz: usize, shape0: u64
         | ((k + 2 == nz) as u8) << 5
 }
 
-#[allow(clippy::too_many_arguments)]
-fn classify_plane(
-    inside: &[u8],
-    i: usize,
-    planes: usize,
-    gx: u64,
-    ny: usize,
-    nz: usize,
-    p: &Params,
-    mask: &mut [u8],
-    case: &mut [u8],
-) -> PlaneCount {
-    let plane = ny * nz;
-    let cur = &inside[i * plane..(i + 1) * plane];
-    let next = (i + 1 < planes).then(|| &inside[(i + 1) * plane..(i + 2) * plane]);
-    let bx = gx == 0 || gx == p.shape[0];
-    let mut count = PlaneCount::default();
-    // Inside bits are 0 or 1, so an edge crosses where the XOR of its ends is 1. Each term is
-    // a pass over a row without branches, which the compiler vectorises.
-    for j in 0..ny {
-        let row = &cur[j * nz..(j + 1) * nz];
-        let m = &mut mask[j * nz..(j + 1) * nz];
-        match next {
-            Some(n) => m
-                .iter_mut()
-                .zip(row)
-                .zip(&n[j * nz..(j + 1) * nz])
-                .for_each(|((m, &a), &b)| *m = a ^ b),
-            None => m.fill(0),
-        }
-        if j + 1 < ny {
-            let down = &cur[(j + 1) * nz..(j + 2) * nz];
-            m.iter_mut()
-                .zip(row)
-                .zip(down)
-                .for_each(|((m, &a), &b)| *m |= (a ^ b) << 1);
-        }
-        m[..nz - 1]
-            .iter_mut()
-            .zip(row.windows(2))
-            .for_each(|(m, w)| *m |= (w[0] ^ w[1]) << 2);
-        if p.caps {
-            // Cap corners: inside samples on the domain boundary.
-            let whole_row = bx || j == 0 || j + 1 == ny;
-            for (k, (m, &a)) in m.iter_mut().zip(row).enumerate() {
-                if a != 0 && (whole_row || k == 0 || k + 1 == nz) {
-                    *m |= CORNER_VERTEX;
-                }
-            }
-        }
-        let (mut x, mut yzc) = (0u32, 0u32);
-        for &b in m.iter() {
-            x += (b & 1) as u32;
-            yzc += (b >> 1 & 1) as u32 + (b >> 2 & 1) as u32 + (b >> 3 & 1) as u32;
-        }
-        count.x_edges += x;
-        count.in_plane += yzc;
-    }
-    let Some(next) = next else {
-        return count;
-    };
-    let cz = nz - 1;
-    let mut quad = vec![0u8; nz];
-    for j in 0..ny - 1 {
-        let (r00, r01) = (&cur[j * nz..(j + 1) * nz], &cur[(j + 1) * nz..(j + 2) * nz]);
-        let (r10, r11) = (&next[j * nz..(j + 1) * nz], &next[(j + 1) * nz..(j + 2) * nz]);
-        // Corner c = dx + 2 dy + 4 dz: the four corners at one z, then the four at z + 1.
-        for k in 0..nz {
-            quad[k] = r00[k] | r10[k] << 1 | r01[k] << 2 | r11[k] << 3;
-        }
-        let row = &mut case[j * cz..(j + 1) * cz];
-        row.iter_mut()
-            .zip(quad.windows(2))
-            .for_each(|(c, q)| *c = q[0] | q[1] << 4);
-        count.tris += row.iter().map(|&c| TRI_COUNT[c as usize] as u32).sum::<u32>();
-        if p.caps {
-            for (k, &cs) in row.iter().enumerate() {
-                let faces = boundary_faces(gx, j, k, ny, nz, p.shape[0]);
-                if faces != 0 {
-                    for f in 0..6 {
-                        if faces >> f & 1 == 1 {
-                            count.tris += CAP_COUNT[f][square_case(cs, f)] as u32;
-                        }
-                    }
-                }
-            }
-        }
-    }
-    count
-}
-
+/// One plane's share of the mesh and of the vertex index words.
 struct PlaneOut<'a> {
     pos: &'a mut [[f32; 3]],
     nrm: &'a mut [[f32; 3]],
     keys: &'a mut [u64],
-    ix: &'a mut [u32],
-    iyz: &'a mut [u32],
+    first: &'a mut [[u32; 2]],
 }
 
 struct Ctx<'a> {
     values: &'a [f32],
-    inside: &'a [u8],
-    mask: &'a [u8],
+    inside: &'a [u64],
+    edges: &'a [[u64; 4]],
     p: &'a Params,
-    ny: usize,
-    nz: usize,
+    g: Rows,
+    x0: u64,
+    gradient: Option<&'a dyn Gradient>,
+    sep: Option<&'a SepGradient>,
+}
+
+/// Per task of pass 4: the terms' coefficients of the row and the rotations of a vertex.
+#[derive(Default)]
+struct Work {
+    row: Vec<(f64, f64)>,
+    rot: Vec<(f64, f64)>,
 }
 
 impl Ctx<'_> {
-    #[allow(clippy::too_many_arguments)]
-    fn emit_vertices(
-        &self,
-        i: usize,
-        gx: u64,
-        base: u32,
-        in_plane: usize,
-        gradient: Option<&dyn Gradient>,
-        out: PlaneOut,
-    ) {
-        let (ny, nz) = (self.ny, self.nz);
+    /// Pass 4 over plane `i`: its in-plane vertices row by row in point order (y, z, corner
+    /// slots), then its x vertices, numbered from `base`; and per word of a row the index of
+    /// its first vertex of each kind, for pass 5.
+    fn emit_vertices(&self, i: usize, base: u32, in_plane: usize, mut out: PlaneOut) {
+        let Rows { ny, nz, words: nw } = self.g;
         let plane = ny * nz;
-        let p = self.p;
-        let strides = [plane, nz, 1];
+        let gx = self.x0 + i as u64;
+        let mut work = Work::default();
         let (mut c0, mut c1) = (0usize, in_plane);
-        let mut put = |slot: usize, at: usize, q: usize, idx: [u64; 3]| {
-            let (r, normal) = if slot == 3 {
-                self.corner(idx)
-            } else {
-                self.edge_vertex(q, idx, slot, strides[slot], gradient)
-            };
-            out.pos[at] = [0, 1, 2].map(|a| (r[a] * p.cell[a]) as f32);
-            if !out.nrm.is_empty() {
-                out.nrm[at] = normal;
-            }
-            if !out.keys.is_empty() {
-                out.keys[at] = Key::new(idx, slot as u64, p.shape).0;
-            }
-        };
         for j in 0..ny {
-            let row = &self.mask[i * plane + j * nz..i * plane + (j + 1) * nz];
-            for (c, chunk) in row.chunks(8).enumerate() {
-                // Most points hold no vertex: skip eight at a time.
-                if chunk.len() == 8 && u64::from_ne_bytes(chunk.try_into().expect("eight bytes")) == 0 {
-                    continue;
+            let at = self.g.at(i, j);
+            let (e, inside) = (&self.edges[at..][..nw], &self.inside[at..][..nw]);
+            if let Some(s) = self.sep {
+                if !out.nrm.is_empty() && e.iter().any(|w| *w != [0; 4]) {
+                    s.row(i, j, &mut work.row);
                 }
-                for (o, &m) in chunk.iter().enumerate() {
-                    if m == 0 {
-                        continue;
-                    }
-                    let k = c * 8 + o;
-                    let l = j * nz + k;
-                    let q = i * plane + l;
-                    let idx = [gx, j as u64, k as u64];
-                    out.iyz[l] = base + c0 as u32;
-                    for (bit, slot) in [(Y_EDGE, 1), (Z_EDGE, 2), (CORNER_VERTEX, 3)] {
-                        if m & bit != 0 {
-                            put(slot, c0, q, idx);
+            }
+            for w in 0..nw {
+                out.first[j * nw + w] = [base + c0 as u32, base + c1 as u32];
+                let [x, y, z, c] = e[w];
+                let mut m = y | z | c;
+                while m != 0 {
+                    let b = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let k = w * 64 + b;
+                    let at = Point {
+                        q: i * plane + j * nz + k,
+                        idx: [gx, j as u64, k as u64],
+                        inside: inside[w] >> b & 1 != 0,
+                    };
+                    for (bits, slot) in [(y, 1), (z, 2), (c, 3)] {
+                        if bits >> b & 1 != 0 {
+                            self.put(slot, c0, &at, &mut work, &mut out);
                             c0 += 1;
                         }
                     }
-                    if m & X_EDGE != 0 {
-                        out.ix[l] = base + c1 as u32;
-                        put(0, c1, q, idx);
-                        c1 += 1;
-                    }
+                }
+                let mut m = x;
+                while m != 0 {
+                    let b = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let k = w * 64 + b;
+                    let at = Point {
+                        q: i * plane + j * nz + k,
+                        idx: [gx, j as u64, k as u64],
+                        inside: inside[w] >> b & 1 != 0,
+                    };
+                    self.put(0, c1, &at, &mut work, &mut out);
+                    c1 += 1;
                 }
             }
         }
@@ -563,46 +699,134 @@ impl Ctx<'_> {
         debug_assert_eq!(c1, out.pos.len());
     }
 
-    /// The vertex on the edge from sample `q` (lattice point `idx`) along `axis`: its position
-    /// in cell units and its unit normal.
-    fn edge_vertex(
-        &self,
-        q: usize,
-        idx: [u64; 3],
-        axis: usize,
-        stride: usize,
-        gradient: Option<&dyn Gradient>,
-    ) -> ([f64; 3], [f32; 3]) {
+    /// The vertex in `slot` of point `at`, as the `n`-th of its plane.
+    fn put(&self, slot: usize, n: usize, at: &Point, work: &mut Work, out: &mut PlaneOut) {
         let p = self.p;
-        let (va, vb) = (self.values[q] as f64, self.values[q + stride] as f64);
-        let t = (p.level - va) / (vb - va);
-        let t = if t.is_finite() {
-            t.clamp(EDGE_MARGIN, 1.0 - EDGE_MARGIN)
-        } else {
-            0.5
-        };
+        let idx = at.idx;
         let mut r = [0, 1, 2].map(|a| idx[a] as f64 / p.res[a] as f64);
-        r[axis] = (idx[axis] as f64 + t) / p.res[axis] as f64;
-        let Some(g) = gradient else {
-            return (r, [0.0; 3]);
+        let normal = if slot == 3 {
+            // A cap corner: the sample itself, its normal the outward normal of the boundary
+            // planes it lies on.
+            corner_normal(idx, p.shape)
+        } else {
+            let stride = [self.g.ny * self.g.nz, self.g.nz, 1][slot];
+            let (va, vb) = (self.values[at.q] as f64, self.values[at.q + stride] as f64);
+            let t = (p.level - va) / (vb - va);
+            let t = if t.is_finite() {
+                t.clamp(EDGE_MARGIN, 1.0 - EDGE_MARGIN)
+            } else {
+                0.5
+            };
+            r[slot] = (idx[slot] as f64 + t) / p.res[slot] as f64;
+            match (self.sep, self.gradient) {
+                _ if out.nrm.is_empty() => [0.0; 3],
+                (Some(s), _) => {
+                    let g = s.at(&work.row, idx[2] as usize, slot, t, &mut work.rot);
+                    unit_normal(g, p.cell, slot, at.inside)
+                }
+                (None, Some(g)) => edge_normal(g, r, p.cell, slot, at.inside),
+                (None, None) => [0.0; 3],
+            }
         };
-        (r, edge_normal(g, r, p.cell, axis, self.inside[q] != 0))
+        out.pos[n] = [0, 1, 2].map(|a| (r[a] * p.cell[a]) as f32);
+        if !out.nrm.is_empty() {
+            out.nrm[n] = normal;
+        }
+        if !out.keys.is_empty() {
+            out.keys[n] = Key::new(idx, slot as u64, p.shape).0;
+        }
     }
 
-    /// A cap corner: the sample itself, its normal the outward normal of the boundary planes
-    /// it lies on.
-    fn corner(&self, idx: [u64; 3]) -> ([f64; 3], [f32; 3]) {
+    /// Pass 5 over the cubes of plane `i`: per cube in (j, k) order its [`TRI_EDGES`], then
+    /// the caps of its boundary faces in face order, each corner the index of the vertex of
+    /// its edge's owning point counted from the words' first indices.
+    fn emit_triangles(&self, i: usize, first: &[[u32; 2]], tris: &mut [[u32; 3]]) {
+        let g = self.g;
+        let (ny, nz) = (g.ny, g.nz);
         let p = self.p;
-        let r = [0, 1, 2].map(|a| idx[a] as f64 / p.res[a] as f64);
-        (r, corner_normal(idx, p.shape))
+        let gx = self.x0 + i as u64;
+        // The vertex in `slot` of point (i, j, k) of the slab: the word's first index and the
+        // vertices of the points below it in the word.
+        let vertex_of = |i: usize, j: usize, k: usize, slot: usize| -> u32 {
+            let at = g.at(i, j) + k / 64;
+            let b = k % 64;
+            let ([x, y, z, c], [f0, f1]) = (self.edges[at], first[at]);
+            let low = (1u64 << b) - 1;
+            if slot == 0 {
+                return f1 + (x & low).count_ones();
+            }
+            let mut v = f0 + (y & low).count_ones() + (z & low).count_ones() + (c & low).count_ones();
+            if slot >= 2 {
+                v += (y >> b & 1) as u32;
+            }
+            if slot == 3 {
+                v += (z >> b & 1) as u32;
+            }
+            v
+        };
+        let mut n = 0;
+        for j in 0..ny - 1 {
+            let cubes = CubeRow::new(self.inside, i, j, g);
+            for w in 0..g.words {
+                let c = cubes.corners(w);
+                let mut active = mixed(&c, w, nz - 1);
+                if p.caps {
+                    active |= boundary_cubes(gx, j, w, g, p.shape[0]);
+                }
+                while active != 0 {
+                    let b = active.trailing_zeros() as usize;
+                    active &= active - 1;
+                    let k = w * 64 + b;
+                    let cs = case_of(&c, b);
+                    let vertex = |item: u8| {
+                        let (corner, slot) = if item >= CORNER {
+                            (item - CORNER, 3)
+                        } else {
+                            (EDGE_LOW[item as usize], (item / 4) as usize)
+                        };
+                        let o = corner_offset(corner as usize);
+                        vertex_of(i + o[0], j + o[1], k + o[2], slot)
+                    };
+                    for t in &TRI_EDGES[cs as usize][..TRI_COUNT[cs as usize] as usize] {
+                        tris[n] = t.map(vertex);
+                        n += 1;
+                    }
+                    if p.caps {
+                        let faces = boundary_faces(gx, j, k, ny, nz, p.shape[0]);
+                        for f in 0..6 {
+                            if faces >> f & 1 == 1 {
+                                let sq = square_case(cs, f);
+                                for t in &CAP_TRIS[f][sq][..CAP_COUNT[f][sq] as usize] {
+                                    tris[n] = t.map(vertex);
+                                    n += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        debug_assert_eq!(n, tris.len());
     }
+}
+
+/// A lattice point holding a vertex: its sample's index in the slab, its global index and
+/// whether it is inside.
+struct Point {
+    q: usize,
+    idx: [u64; 3],
+    inside: bool,
 }
 
 /// The unit normal of an edge vertex at `r` (cell units) on an edge along `axis`: the physical
 /// gradient (∂φ/∂(r·cell) = ∂φ/∂r / cell), normalised. At a critical point of the field it is
 /// the edge's own direction, out of the inside end (`inside`: the edge's low sample is inside).
 pub(crate) fn edge_normal(g: &dyn Gradient, r: [f64; 3], cell: [f64; 3], axis: usize, inside: bool) -> [f32; 3] {
-    let g = g.at(r);
+    unit_normal(g.at(r), cell, axis, inside)
+}
+
+/// [`edge_normal`] of the gradient `g` (with respect to cell units).
+fn unit_normal(g: [f64; 3], cell: [f64; 3], axis: usize, inside: bool) -> [f32; 3] {
     let n = [0, 1, 2].map(|a| g[a] / cell[a]);
     let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
     if len > 0.0 && len.is_finite() {
@@ -628,84 +852,6 @@ pub(crate) fn corner_normal(idx: [u64; 3], shape: [u64; 3]) -> [f32; 3] {
     });
     let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(1.0);
     n.map(|x| (x / len) as f32)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn emit_triangles(
-    i: usize,
-    gx: u64,
-    ny: usize,
-    nz: usize,
-    p: &Params,
-    case: &[u8],
-    mask: &[u8],
-    ix: &[u32],
-    iyz: &[u32],
-    tris: &mut [[u32; 3]],
-) {
-    let plane = ny * nz;
-    let cz = nz - 1;
-    let flat = |c: usize| {
-        let o = corner_offset(c);
-        o[0] * plane + o[1] * nz + o[2]
-    };
-    let corner_flat: [usize; 8] = std::array::from_fn(flat);
-    let vertex = |q: usize, item: u8| -> u32 {
-        if item >= CORNER {
-            let qq = q + corner_flat[(item - CORNER) as usize];
-            let m = mask[qq];
-            iyz[qq] + (m >> 1 & 1) as u32 + (m >> 2 & 1) as u32
-        } else {
-            let qq = q + corner_flat[EDGE_LOW[item as usize] as usize];
-            match item / 4 {
-                0 => ix[qq],
-                1 => iyz[qq],
-                _ => iyz[qq] + (mask[qq] >> 1 & 1) as u32,
-            }
-        }
-    };
-    let mut n = 0;
-    for j in 0..ny - 1 {
-        let row = &case[(i * (ny - 1) + j) * cz..(i * (ny - 1) + j + 1) * cz];
-        for (c, chunk) in row.chunks(8).enumerate() {
-            // Away from caps, most cubes are all inside or all outside: skip eight at a time.
-            if !p.caps && chunk.len() == 8 {
-                let w = u64::from_ne_bytes(chunk.try_into().expect("eight bytes"));
-                if w == 0 || w == u64::MAX {
-                    continue;
-                }
-            }
-            for (o, &cs) in chunk.iter().enumerate() {
-                let k = c * 8 + o;
-                let faces = if p.caps {
-                    boundary_faces(gx, j, k, ny, nz, p.shape[0])
-                } else {
-                    0
-                };
-                let count = TRI_COUNT[cs as usize] as usize;
-                if count == 0 && faces == 0 {
-                    continue;
-                }
-                let q = i * plane + j * nz + k;
-                for t in &TRI_EDGES[cs as usize][..count] {
-                    tris[n] = t.map(|e| vertex(q, e));
-                    n += 1;
-                }
-                if faces != 0 {
-                    for f in 0..6 {
-                        if faces >> f & 1 == 1 {
-                            let sq = square_case(cs, f);
-                            for t in &CAP_TRIS[f][sq][..CAP_COUNT[f][sq] as usize] {
-                                tris[n] = t.map(|e| vertex(q, e));
-                                n += 1;
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-    debug_assert_eq!(n, tris.len());
 }
 
 /// The side of the level that is solid.
@@ -1058,6 +1204,158 @@ mod tests {
             assert!(last.total.vertices >= v);
             assert_eq!(seen.iter().map(|c| c.slab.triangles).sum::<u64>(), t);
             assert!(seen.iter().all(|c| c.largest.triangles >= c.slab.triangles));
+        }
+    }
+
+    /// The gradient of a random cosine sum, offered as one (`separable`) or only pointwise.
+    struct Waves(PeriodicSurface, f64, bool);
+
+    impl Gradient for Waves {
+        fn at(&self, r: [f64; 3]) -> [f64; 3] {
+            self.0.gradient(r).map(|g| self.1 * g)
+        }
+        fn cosine_sum(&self) -> Option<(&PeriodicSurface, f64)> {
+            self.2.then_some((&self.0, self.1))
+        }
+    }
+
+    /// The first index where `a` and `b` differ.
+    fn first_difference<T: PartialEq>(a: &[T], b: &[T]) -> Option<usize> {
+        (0..a.len().max(b.len())).find(|&n| a.get(n) != b.get(n))
+    }
+
+    /// The row-wise passes make the first path's mesh ([`super::super::mc_reference`]) on
+    /// random fields: the same vertices (keys, positions bit for bit) in the same order, the
+    /// same triangles, shared prefix and non-finite count; normals bit for bit from a pointwise
+    /// gradient and to rounding from a cosine sum's tables. Rows longer than a word, samples
+    /// on the level, ±∞ and NaN, both sides, caps, and slabs anywhere in the domain.
+    #[test]
+    fn the_row_passes_make_the_reference_mesh_on_random_fields() {
+        use crate::model::Term;
+        let mut seed = 5u64;
+        let mut scratch = Scratch::default();
+        let mut old = super::super::mc_reference::Scratch::default();
+        for case in 0..400 {
+            let long = |seed: &mut u64| {
+                if below(seed, 4) == 0 {
+                    60 + below(seed, 90)
+                } else {
+                    1 + below(seed, 9)
+                }
+            };
+            let shape = [1 + below(&mut seed, 6), long(&mut seed), long(&mut seed)];
+            let (ny, nz) = ((shape[1] + 1) as usize, (shape[2] + 1) as usize);
+            let terms = (0..1 + below(&mut seed, 6))
+                .map(|_| {
+                    let h = [0, 1, 2].map(|_| below(&mut seed, 7) as f64 - 3.0);
+                    let a = below(&mut seed, 9) as f64 / 4.0 - 1.0;
+                    Term::new(
+                        a,
+                        h,
+                        below(&mut seed, 13) as f64 / 2.0,
+                        1.0 + below(&mut seed, 2) as f64,
+                    )
+                })
+                .collect();
+            let waves = PeriodicSurface::new(terms);
+            // Smooth values, or a few levels (many samples on the level), with some ±∞ and NaN.
+            let rough = below(&mut seed, 3) == 0;
+            let special = below(&mut seed, 4) == 0;
+            let all: Vec<f32> = (0..shape[0] + 1)
+                .flat_map(|i| (0..ny).flat_map(move |j| (0..nz).map(move |k| [i, j as u64, k as u64])))
+                .map(|idx| {
+                    let r = [0, 1, 2].map(|a| idx[a] as f64 / shape[a] as f64);
+                    let mut v = if rough {
+                        below(&mut seed, 3) as f32 - 1.0
+                    } else {
+                        waves.eval(r) as f32
+                    };
+                    if special && below(&mut seed, 50) == 0 {
+                        v = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY][below(&mut seed, 3) as usize];
+                    }
+                    v
+                })
+                .collect();
+            let p = Params {
+                shape,
+                res: [0, 1, 2].map(|a| shape[a] as u32),
+                cell: [1.0, 1.5, 0.75],
+                level: if rough {
+                    0.0
+                } else {
+                    below(&mut seed, 9) as f64 / 10.0 - 0.4
+                },
+                side: if below(&mut seed, 2) == 0 {
+                    Side::Below
+                } else {
+                    Side::Above
+                },
+                caps: below(&mut seed, 2) == 0,
+                keys: below(&mut seed, 4) != 0,
+            };
+            let x0 = below(&mut seed, shape[0]);
+            let planes = 2 + below(&mut seed, shape[0] - x0) as usize;
+            let plane = ny * nz;
+            let slab = Slab {
+                values: &all[x0 as usize * plane..(x0 as usize + planes) * plane],
+                x0,
+                planes,
+            };
+            let sign = if p.side == Side::Below { 1.0 } else { -1.0 };
+            let separable = below(&mut seed, 2) == 0;
+            let g = Waves(waves, sign, separable);
+            let gradient = (below(&mut seed, 4) != 0).then_some(&g as &dyn Gradient);
+            let (mut got, mut want) = (TileMesh::default(), TileMesh::default());
+            extract(&slab, &p, gradient, &mut scratch, &mut got).unwrap();
+            super::super::mc_reference::extract(&slab, &p, gradient, &mut old, &mut want).unwrap();
+            let what = format!("case {case}: {shape:?} x0 {x0} planes {planes} {p:?} separable {separable}");
+            let bits = |v: &[[f32; 3]]| v.iter().map(|p| p.map(f32::to_bits)).collect::<Vec<_>>();
+            assert_eq!(first_difference(&got.keys, &want.keys), None, "{what}: keys");
+            let (pa, pb) = (bits(&got.positions), bits(&want.positions));
+            assert_eq!(first_difference(&pa, &pb), None, "{what}: positions");
+            assert_eq!(
+                first_difference(&got.triangles, &want.triangles),
+                None,
+                "{what}: triangles"
+            );
+            assert_eq!((got.shared, got.non_finite), (want.shared, want.non_finite), "{what}");
+            assert_eq!(got.normals.len(), want.normals.len(), "{what}");
+            for (n, (a, b)) in got.normals.iter().zip(&want.normals).enumerate() {
+                let d = (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0f32, f32::max);
+                let tol = if separable { 1e-6 } else { 0.0 };
+                assert!(d <= tol, "{what}: normal {n}: {a:?}, {b:?}");
+            }
+            let counted = count(&slab, &p, &mut scratch).unwrap();
+            assert_eq!(counted.vertices, got.positions.len() as u64, "{what}");
+            assert_eq!(counted.triangles, got.triangles.len() as u64, "{what}");
+        }
+    }
+
+    /// The bit words of the inside test agree with the test a value at a time, on the level,
+    /// at ±0, ±∞ and NaN.
+    #[test]
+    fn inside_words_are_the_sign_test() {
+        let mut seed = 3u64;
+        let pool = [
+            0.0f32,
+            -0.0,
+            0.25,
+            -0.25,
+            1.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            1e-30,
+        ];
+        for _ in 0..200 {
+            let v: Vec<f32> = (0..64)
+                .map(|_| pool[below(&mut seed, pool.len() as u64) as usize])
+                .collect();
+            for (sign, level) in [(1.0f32, 0.0f32), (-1.0, 0.25), (1.0, 0.25), (-1.0, -0.0)] {
+                let lv = sign * level;
+                assert_eq!(word_bits(&v, sign, lv), word_bits_scalar(&v, sign, lv));
+                assert_eq!(word_bits(&v[..37], sign, lv), word_bits_scalar(&v[..37], sign, lv));
+            }
         }
     }
 

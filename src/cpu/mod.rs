@@ -6,6 +6,9 @@ pub mod foci;
 pub mod isolation;
 pub(crate) mod linalg;
 pub mod mc;
+mod mc_normals;
+#[cfg(test)]
+mod mc_reference;
 pub mod mc_tables;
 pub mod points;
 

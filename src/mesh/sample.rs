@@ -204,6 +204,13 @@ impl Normals {
 }
 
 impl Gradient for Normals {
+    fn cosine_sum(&self) -> Option<(&PeriodicSurface, f64)> {
+        match (&self.how, self.sheet) {
+            (NormalHow::Sum(s, _), None) => Some((s, self.sign)),
+            _ => None,
+        }
+    }
+
     fn at(&self, r: [f64; 3]) -> [f64; 3] {
         let Some(level) = self.sheet else {
             let g = match &self.how {
