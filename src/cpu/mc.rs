@@ -53,7 +53,7 @@
 //!   far face of a periodic field read as sample 0.
 
 use super::mc_normals::SepGradient;
-use super::mc_tables::{corner_offset, square_case, CAP_COUNT, CAP_TRIS, CORNER, EDGE_LOW, TRI_COUNT, TRI_EDGES};
+use super::mc_tables::{square_case, CAP_COUNT, CAP_TRIS, CORNER, EDGE_LOW, TRI_COUNT, TRI_EDGES};
 use crate::budget::BudgetError;
 use crate::model::PeriodicSurface;
 use rayon::prelude::*;
@@ -285,6 +285,10 @@ pub fn extract_checked(
     let sep = gradient
         .and_then(|g| g.cosine_sum())
         .map(|(s, sign)| SepGradient::new(s, sign, p.res, slab.x0, planes, g.ny, g.nz));
+    // Lattice coordinates in cell units, as positions divide them: idx / res.
+    let coords = |a: usize, from: u64, n: usize| -> Vec<f64> {
+        (from..from + n as u64).map(|x| x as f64 / p.res[a] as f64).collect()
+    };
     let ctx = Ctx {
         values: slab.values,
         inside,
@@ -292,6 +296,8 @@ pub fn extract_checked(
         p,
         g,
         x0: slab.x0,
+        coords: [coords(0, slab.x0, planes), coords(1, 0, g.ny), coords(2, 0, g.nz)],
+        inv_cell: p.cell.map(|c| 1.0 / c),
         gradient,
         sep: sep.as_ref(),
     };
@@ -532,8 +538,41 @@ fn boundary_cubes(gx: u64, j: usize, w: usize, g: Rows, shape0: u64) -> u64 {
 
 /// Pass 2 over plane `i` of the slab: the crossing and cap-corner bits of its rows, per word
 /// [x, y, z, corner], and its counts of in-plane and x vertices and of triangles.
-#[allow(clippy::too_many_arguments)]
 fn classify_plane(
+    inside: &[u64],
+    i: usize,
+    planes: usize,
+    gx: u64,
+    g: Rows,
+    p: &Params,
+    edges: &mut [[u64; 4]],
+) -> PlaneCount {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("popcnt") {
+        // SAFETY: the CPU has POPCNT, as just checked.
+        return unsafe { classify_plane_popcnt(inside, i, planes, gx, g, p, edges) };
+    }
+    classify_plane_in(inside, i, planes, gx, g, p, edges)
+}
+
+/// [`classify_plane`] compiled for POPCNT: population counts of bit words are much of
+/// passes 2 and 5, and without the instruction each takes a dozen. The result is the same.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "popcnt")]
+fn classify_plane_popcnt(
+    inside: &[u64],
+    i: usize,
+    planes: usize,
+    gx: u64,
+    g: Rows,
+    p: &Params,
+    edges: &mut [[u64; 4]],
+) -> PlaneCount {
+    classify_plane_in(inside, i, planes, gx, g, p, edges)
+}
+
+#[inline(always)]
+fn classify_plane_in(
     inside: &[u64],
     i: usize,
     planes: usize,
@@ -631,98 +670,128 @@ struct Ctx<'a> {
     p: &'a Params,
     g: Rows,
     x0: u64,
+    /// idx / res per plane of the slab, per row and per point of a row.
+    coords: [Vec<f64>; 3],
+    inv_cell: [f64; 3],
     gradient: Option<&'a dyn Gradient>,
     sep: Option<&'a SepGradient>,
 }
 
 /// Per task of pass 4: the terms' coefficients of the row and the rotations of a vertex.
-#[derive(Default)]
 struct Work {
     row: Vec<(f64, f64)>,
     rot: Vec<(f64, f64)>,
+    /// The edge fractions of a row's vertices, in order.
+    t: Vec<f64>,
 }
 
 impl Ctx<'_> {
     /// Pass 4 over plane `i`: its in-plane vertices row by row in point order (y, z, corner
     /// slots), then its x vertices, numbered from `base`; and per word of a row the index of
-    /// its first vertex of each kind, for pass 5.
+    /// its first vertex of each kind, for pass 5. A row's edge fractions are found first, in a
+    /// loop of loads and divisions alone, so that the samples' cache misses overlap.
     fn emit_vertices(&self, i: usize, base: u32, in_plane: usize, mut out: PlaneOut) {
         let Rows { ny, nz, words: nw } = self.g;
         let plane = ny * nz;
-        let gx = self.x0 + i as u64;
-        let mut work = Work::default();
+        let mut work = Work {
+            row: Vec::new(),
+            rot: vec![(1.0, 0.0); self.sep.map_or(0, |s| s.rotations())],
+            t: Vec::new(),
+        };
         let (mut c0, mut c1) = (0usize, in_plane);
         for j in 0..ny {
             let at = self.g.at(i, j);
             let (e, inside) = (&self.edges[at..][..nw], &self.inside[at..][..nw]);
+            if e.iter().all(|w| *w == [0; 4]) {
+                for w in 0..nw {
+                    out.first[j * nw + w] = [base + c0 as u32, base + c1 as u32];
+                }
+                continue;
+            }
+            let q0 = i * plane + j * nz;
+            work.t.clear();
+            row_vertices(e, |k, slot| {
+                if slot < 3 {
+                    work.t.push(self.crossing(q0 + k, slot));
+                }
+            });
             if let Some(s) = self.sep {
-                if !out.nrm.is_empty() && e.iter().any(|w| *w != [0; 4]) {
+                if !out.nrm.is_empty() {
                     s.row(i, j, &mut work.row);
                 }
             }
-            for w in 0..nw {
-                out.first[j * nw + w] = [base + c0 as u32, base + c1 as u32];
-                let [x, y, z, c] = e[w];
-                let mut m = y | z | c;
-                while m != 0 {
-                    let b = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    let k = w * 64 + b;
-                    let at = Point {
-                        q: i * plane + j * nz + k,
-                        idx: [gx, j as u64, k as u64],
-                        inside: inside[w] >> b & 1 != 0,
-                    };
-                    for (bits, slot) in [(y, 1), (z, 2), (c, 3)] {
-                        if bits >> b & 1 != 0 {
-                            self.put(slot, c0, &at, &mut work, &mut out);
-                            c0 += 1;
-                        }
+            let mut n = 0;
+            let mut word = usize::MAX;
+            row_vertices(e, |k, slot| {
+                if k / 64 != word {
+                    // The words up to this vertex's begin with the counts so far.
+                    for w in word.wrapping_add(1)..=k / 64 {
+                        out.first[j * nw + w] = [base + c0 as u32, base + c1 as u32];
                     }
+                    word = k / 64;
                 }
-                let mut m = x;
-                while m != 0 {
-                    let b = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    let k = w * 64 + b;
-                    let at = Point {
-                        q: i * plane + j * nz + k,
-                        idx: [gx, j as u64, k as u64],
-                        inside: inside[w] >> b & 1 != 0,
-                    };
-                    self.put(0, c1, &at, &mut work, &mut out);
-                    c1 += 1;
-                }
+                let t = if slot < 3 {
+                    n += 1;
+                    work.t[n - 1]
+                } else {
+                    0.0
+                };
+                let at = Point {
+                    ijk: [i, j, k],
+                    inside: inside[k / 64] >> (k % 64) & 1 != 0,
+                };
+                let c = if slot == 0 { &mut c1 } else { &mut c0 };
+                self.put(slot, *c, &at, t, &mut work, &mut out);
+                *c += 1;
+            });
+            for w in word.wrapping_add(1)..nw {
+                out.first[j * nw + w] = [base + c0 as u32, base + c1 as u32];
             }
         }
         debug_assert_eq!(c0, in_plane);
         debug_assert_eq!(c1, out.pos.len());
     }
 
-    /// The vertex in `slot` of point `at`, as the `n`-th of its plane.
-    fn put(&self, slot: usize, n: usize, at: &Point, work: &mut Work, out: &mut PlaneOut) {
+    /// The fraction of the way along the edge from sample `q` along `axis` where it crosses
+    /// the level, kept [`EDGE_MARGIN`] from either end (0.5 where it is not finite).
+    #[inline]
+    fn crossing(&self, q: usize, axis: usize) -> f64 {
+        let stride = [self.g.ny * self.g.nz, self.g.nz, 1][axis];
+        let (va, vb) = (self.values[q] as f64, self.values[q + stride] as f64);
+        let t = (self.p.level - va) / (vb - va);
+        if t.is_finite() {
+            t.clamp(EDGE_MARGIN, 1.0 - EDGE_MARGIN)
+        } else {
+            0.5
+        }
+    }
+
+    /// The vertex in `slot` of point `at`, a fraction `t` along its edge, as the `n`-th of its
+    /// plane.
+    #[inline]
+    fn put(&self, slot: usize, n: usize, at: &Point, t: f64, work: &mut Work, out: &mut PlaneOut) {
         let p = self.p;
-        let idx = at.idx;
-        let mut r = [0, 1, 2].map(|a| idx[a] as f64 / p.res[a] as f64);
+        let [i, j, k] = at.ijk;
+        let idx = [self.x0 + i as u64, j as u64, k as u64];
+        let mut r = [self.coords[0][i], self.coords[1][j], self.coords[2][k]];
         let normal = if slot == 3 {
             // A cap corner: the sample itself, its normal the outward normal of the boundary
             // planes it lies on.
             corner_normal(idx, p.shape)
         } else {
-            let stride = [self.g.ny * self.g.nz, self.g.nz, 1][slot];
-            let (va, vb) = (self.values[at.q] as f64, self.values[at.q + stride] as f64);
-            let t = (p.level - va) / (vb - va);
-            let t = if t.is_finite() {
-                t.clamp(EDGE_MARGIN, 1.0 - EDGE_MARGIN)
-            } else {
-                0.5
-            };
             r[slot] = (idx[slot] as f64 + t) / p.res[slot] as f64;
             match (self.sep, self.gradient) {
                 _ if out.nrm.is_empty() => [0.0; 3],
                 (Some(s), _) => {
-                    let g = s.at(&work.row, idx[2] as usize, slot, t, &mut work.rot);
-                    unit_normal(g, p.cell, slot, at.inside)
+                    let g = s.at(&work.row, k, slot, t, &mut work.rot);
+                    let n = [0, 1, 2].map(|a| g[a] * self.inv_cell[a]);
+                    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                    if len > 0.0 && len.is_finite() {
+                        let s = 1.0 / len;
+                        n.map(|x| (x * s) as f32)
+                    } else {
+                        unit_normal([0.0; 3], p.cell, slot, at.inside)
+                    }
                 }
                 (None, Some(g)) => edge_normal(g, r, p.cell, slot, at.inside),
                 (None, None) => [0.0; 3],
@@ -738,36 +807,40 @@ impl Ctx<'_> {
     }
 
     /// Pass 5 over the cubes of plane `i`: per cube in (j, k) order its [`TRI_EDGES`], then
-    /// the caps of its boundary faces in face order, each corner the index of the vertex of
-    /// its edge's owning point counted from the words' first indices.
+    /// the caps of its boundary faces in face order. The vertex of each crossing edge is found
+    /// once per cube: the vertex of its owning point's slot, the first index of the point's word
+    /// plus the vertices of the points below it in the word.
     fn emit_triangles(&self, i: usize, first: &[[u32; 2]], tris: &mut [[u32; 3]]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("popcnt") {
+            // SAFETY: the CPU has POPCNT, as just checked.
+            return unsafe { self.emit_triangles_popcnt(i, first, tris) };
+        }
+        self.emit_triangles_in(i, first, tris)
+    }
+
+    /// [`emit_triangles`](Self::emit_triangles) compiled for POPCNT (see
+    /// [`classify_plane_popcnt`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "popcnt")]
+    fn emit_triangles_popcnt(&self, i: usize, first: &[[u32; 2]], tris: &mut [[u32; 3]]) {
+        self.emit_triangles_in(i, first, tris)
+    }
+
+    #[inline(always)]
+    fn emit_triangles_in(&self, i: usize, first: &[[u32; 2]], tris: &mut [[u32; 3]]) {
         let g = self.g;
-        let (ny, nz) = (g.ny, g.nz);
+        let (ny, nz, nw) = (g.ny, g.nz, g.words);
         let p = self.p;
         let gx = self.x0 + i as u64;
-        // The vertex in `slot` of point (i, j, k) of the slab: the word's first index and the
-        // vertices of the points below it in the word.
-        let vertex_of = |i: usize, j: usize, k: usize, slot: usize| -> u32 {
-            let at = g.at(i, j) + k / 64;
-            let b = k % 64;
-            let ([x, y, z, c], [f0, f1]) = (self.edges[at], first[at]);
-            let low = (1u64 << b) - 1;
-            if slot == 0 {
-                return f1 + (x & low).count_ones();
-            }
-            let mut v = f0 + (y & low).count_ones() + (z & low).count_ones() + (c & low).count_ones();
-            if slot >= 2 {
-                v += (y >> b & 1) as u32;
-            }
-            if slot == 3 {
-                v += (z >> b & 1) as u32;
-            }
-            v
-        };
         let mut n = 0;
         for j in 0..ny - 1 {
             let cubes = CubeRow::new(self.inside, i, j, g);
-            for w in 0..g.words {
+            // The crossing bits and first indices of the rows of corners c = dx + 2 dy.
+            let at = [g.at(i, j), g.at(i + 1, j), g.at(i, j + 1), g.at(i + 1, j + 1)];
+            let row = |a: usize| (&self.edges[a..][..nw], &first[a..][..nw]);
+            let rows = [row(at[0]), row(at[1]), row(at[2]), row(at[3])];
+            for w in 0..nw {
                 let c = cubes.corners(w);
                 let mut active = mixed(&c, w, nz - 1);
                 if p.caps {
@@ -778,26 +851,32 @@ impl Ctx<'_> {
                     active &= active - 1;
                     let k = w * 64 + b;
                     let cs = case_of(&c, b);
-                    let vertex = |item: u8| {
-                        let (corner, slot) = if item >= CORNER {
-                            (item - CORNER, 3)
-                        } else {
-                            (EDGE_LOW[item as usize], (item / 4) as usize)
-                        };
-                        let o = corner_offset(corner as usize);
-                        vertex_of(i + o[0], j + o[1], k + o[2], slot)
-                    };
+                    let vertex = |corner: usize, slot: usize| vertex_at(&rows[corner & 3], k + (corner >> 2), slot);
+                    let mut ids = [0u32; 12];
+                    let mut crossing = CROSSING[cs as usize];
+                    while crossing != 0 {
+                        let e = crossing.trailing_zeros() as usize;
+                        crossing &= crossing - 1;
+                        ids[e] = vertex(EDGE_LOW[e] as usize, e / 4);
+                    }
                     for t in &TRI_EDGES[cs as usize][..TRI_COUNT[cs as usize] as usize] {
-                        tris[n] = t.map(vertex);
+                        tris[n] = [ids[t[0] as usize], ids[t[1] as usize], ids[t[2] as usize]];
                         n += 1;
                     }
                     if p.caps {
+                        let item = |e: u8| {
+                            if e >= CORNER {
+                                vertex((e - CORNER) as usize, 3)
+                            } else {
+                                ids[e as usize]
+                            }
+                        };
                         let faces = boundary_faces(gx, j, k, ny, nz, p.shape[0]);
                         for f in 0..6 {
                             if faces >> f & 1 == 1 {
                                 let sq = square_case(cs, f);
                                 for t in &CAP_TRIS[f][sq][..CAP_COUNT[f][sq] as usize] {
-                                    tris[n] = t.map(vertex);
+                                    tris[n] = [item(t[0]), item(t[1]), item(t[2])];
                                     n += 1;
                                 }
                             }
@@ -810,12 +889,73 @@ impl Ctx<'_> {
     }
 }
 
-/// A lattice point holding a vertex: its sample's index in the slab, its global index and
+/// The vertex in `slot` of point `k` of a row, given the row's crossing bits and first indices.
+#[inline(always)]
+fn vertex_at((edges, first): &(&[[u64; 4]], &[[u32; 2]]), k: usize, slot: usize) -> u32 {
+    let (w, b) = (k / 64, k % 64);
+    let ([x, y, z, c], [f0, f1]) = (edges[w], first[w]);
+    let low = (1u64 << b) - 1;
+    if slot == 0 {
+        return f1 + (x & low).count_ones();
+    }
+    let mut v = f0 + (y & low).count_ones() + (z & low).count_ones() + (c & low).count_ones();
+    if slot >= 2 {
+        v += (y >> b & 1) as u32;
+    }
+    if slot == 3 {
+        v += (z >> b & 1) as u32;
+    }
+    v
+}
+
+/// Per case, the edges whose two corners differ (bit e): those that hold a vertex.
+static CROSSING: [u16; 256] = {
+    let mut t = [0u16; 256];
+    let mut cs = 0;
+    while cs < 256 {
+        let mut e = 0;
+        while e < 12 {
+            let lo = EDGE_LOW[e] as usize;
+            let hi = lo + (1 << (e / 4));
+            if (cs >> lo ^ cs >> hi) & 1 == 1 {
+                t[cs] |= 1 << e;
+            }
+            e += 1;
+        }
+        cs += 1;
+    }
+    t
+};
+
+/// A lattice point holding a vertex: its plane in the slab, row and point in the row, and
 /// whether it is inside.
 struct Point {
-    q: usize,
-    idx: [u64; 3],
+    ijk: [usize; 3],
     inside: bool,
+}
+
+/// `f(k, slot)` for each vertex of a row in the order of pass 4, word by word: the in-plane
+/// vertices of the word's points in point order (y, z, corner slots), then its x vertices.
+#[inline(always)]
+fn row_vertices(e: &[[u64; 4]], mut f: impl FnMut(usize, usize)) {
+    for (w, &[x, y, z, c]) in e.iter().enumerate() {
+        let mut m = y | z | c;
+        while m != 0 {
+            let b = m.trailing_zeros() as usize;
+            m &= m - 1;
+            for (bits, slot) in [(y, 1), (z, 2), (c, 3)] {
+                if bits >> b & 1 != 0 {
+                    f(w * 64 + b, slot);
+                }
+            }
+        }
+        let mut m = x;
+        while m != 0 {
+            let b = m.trailing_zeros() as usize;
+            m &= m - 1;
+            f(w * 64 + b, 0);
+        }
+    }
 }
 
 /// The unit normal of an edge vertex at `r` (cell units) on an edge along `axis`: the physical

@@ -104,30 +104,75 @@ impl SepGradient {
         out.extend(self.amp.iter().zip(ex).zip(ey).map(|((&a, &x), &y)| mul(mul(a, x), y)));
     }
 
+    /// The number of distinct |k_a| on the axis with the most: room for [`at`](Self::at)'s
+    /// rotations.
+    pub(crate) fn rotations(&self) -> usize {
+        self.mag.iter().map(Vec::len).max().unwrap_or(0)
+    }
+
     /// The gradient (with respect to cell units, times the sign) at the vertex a fraction `t`
     /// along `axis` from point `k` of the row whose coefficients [`row`](Self::row) gave.
-    /// `rot`: room for the rotations.
-    pub(crate) fn at(&self, row: &[(f64, f64)], k: usize, axis: usize, t: f64, rot: &mut Vec<(f64, f64)>) -> [f64; 3] {
+    /// `rot`: room for [`rotations`](Self::rotations) rotations.
+    #[inline]
+    pub(crate) fn at(&self, row: &[(f64, f64)], k: usize, axis: usize, t: f64, rot: &mut [(f64, f64)]) -> [f64; 3] {
         let nt = self.k.len();
         let d = t / self.res[axis];
-        rot.clear();
-        rot.extend(
-            self.mag[axis]
-                .iter()
-                .map(|&m| if m == 0.0 { (1.0, 0.0) } else { cis(m * d) }),
-        );
+        for (r, &m) in rot.iter_mut().zip(&self.mag[axis]) {
+            *r = cis_small(m * d);
+        }
         let ez = &self.ez[k * nt..][..nt];
         let mut g = [0.0; 3];
-        for n in 0..nt {
-            let (group, s) = self.member[axis][n];
+        for (((&p, &e), &(group, s)), k) in row.iter().zip(ez).zip(&self.member[axis]).zip(&self.k) {
+            // A e^{iθ} = p e (c + i s sin); the term's gradient is −A sin θ k.
+            let (re, im) = mul(p, e);
             let (c, si) = rot[group];
-            // A e^{iθ}; the term's gradient is −A sin θ k.
-            let z = mul(mul(row[n], ez[n]), (c, s * si));
-            let f = -z.1;
-            for (g, k) in g.iter_mut().zip(self.k[n]) {
-                *g += f * k;
-            }
+            let f = -(re * (s * si) + im * c);
+            g[0] += f * k[0];
+            g[1] += f * k[1];
+            g[2] += f * k[2];
         }
         g.map(|x| self.sign * x)
+    }
+}
+
+/// e^{ix}: by its Taylor series for |x| ≤ 1/2 (the rotations of a vertex along an edge of a
+/// grid that resolves the term; the first term left out is below 2.3e−17), otherwise by
+/// `sin_cos`.
+#[inline]
+fn cis_small(x: f64) -> (f64, f64) {
+    if x.abs() > 0.5 {
+        return cis(x);
+    }
+    // sin x = x (1 − x²/(2·3) (1 − x²/(4·5) (…))) to x¹³, cos x = 1 − x²/(1·2) (1 − …) to x¹⁴.
+    const SIN: [f64; 6] = [1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 72.0, 1.0 / 110.0, 1.0 / 156.0];
+    const COS: [f64; 7] = [
+        1.0 / 2.0,
+        1.0 / 12.0,
+        1.0 / 30.0,
+        1.0 / 56.0,
+        1.0 / 90.0,
+        1.0 / 132.0,
+        1.0 / 182.0,
+    ];
+    let x2 = x * x;
+    let s = SIN.iter().rev().fold(1.0, |s, &q| 1.0 - x2 * q * s);
+    let c = COS.iter().rev().fold(1.0, |c, &q| 1.0 - x2 * q * c);
+    (c, x * s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_rotations_are_sin_cos() {
+        for n in -1000..=1000 {
+            let x = n as f64 / 1000.0;
+            let (c, s) = cis_small(x);
+            assert!(
+                (c - x.cos()).abs() <= 2e-16 && (s - x.sin()).abs() <= 2e-16,
+                "{x}: {c} {s}"
+            );
+        }
     }
 }
