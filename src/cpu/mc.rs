@@ -30,7 +30,7 @@
 //!    word keeps the index of its first in-plane and first x vertex.
 //! 5. **emit triangles**: per cube in (i, j, k) order, its [`TRI_EDGES`], then the caps of its
 //!    boundary faces in face order; a cube edge maps to the vertex of the edge's owning point
-//!    ([`EDGE_LOW`]) and axis, the word's first index plus the vertices of the points below
+//!    ([`EDGE_LOW`](super::mc_tables::EDGE_LOW)) and axis, the word's first index plus the vertices of the points below
 //!    it in the word (a population count).
 //!
 //! Inside means φ ≤ level ([`Side::Below`]) or φ ≥ level ([`Side::Above`]); NaN is outside.
@@ -42,7 +42,7 @@
 //! * The inside test as one sign test (`sign·v ≤ sign·level`, NaN outside), on f32 samples.
 //! * Edge ownership: lattice point (i, j, k) owns the edges from it along +x, +y, +z and,
 //!   when capping, its own sample; a cube edge `e` belongs to the point at its
-//!   [`EDGE_LOW`] corner.
+//!   [`EDGE_LOW`](super::mc_tables::EDGE_LOW) corner.
 //! * The vertex order (plane, group, j, k, slot): two counts per point (in-plane slots, the
 //!   x edge), one exclusive scan over the (plane, group, j, k) order; triangles counted per
 //!   cube ([`TRI_COUNT`] plus caps) and scanned in (i, j, k) order. The same numbers then
@@ -52,8 +52,8 @@
 //! * Slabs across x that share their boundary plane (carried over, not re-sampled), and the
 //!   far face of a periodic field read as sample 0.
 
-use super::mc_normals::SepGradient;
-use super::mc_tables::{square_case, CAP_COUNT, CAP_TRIS, CORNER, EDGE_LOW, TRI_COUNT, TRI_EDGES};
+use super::mc_normals::{SepGradient, Tabled};
+use super::mc_tables::{square_case, CAP_COUNT, CAP_TRIS, CORNER, TRI_COUNT, TRI_EDGES};
 use crate::budget::BudgetError;
 use crate::model::PeriodicSurface;
 use rayon::prelude::*;
@@ -683,6 +683,8 @@ struct Work {
     rot: Vec<(f64, f64)>,
     /// The edge fractions of a row's vertices, in order.
     t: Vec<f64>,
+    /// The row's edge vertices per axis, whose normals come from the tables.
+    tabled: [Vec<Tabled>; 3],
 }
 
 impl Ctx<'_> {
@@ -695,9 +697,12 @@ impl Ctx<'_> {
         let plane = ny * nz;
         let mut work = Work {
             row: Vec::new(),
-            rot: vec![(1.0, 0.0); self.sep.map_or(0, |s| s.rotations())],
+            rot: self.sep.map_or(Vec::new(), |s| s.rotations()),
             t: Vec::new(),
+            tabled: Default::default(),
         };
+        // Normals from the tables are made per row and axis after the row's positions.
+        let tabled = self.sep.filter(|_| !out.nrm.is_empty());
         let (mut c0, mut c1) = (0usize, in_plane);
         for j in 0..ny {
             let at = self.g.at(i, j);
@@ -709,17 +714,27 @@ impl Ctx<'_> {
                 continue;
             }
             let q0 = i * plane + j * nz;
+            // The samples the next row's vertices read, asked for now: pass 4 reads a few
+            // samples a row, too sparse for the hardware to see coming.
+            if j + 1 < ny {
+                let next = &self.edges[self.g.at(i, j + 1)..][..nw];
+                for (w, &[x, y, z, _]) in next.iter().enumerate() {
+                    let mut m = x | y | z;
+                    while m != 0 {
+                        let q = q0 + nz + w * 64 + m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        prefetch(self.values, q);
+                        prefetch(self.values, q + plane);
+                    }
+                }
+            }
             work.t.clear();
             row_vertices(e, |k, slot| {
                 if slot < 3 {
                     work.t.push(self.crossing(q0 + k, slot));
                 }
             });
-            if let Some(s) = self.sep {
-                if !out.nrm.is_empty() {
-                    s.row(i, j, &mut work.row);
-                }
-            }
+            work.tabled.iter_mut().for_each(Vec::clear);
             let mut n = 0;
             let mut word = usize::MAX;
             row_vertices(e, |k, slot| {
@@ -741,11 +756,26 @@ impl Ctx<'_> {
                     inside: inside[k / 64] >> (k % 64) & 1 != 0,
                 };
                 let c = if slot == 0 { &mut c1 } else { &mut c0 };
-                self.put(slot, *c, &at, t, &mut work, &mut out);
+                if tabled.is_some() && slot < 3 {
+                    work.tabled[slot].push(Tabled {
+                        n: *c,
+                        k,
+                        t,
+                        inside: at.inside,
+                    });
+                }
+                self.put(slot, *c, &at, t, tabled.is_none(), &mut out);
                 *c += 1;
             });
             for w in word.wrapping_add(1)..nw {
                 out.first[j * nw + w] = [base + c0 as u32, base + c1 as u32];
+            }
+            if let Some(s) = tabled {
+                s.row(i, j, &mut work.row);
+                let inv_cell = self.inv_cell;
+                s.normals::<0>(&work.row, &work.tabled[0], inv_cell, &mut work.rot, out.nrm);
+                s.normals::<1>(&work.row, &work.tabled[1], inv_cell, &mut work.rot, out.nrm);
+                s.normals::<2>(&work.row, &work.tabled[2], inv_cell, &mut work.rot, out.nrm);
             }
         }
         debug_assert_eq!(c0, in_plane);
@@ -767,9 +797,10 @@ impl Ctx<'_> {
     }
 
     /// The vertex in `slot` of point `at`, a fraction `t` along its edge, as the `n`-th of its
-    /// plane.
+    /// plane; its normal too unless `edge_normals` is false (those of edge vertices are then
+    /// made from the tables after the row).
     #[inline]
-    fn put(&self, slot: usize, n: usize, at: &Point, t: f64, work: &mut Work, out: &mut PlaneOut) {
+    fn put(&self, slot: usize, n: usize, at: &Point, t: f64, edge_normals: bool, out: &mut PlaneOut) {
         let p = self.p;
         let [i, j, k] = at.ijk;
         let idx = [self.x0 + i as u64, j as u64, k as u64];
@@ -780,25 +811,13 @@ impl Ctx<'_> {
             corner_normal(idx, p.shape)
         } else {
             r[slot] = (idx[slot] as f64 + t) / p.res[slot] as f64;
-            match (self.sep, self.gradient) {
-                _ if out.nrm.is_empty() => [0.0; 3],
-                (Some(s), _) => {
-                    let g = s.at(&work.row, k, slot, t, &mut work.rot);
-                    let n = [0, 1, 2].map(|a| g[a] * self.inv_cell[a]);
-                    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-                    if len > 0.0 && len.is_finite() {
-                        let s = 1.0 / len;
-                        n.map(|x| (x * s) as f32)
-                    } else {
-                        unit_normal([0.0; 3], p.cell, slot, at.inside)
-                    }
-                }
-                (None, Some(g)) => edge_normal(g, r, p.cell, slot, at.inside),
-                (None, None) => [0.0; 3],
+            match self.gradient {
+                Some(g) if edge_normals && !out.nrm.is_empty() => edge_normal(g, r, p.cell, slot, at.inside),
+                _ => [0.0; 3],
             }
         };
         out.pos[n] = [0, 1, 2].map(|a| (r[a] * p.cell[a]) as f32);
-        if !out.nrm.is_empty() {
+        if !out.nrm.is_empty() && (edge_normals || slot == 3) {
             out.nrm[n] = normal;
         }
         if !out.keys.is_empty() {
@@ -852,13 +871,7 @@ impl Ctx<'_> {
                     let k = w * 64 + b;
                     let cs = case_of(&c, b);
                     let vertex = |corner: usize, slot: usize| vertex_at(&rows[corner & 3], k + (corner >> 2), slot);
-                    let mut ids = [0u32; 12];
-                    let mut crossing = CROSSING[cs as usize];
-                    while crossing != 0 {
-                        let e = crossing.trailing_zeros() as usize;
-                        crossing &= crossing - 1;
-                        ids[e] = vertex(EDGE_LOW[e] as usize, e / 4);
-                    }
+                    let ids = cube_vertices(&rows, k);
                     for t in &TRI_EDGES[cs as usize][..TRI_COUNT[cs as usize] as usize] {
                         tris[n] = [ids[t[0] as usize], ids[t[1] as usize], ids[t[2] as usize]];
                         n += 1;
@@ -908,24 +921,52 @@ fn vertex_at((edges, first): &(&[[u64; 4]], &[[u32; 2]]), k: usize, slot: usize)
     v
 }
 
-/// Per case, the edges whose two corners differ (bit e): those that hold a vertex.
-static CROSSING: [u16; 256] = {
-    let mut t = [0u16; 256];
-    let mut cs = 0;
-    while cs < 256 {
-        let mut e = 0;
-        while e < 12 {
-            let lo = EDGE_LOW[e] as usize;
-            let hi = lo + (1 << (e / 4));
-            if (cs >> lo ^ cs >> hi) & 1 == 1 {
-                t[cs] |= 1 << e;
-            }
-            e += 1;
-        }
-        cs += 1;
+/// The vertex of each edge of cube `k` of a row of cubes (meaningful for the edges that
+/// cross), given the crossing bits and first indices of the rows of corners `c = dx + 2 dy`.
+/// Edge `e = 4·axis + r` starts at the corner [`EDGE_LOW`](super::mc_tables::EDGE_LOW)`[e]`: x edges at corners 0, 2, 4,
+/// 6 (rows 0 and 2, at k and k + 1), y edges at 0, 1, 4, 5 (rows 0 and 1), z edges at 0 to 3
+/// (every row, at k). A point's rank in its row at k + 1 is its rank at k plus the vertices
+/// of point k, so every edge comes from the four rows' ranks at k.
+#[inline(always)]
+fn cube_vertices(rows: &[(&[[u64; 4]], &[[u32; 2]]); 4], k: usize) -> [u32; 12] {
+    let (w, b) = (k / 64, k % 64);
+    let low = (1u64 << b) - 1;
+    // Per row: the index of point k's first in-plane vertex and of its x vertex, and the
+    // point's slots that hold one.
+    let rank = |r: usize| {
+        let ([x, y, z, c], [f0, f1]) = (rows[r].0[w], rows[r].1[w]);
+        let at = f0 + (y & low).count_ones() + (z & low).count_ones() + (c & low).count_ones();
+        let bit = |m: u64| (m >> b & 1) as u32;
+        (at, f1 + (x & low).count_ones(), [bit(x), bit(y), bit(z), bit(c)])
+    };
+    let r = [rank(0), rank(1), rank(2), rank(3)];
+    let in_plane = |r: &(u32, u32, [u32; 4])| r.2[1] + r.2[2] + r.2[3];
+    [
+        r[0].1,
+        r[2].1,
+        r[0].1 + r[0].2[0],
+        r[2].1 + r[2].2[0],
+        r[0].0,
+        r[1].0,
+        r[0].0 + in_plane(&r[0]),
+        r[1].0 + in_plane(&r[1]),
+        r[0].0 + r[0].2[1],
+        r[1].0 + r[1].2[1],
+        r[2].0 + r[2].2[1],
+        r[3].0 + r[3].2[1],
+    ]
+}
+
+/// Asks for the cache line of `v[q]`, if there is one.
+#[inline(always)]
+fn prefetch(v: &[f32], q: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(x) = v.get(q) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: a prefetch reads nothing the program sees, and the address is within `v`.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>((x as *const f32).cast()) }
     }
-    t
-};
+}
 
 /// A lattice point holding a vertex: its plane in the slab, row and point in the row, and
 /// whether it is inside.
@@ -966,7 +1007,7 @@ pub(crate) fn edge_normal(g: &dyn Gradient, r: [f64; 3], cell: [f64; 3], axis: u
 }
 
 /// [`edge_normal`] of the gradient `g` (with respect to cell units).
-fn unit_normal(g: [f64; 3], cell: [f64; 3], axis: usize, inside: bool) -> [f32; 3] {
+pub(crate) fn unit_normal(g: [f64; 3], cell: [f64; 3], axis: usize, inside: bool) -> [f32; 3] {
     let n = [0, 1, 2].map(|a| g[a] / cell[a]);
     let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
     if len > 0.0 && len.is_finite() {

@@ -11,10 +11,18 @@
 
 use crate::model::PeriodicSurface;
 
+/// An edge vertex of a row whose normal comes from the tables: its index in the plane's
+/// vertices, its point in the row, its fraction along the edge and whether the edge's low
+/// sample is inside.
+pub(crate) struct Tabled {
+    pub n: usize,
+    pub k: usize,
+    pub t: f64,
+    pub inside: bool,
+}
+
 /// The tables of one slab.
 pub(crate) struct SepGradient {
-    /// Per term: its wave vector.
-    k: Vec<[f64; 3]>,
     /// Per term: A e^{ip}.
     amp: Vec<(f64, f64)>,
     /// e^{i kx x} at `(plane of the slab) · terms + term`.
@@ -23,14 +31,93 @@ pub(crate) struct SepGradient {
     ey: Vec<(f64, f64)>,
     /// e^{i kz z} at `k · terms + term`.
     ez: Vec<(f64, f64)>,
-    /// Per axis: the distinct |k_a| of the terms.
-    mag: [Vec<f64>; 3],
-    /// Per axis and term: the index of its |k_a| in `mag` and the sign of k_a.
-    member: [Vec<(usize, f64)>; 3],
-    /// Samples per cell along each axis.
-    res: [f64; 3],
+    /// What a vertex on an edge along each axis needs.
+    axes: [Axis; 3],
     /// The sign the gradient carries.
     sign: f64,
+}
+
+/// The rotations along one axis: e^{i k_a t / res_a} for each distinct nonzero |k_a|.
+struct Axis {
+    /// The distinct nonzero |k_a|.
+    mag: Vec<f64>,
+    /// Per term: its rotation's index (0: k_a = 0, none; 2g + 1: +|k_a| of `mag[g]`,
+    /// 2g + 2: its conjugate) and its wave vector.
+    terms: Vec<(usize, [f64; 3])>,
+    /// 1 / res_a.
+    step: f64,
+    /// Whether the axis' largest angle, |k_a| / res_a, is within [`SERIES_LIMIT`]: the
+    /// rotations by Taylor series, else by `sin_cos`.
+    series: bool,
+}
+
+/// The largest angle the series of [`Axis::cis`] take: past it, `sin_cos`.
+const SERIES_LIMIT: f64 = 0.25;
+
+/// (−1)ⁿ / (2n + 1)!: sin x = x Σ SIN[n] x²ⁿ, to x¹¹. The first term left out, x¹³/13!, is
+/// below 1e−17 x for |x| ≤ [`SERIES_LIMIT`].
+const SIN: [f64; 6] = {
+    let mut c = [0.0; 6];
+    let (mut f, mut n) = (1.0, 0);
+    while n < 6 {
+        c[n] = if n % 2 == 0 { 1.0 / f } else { -1.0 / f };
+        f *= ((2 * n + 2) * (2 * n + 3)) as f64;
+        n += 1;
+    }
+    c
+};
+
+/// (−1)ⁿ / (2n)!: cos x = Σ COS[n] x²ⁿ, to x¹². The first term left out, x¹⁴/14!, is below
+/// 1e−19 for |x| ≤ [`SERIES_LIMIT`].
+const COS: [f64; 7] = {
+    let mut c = [0.0; 7];
+    let (mut f, mut n) = (1.0, 0);
+    while n < 7 {
+        c[n] = if n % 2 == 0 { 1.0 / f } else { -1.0 / f };
+        f *= ((2 * n + 1) * (2 * n + 2)) as f64;
+        n += 1;
+    }
+    c
+};
+
+impl Axis {
+    fn new(k: &[[f64; 3]], a: usize, res: f64) -> Self {
+        let mut mag: Vec<f64> = Vec::new();
+        let terms = k
+            .iter()
+            .map(|k| {
+                let m = k[a].abs();
+                if m == 0.0 {
+                    return (0, *k);
+                }
+                let g = mag.iter().position(|&x| x == m).unwrap_or_else(|| {
+                    mag.push(m);
+                    mag.len() - 1
+                });
+                (2 * g + if k[a] > 0.0 { 1 } else { 2 }, *k)
+            })
+            .collect();
+        // The largest angle: t ≤ 1.
+        let x = mag.iter().fold(0.0, |a: f64, &m| a.max(m)) / res;
+        Axis {
+            mag,
+            terms,
+            step: 1.0 / res,
+            series: x <= SERIES_LIMIT,
+        }
+    }
+
+    /// e^{ix} for an angle within the axis' largest.
+    #[inline]
+    fn cis(&self, x: f64) -> (f64, f64) {
+        if !self.series {
+            return cis(x);
+        }
+        let x2 = x * x;
+        let s = SIN.iter().rev().fold(0.0, |s, &c| s * x2 + c);
+        let c = COS.iter().rev().fold(0.0, |a, &c| a * x2 + c);
+        (c, x * s)
+    }
 }
 
 #[inline]
@@ -70,63 +157,75 @@ impl SepGradient {
                 .collect()
         };
         let (ex, ey, ez) = (table(0, x0, planes), table(1, 0, ny), table(2, 0, nz));
-        let mut mag: [Vec<f64>; 3] = Default::default();
-        let member = [0, 1, 2].map(|a| {
-            k.iter()
-                .map(|k| {
-                    let m = k[a].abs();
-                    let g = mag[a].iter().position(|&x| x == m).unwrap_or_else(|| {
-                        mag[a].push(m);
-                        mag[a].len() - 1
-                    });
-                    (g, if k[a] < 0.0 { -1.0 } else { 1.0 })
-                })
-                .collect()
-        });
         SepGradient {
-            k,
             amp,
             ex,
             ey,
             ez,
-            mag,
-            member,
-            res,
+            axes: [0, 1, 2].map(|a| Axis::new(&k, a, res[a])),
             sign,
         }
     }
 
     /// The coefficients of row `j` of plane `i` of the slab: A e^{ip} e^{i(kx x_i + ky y_j)} per term.
     pub(crate) fn row(&self, i: usize, j: usize, out: &mut Vec<(f64, f64)>) {
-        let nt = self.k.len();
+        let nt = self.amp.len();
         let (ex, ey) = (&self.ex[i * nt..][..nt], &self.ey[j * nt..][..nt]);
         out.clear();
         out.extend(self.amp.iter().zip(ex).zip(ey).map(|((&a, &x), &y)| mul(mul(a, x), y)));
     }
 
-    /// The number of distinct |k_a| on the axis with the most: room for [`at`](Self::at)'s
-    /// rotations.
-    pub(crate) fn rotations(&self) -> usize {
-        self.mag.iter().map(Vec::len).max().unwrap_or(0)
+    /// Room for [`at`](Self::at)'s rotations: one for k_a = 0 and two for each distinct
+    /// nonzero |k_a| on the axis with the most.
+    pub(crate) fn rotations(&self) -> Vec<(f64, f64)> {
+        vec![(1.0, 0.0); 1 + 2 * self.axes.iter().map(|a| a.mag.len()).max().unwrap_or(0)]
+    }
+
+    /// The unit normals of the vertices `verts` on edges along `axis` of the row whose
+    /// coefficients [`row`](Self::row) gave, into `normals`: the physical gradient (the
+    /// gradient times `inv_cell`, 1 / cell) normalised, or as [`super::mc::unit_normal`] where
+    /// it vanishes. `rot`: from [`rotations`](Self::rotations).
+    pub(crate) fn normals<const AXIS: usize>(
+        &self,
+        row: &[(f64, f64)],
+        verts: &[Tabled],
+        inv_cell: [f64; 3],
+        rot: &mut [(f64, f64)],
+        normals: &mut [[f32; 3]],
+    ) {
+        for v in verts {
+            let g = self.at(row, v.k, AXIS, v.t, rot);
+            let n = [g[0] * inv_cell[0], g[1] * inv_cell[1], g[2] * inv_cell[2]];
+            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            normals[v.n] = if len > 0.0 && len.is_finite() {
+                let s = 1.0 / len;
+                [(n[0] * s) as f32, (n[1] * s) as f32, (n[2] * s) as f32]
+            } else {
+                super::mc::unit_normal([0.0; 3], [1.0; 3], AXIS, v.inside)
+            };
+        }
     }
 
     /// The gradient (with respect to cell units, times the sign) at the vertex a fraction `t`
     /// along `axis` from point `k` of the row whose coefficients [`row`](Self::row) gave.
-    /// `rot`: room for [`rotations`](Self::rotations) rotations.
+    /// `rot`: from [`rotations`](Self::rotations).
     #[inline]
     pub(crate) fn at(&self, row: &[(f64, f64)], k: usize, axis: usize, t: f64, rot: &mut [(f64, f64)]) -> [f64; 3] {
-        let nt = self.k.len();
-        let d = t / self.res[axis];
-        for (r, &m) in rot.iter_mut().zip(&self.mag[axis]) {
-            *r = cis_small(m * d);
+        let nt = self.amp.len();
+        let ax = &self.axes[axis];
+        let d = t * ax.step;
+        for (g, &m) in ax.mag.iter().enumerate() {
+            let (c, s) = ax.cis(m * d);
+            rot[2 * g + 1] = (c, s);
+            rot[2 * g + 2] = (c, -s);
         }
         let ez = &self.ez[k * nt..][..nt];
         let mut g = [0.0; 3];
-        for (((&p, &e), &(group, s)), k) in row.iter().zip(ez).zip(&self.member[axis]).zip(&self.k) {
-            // A e^{iθ} = p e (c + i s sin); the term's gradient is −A sin θ k.
+        for ((&p, &e), &(r, k)) in row.iter().zip(ez).zip(&ax.terms) {
+            // A e^{iθ} = p e rot; the term's gradient is −A sin θ k.
             let (re, im) = mul(p, e);
-            let (c, si) = rot[group];
-            let f = -(re * (s * si) + im * c);
+            let (c, s) = rot[r];
+            let f = -(re * s + im * c);
             g[0] += f * k[0];
             g[1] += f * k[1];
             g[2] += f * k[2];
@@ -135,44 +234,23 @@ impl SepGradient {
     }
 }
 
-/// e^{ix}: by its Taylor series for |x| ≤ 1/2 (the rotations of a vertex along an edge of a
-/// grid that resolves the term; the first term left out is below 2.3e−17), otherwise by
-/// `sin_cos`.
-#[inline]
-fn cis_small(x: f64) -> (f64, f64) {
-    if x.abs() > 0.5 {
-        return cis(x);
-    }
-    // sin x = x (1 − x²/(2·3) (1 − x²/(4·5) (…))) to x¹³, cos x = 1 − x²/(1·2) (1 − …) to x¹⁴.
-    const SIN: [f64; 6] = [1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 72.0, 1.0 / 110.0, 1.0 / 156.0];
-    const COS: [f64; 7] = [
-        1.0 / 2.0,
-        1.0 / 12.0,
-        1.0 / 30.0,
-        1.0 / 56.0,
-        1.0 / 90.0,
-        1.0 / 132.0,
-        1.0 / 182.0,
-    ];
-    let x2 = x * x;
-    let s = SIN.iter().rev().fold(1.0, |s, &q| 1.0 - x2 * q * s);
-    let c = COS.iter().rev().fold(1.0, |c, &q| 1.0 - x2 * q * c);
-    (c, x * s)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// The series reach double precision over every axis' largest angle.
     #[test]
-    fn small_rotations_are_sin_cos() {
-        for n in -1000..=1000 {
-            let x = n as f64 / 1000.0;
-            let (c, s) = cis_small(x);
-            assert!(
-                (c - x.cos()).abs() <= 2e-16 && (s - x.sin()).abs() <= 2e-16,
-                "{x}: {c} {s}"
-            );
+    fn rotations_are_sin_cos() {
+        for res in [1.0, 2.0, 5.0, 13.0, 64.0, 256.0, 4096.0] {
+            for m in [0.5, 1.0, 3.0, 6.283185307179586, 12.566370614359172, 18.84955592153876] {
+                let ax = Axis::new(&[[m, 0.0, 0.0]], 0, res);
+                for n in 0..=100 {
+                    let x = m * n as f64 / 100.0 / res;
+                    let (c, s) = ax.cis(x);
+                    let tol = 2.5e-16;
+                    assert!((c - x.cos()).abs() <= tol && (s - x.sin()).abs() <= tol, "{x}: {c} {s}");
+                }
+            }
         }
     }
 }
