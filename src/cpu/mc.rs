@@ -118,12 +118,11 @@ pub struct Slab<'a> {
 }
 
 /// Per-slab working memory, reused from slab to slab: per row of lattice points (plane, j)
-/// and per 64-point word of it, the inside bits, the crossing and cap-corner bits, and the
-/// index of the word's first vertex of each kind.
+/// and per 64-point word of it, the inside bits and the index of the word's first vertex of
+/// each kind (16 bytes per 64 points).
 #[derive(Debug, Default)]
 pub struct Scratch {
     inside: Vec<u64>,
-    edges: Vec<[u64; 4]>,
     first: Vec<[u32; 2]>,
 }
 
@@ -266,7 +265,7 @@ pub fn extract_checked(
     let keys = if p.keys { v as usize } else { 0 };
     grow(&mut out.keys, keys, 0, "the vertex keys of a mesh")?;
     grow(&mut out.triangles, t as usize, [0; 3], "the triangles of a mesh")?;
-    let Scratch { inside, edges, first } = scratch;
+    let Scratch { inside, first } = scratch;
 
     // 4. emit vertices
     let lens: Vec<usize> = counts.iter().map(|c| (c.in_plane + c.x_edges) as usize).collect();
@@ -292,7 +291,7 @@ pub fn extract_checked(
     let ctx = Ctx {
         values: slab.values,
         inside,
-        edges,
+        planes,
         p,
         g,
         x0: slab.x0,
@@ -394,11 +393,10 @@ fn classify(slab: &Slab, p: &Params, scratch: &mut Scratch) -> Result<(Vec<Plane
     let plane = g.ny * g.nz;
     let planes = slab.planes;
     assert_eq!(slab.values.len(), planes * plane, "a slab holds whole planes");
-    let Scratch { inside, edges, first } = scratch;
+    let Scratch { inside, first } = scratch;
     let n = planes * g.ny * g.words;
     let what = "the working memory of a mesh slab";
     grow(inside, n, 0, what)?;
-    grow(edges, n, [0; 4], what)?;
     grow(first, n, [0; 2], what)?;
 
     // 1. inside bits, as one sign test: −v ≤ −level for the upper side; NaN compares false.
@@ -423,10 +421,9 @@ fn classify(slab: &Slab, p: &Params, scratch: &mut Scratch) -> Result<(Vec<Plane
 
     // 2. classify
     let inside: &[u64] = inside;
-    let counts = edges
-        .par_chunks_mut(g.ny * g.words)
-        .enumerate()
-        .map(|(i, e)| classify_plane(inside, i, planes, slab.x0 + i as u64, g, p, e))
+    let counts = (0..planes)
+        .into_par_iter()
+        .map(|i| classify_plane(inside, i, planes, slab.x0 + i as u64, g, p))
         .collect();
     Ok((counts, non_finite))
 }
@@ -538,67 +535,31 @@ fn boundary_cubes(gx: u64, j: usize, w: usize, g: Rows, shape0: u64) -> u64 {
 
 /// Pass 2 over plane `i` of the slab: the crossing and cap-corner bits of its rows, per word
 /// [x, y, z, corner], and its counts of in-plane and x vertices and of triangles.
-fn classify_plane(
-    inside: &[u64],
-    i: usize,
-    planes: usize,
-    gx: u64,
-    g: Rows,
-    p: &Params,
-    edges: &mut [[u64; 4]],
-) -> PlaneCount {
+fn classify_plane(inside: &[u64], i: usize, planes: usize, gx: u64, g: Rows, p: &Params) -> PlaneCount {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("popcnt") {
         // SAFETY: the CPU has POPCNT, as just checked.
-        return unsafe { classify_plane_popcnt(inside, i, planes, gx, g, p, edges) };
+        return unsafe { classify_plane_popcnt(inside, i, planes, gx, g, p) };
     }
-    classify_plane_in(inside, i, planes, gx, g, p, edges)
+    classify_plane_in(inside, i, planes, gx, g, p)
 }
 
 /// [`classify_plane`] compiled for POPCNT: population counts of bit words are much of
 /// passes 2 and 5, and without the instruction each takes a dozen. The result is the same.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "popcnt")]
-fn classify_plane_popcnt(
-    inside: &[u64],
-    i: usize,
-    planes: usize,
-    gx: u64,
-    g: Rows,
-    p: &Params,
-    edges: &mut [[u64; 4]],
-) -> PlaneCount {
-    classify_plane_in(inside, i, planes, gx, g, p, edges)
+fn classify_plane_popcnt(inside: &[u64], i: usize, planes: usize, gx: u64, g: Rows, p: &Params) -> PlaneCount {
+    classify_plane_in(inside, i, planes, gx, g, p)
 }
 
 #[inline(always)]
-fn classify_plane_in(
-    inside: &[u64],
-    i: usize,
-    planes: usize,
-    gx: u64,
-    g: Rows,
-    p: &Params,
-    edges: &mut [[u64; 4]],
-) -> PlaneCount {
+fn classify_plane_in(inside: &[u64], i: usize, planes: usize, gx: u64, g: Rows, p: &Params) -> PlaneCount {
     let (ny, nz, nw) = (g.ny, g.nz, g.words);
-    let row = |i: usize, j: usize| &inside[g.at(i, j)..][..nw];
-    let bx = gx == 0 || gx == p.shape[0];
     let last = i + 1 == planes;
     let mut count = PlaneCount::default();
     for j in 0..ny {
-        let a = row(i, j);
-        let whole = bx || j == 0 || j + 1 == ny;
         for w in 0..nw {
-            let x = if last { 0 } else { a[w] ^ row(i + 1, j)[w] };
-            let y = if j + 1 < ny { a[w] ^ row(i, j + 1)[w] } else { 0 };
-            let z = (a[w] ^ next_point(a, w)) & below(w, nz - 1);
-            let c = match (p.caps, whole) {
-                (false, _) => 0,
-                (true, true) => a[w],
-                (true, false) => a[w] & ends(w, nz),
-            };
-            edges[j * nw + w] = [x, y, z, c];
+            let [x, y, z, c] = edge_word(inside, g, p, planes, gx, i, j, w);
             count.x_edges += x.count_ones();
             count.in_plane += y.count_ones() + z.count_ones() + c.count_ones();
         }
@@ -631,6 +592,36 @@ fn classify_plane_in(
         }
     }
     count
+}
+
+/// The crossing and cap-corner bits `[x, y, z, corner]` of word `w` of row `j` of plane `i`
+/// (global plane `gx`) of a slab of `planes` planes, from the inside bits: an edge crosses
+/// where the inside bits of its ends differ, the x edges of the slab's last plane belong to
+/// the next slab, and a cap corner is an inside sample on the domain boundary.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn edge_word(inside: &[u64], g: Rows, p: &Params, planes: usize, gx: u64, i: usize, j: usize, w: usize) -> [u64; 4] {
+    let at = g.at(i, j);
+    let a = &inside[at..][..g.words];
+    let x = if i + 1 < planes {
+        a[w] ^ inside[at + g.ny * g.words + w]
+    } else {
+        0
+    };
+    let y = if j + 1 < g.ny {
+        a[w] ^ inside[at + g.words + w]
+    } else {
+        0
+    };
+    let z = (a[w] ^ next_point(a, w)) & below(w, g.nz - 1);
+    let c = if !p.caps {
+        0
+    } else if gx == 0 || gx == p.shape[0] || j == 0 || j + 1 == g.ny {
+        a[w]
+    } else {
+        a[w] & ends(w, g.nz)
+    };
+    [x, y, z, c]
 }
 
 /// Cuts `v` into consecutive pieces of the given lengths.
@@ -666,7 +657,8 @@ struct PlaneOut<'a> {
 struct Ctx<'a> {
     values: &'a [f32],
     inside: &'a [u64],
-    edges: &'a [[u64; 4]],
+    /// Planes in the slab.
+    planes: usize,
     p: &'a Params,
     g: Rows,
     x0: u64,
@@ -704,9 +696,15 @@ impl Ctx<'_> {
         // Normals from the tables are made per row and axis after the row's positions.
         let tabled = self.sep.filter(|_| !out.nrm.is_empty());
         let (mut c0, mut c1) = (0usize, in_plane);
+        let (mut e, mut next) = (vec![[0u64; 4]; nw], vec![[0u64; 4]; nw]);
+        self.edge_words(i, 0, &mut next);
         for j in 0..ny {
-            let at = self.g.at(i, j);
-            let (e, inside) = (&self.edges[at..][..nw], &self.inside[at..][..nw]);
+            std::mem::swap(&mut e, &mut next);
+            if j + 1 < ny {
+                self.edge_words(i, j + 1, &mut next);
+            }
+            let e = &e[..];
+            let inside = &self.inside[self.g.at(i, j)..][..nw];
             if e.iter().all(|w| *w == [0; 4]) {
                 for w in 0..nw {
                     out.first[j * nw + w] = [base + c0 as u32, base + c1 as u32];
@@ -717,7 +715,6 @@ impl Ctx<'_> {
             // The samples the next row's vertices read, asked for now: pass 4 reads a few
             // samples a row, too sparse for the hardware to see coming.
             if j + 1 < ny {
-                let next = &self.edges[self.g.at(i, j + 1)..][..nw];
                 for (w, &[x, y, z, _]) in next.iter().enumerate() {
                     let mut m = x | y | z;
                     while m != 0 {
@@ -780,6 +777,15 @@ impl Ctx<'_> {
         }
         debug_assert_eq!(c0, in_plane);
         debug_assert_eq!(c1, out.pos.len());
+    }
+
+    /// The crossing and cap-corner bits of the words of row `j` of plane `i` ([`edge_word`]).
+    #[inline(always)]
+    fn edge_words(&self, i: usize, j: usize, out: &mut [[u64; 4]]) {
+        let gx = self.x0 + i as u64;
+        for (w, o) in out.iter_mut().enumerate() {
+            *o = edge_word(self.inside, self.g, self.p, self.planes, gx, i, j, w);
+        }
     }
 
     /// The fraction of the way along the edge from sample `q` along `axis` where it crosses
@@ -853,12 +859,20 @@ impl Ctx<'_> {
         let p = self.p;
         let gx = self.x0 + i as u64;
         let mut n = 0;
+        // The crossing bits of rows j and j + 1 of planes i and i + 1 (corners c = dx + 2 dy).
+        let mut e: [Vec<[u64; 4]>; 4] = std::array::from_fn(|_| vec![[0u64; 4]; nw]);
+        self.edge_words(i, 0, &mut e[2]);
+        self.edge_words(i + 1, 0, &mut e[3]);
         for j in 0..ny - 1 {
+            let [e0, e1, e2, e3] = &mut e;
+            std::mem::swap(e0, e2);
+            std::mem::swap(e1, e3);
+            self.edge_words(i, j + 1, e2);
+            self.edge_words(i + 1, j + 1, e3);
             let cubes = CubeRow::new(self.inside, i, j, g);
             // The crossing bits and first indices of the rows of corners c = dx + 2 dy.
             let at = [g.at(i, j), g.at(i + 1, j), g.at(i, j + 1), g.at(i + 1, j + 1)];
-            let row = |a: usize| (&self.edges[a..][..nw], &first[a..][..nw]);
-            let rows = [row(at[0]), row(at[1]), row(at[2]), row(at[3])];
+            let rows: [(&[[u64; 4]], &[[u32; 2]]); 4] = std::array::from_fn(|r| (&e[r][..], &first[at[r]..][..nw]));
             for w in 0..nw {
                 let c = cubes.corners(w);
                 let mut active = mixed(&c, w, nz - 1);
