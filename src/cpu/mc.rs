@@ -557,9 +557,10 @@ fn classify_plane_in(inside: &[u64], i: usize, planes: usize, gx: u64, g: Rows, 
     let (ny, nz, nw) = (g.ny, g.nz, g.words);
     let last = i + 1 == planes;
     let mut count = PlaneCount::default();
+    let mut e = vec![[0u64; 4]; nw];
     for j in 0..ny {
-        for w in 0..nw {
-            let [x, y, z, c] = edge_word(inside, g, p, planes, gx, i, j, w);
+        edge_row(inside, g, p, planes, gx, i, j, &mut e);
+        for &[x, y, z, c] in &e {
             count.x_edges += x.count_ones();
             count.in_plane += y.count_ones() + z.count_ones() + c.count_ones();
         }
@@ -594,34 +595,46 @@ fn classify_plane_in(inside: &[u64], i: usize, planes: usize, gx: u64, g: Rows, 
     count
 }
 
-/// The crossing and cap-corner bits `[x, y, z, corner]` of word `w` of row `j` of plane `i`
+/// The crossing and cap-corner bits `[x, y, z, corner]` of the words of row `j` of plane `i`
 /// (global plane `gx`) of a slab of `planes` planes, from the inside bits: an edge crosses
 /// where the inside bits of its ends differ, the x edges of the slab's last plane belong to
 /// the next slab, and a cap corner is an inside sample on the domain boundary.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn edge_word(inside: &[u64], g: Rows, p: &Params, planes: usize, gx: u64, i: usize, j: usize, w: usize) -> [u64; 4] {
-    let at = g.at(i, j);
-    let a = &inside[at..][..g.words];
+fn edge_row(inside: &[u64], g: Rows, p: &Params, planes: usize, gx: u64, i: usize, j: usize, out: &mut [[u64; 4]]) {
+    let (nw, at) = (g.words, g.at(i, j));
+    let a = &inside[at..][..nw];
+    let out = &mut out[..nw];
+    let none = [0u64; 0];
     let x = if i + 1 < planes {
-        a[w] ^ inside[at + g.ny * g.words + w]
+        &inside[at + g.ny * nw..][..nw]
     } else {
-        0
+        &none[..]
     };
     let y = if j + 1 < g.ny {
-        a[w] ^ inside[at + g.words + w]
+        &inside[at + nw..][..nw]
     } else {
-        0
+        &none[..]
     };
-    let z = (a[w] ^ next_point(a, w)) & below(w, g.nz - 1);
-    let c = if !p.caps {
-        0
-    } else if gx == 0 || gx == p.shape[0] || j == 0 || j + 1 == g.ny {
-        a[w]
-    } else {
-        a[w] & ends(w, g.nz)
+    let caps = match (p.caps, gx == 0 || gx == p.shape[0] || j == 0 || j + 1 == g.ny) {
+        (false, _) => 0,
+        (true, true) => 1,
+        (true, false) => 2,
     };
-    [x, y, z, c]
+    for w in 0..nw {
+        let aw = a[w];
+        let c = match caps {
+            0 => 0,
+            1 => aw,
+            _ => aw & ends(w, g.nz),
+        };
+        out[w] = [
+            x.get(w).map_or(0, |&n| aw ^ n),
+            y.get(w).map_or(0, |&n| aw ^ n),
+            (aw ^ next_point(a, w)) & below(w, g.nz - 1),
+            c,
+        ];
+    }
 }
 
 /// Cuts `v` into consecutive pieces of the given lengths.
@@ -779,13 +792,10 @@ impl Ctx<'_> {
         debug_assert_eq!(c1, out.pos.len());
     }
 
-    /// The crossing and cap-corner bits of the words of row `j` of plane `i` ([`edge_word`]).
+    /// The crossing and cap-corner bits of the words of row `j` of plane `i` ([`edge_row`]).
     #[inline(always)]
     fn edge_words(&self, i: usize, j: usize, out: &mut [[u64; 4]]) {
-        let gx = self.x0 + i as u64;
-        for (w, o) in out.iter_mut().enumerate() {
-            *o = edge_word(self.inside, self.g, self.p, self.planes, gx, i, j, w);
-        }
+        edge_row(self.inside, self.g, self.p, self.planes, self.x0 + i as u64, i, j, out);
     }
 
     /// The fraction of the way along the edge from sample `q` along `axis` where it crosses

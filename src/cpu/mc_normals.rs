@@ -193,16 +193,23 @@ impl SepGradient {
         rot: &mut [(f64, f64)],
         normals: &mut [[f32; 3]],
     ) {
-        for v in verts {
-            let g = self.at(row, v.k, AXIS, v.t, rot);
-            let n = [g[0] * inv_cell[0], g[1] * inv_cell[1], g[2] * inv_cell[2]];
-            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-            normals[v.n] = if len > 0.0 && len.is_finite() {
-                let s = 1.0 / len;
-                [(n[0] * s) as f32, (n[1] * s) as f32, (n[2] * s) as f32]
-            } else {
-                super::mc::unit_normal([0.0; 3], [1.0; 3], AXIS, v.inside)
-            };
+        // The gradients first, then their lengths: the square roots and divisions of one
+        // vertex do not wait on the next one's sums.
+        let mut g = [[0.0; 3]; 16];
+        for chunk in verts.chunks(16) {
+            for (g, v) in g.iter_mut().zip(chunk) {
+                let d = self.at(row, v.k, AXIS, v.t, rot);
+                *g = [d[0] * inv_cell[0], d[1] * inv_cell[1], d[2] * inv_cell[2]];
+            }
+            for (n, v) in g.iter().zip(chunk) {
+                let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                normals[v.n] = if len > 0.0 && len.is_finite() {
+                    let s = 1.0 / len;
+                    [(n[0] * s) as f32, (n[1] * s) as f32, (n[2] * s) as f32]
+                } else {
+                    super::mc::unit_normal([0.0; 3], [1.0; 3], AXIS, v.inside)
+                };
+            }
         }
     }
 
