@@ -216,7 +216,7 @@ impl SepGradient {
     /// The gradient (with respect to cell units, times the sign) at the vertex a fraction `t`
     /// along `axis` from point `k` of the row whose coefficients [`row`](Self::row) gave.
     /// `rot`: from [`rotations`](Self::rotations).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn at(&self, row: &[(f64, f64)], k: usize, axis: usize, t: f64, rot: &mut [(f64, f64)]) -> [f64; 3] {
         let nt = self.amp.len();
         let ax = &self.axes[axis];
