@@ -882,7 +882,7 @@ impl Ctx<'_> {
             let cubes = CubeRow::new(self.inside, i, j, g);
             // The crossing bits and first indices of the rows of corners c = dx + 2 dy.
             let at = [g.at(i, j), g.at(i + 1, j), g.at(i, j + 1), g.at(i + 1, j + 1)];
-            let rows: [(&[[u64; 4]], &[[u32; 2]]); 4] = std::array::from_fn(|r| (&e[r][..], &first[at[r]..][..nw]));
+            let rows: [RowWords; 4] = std::array::from_fn(|r| (&e[r][..], &first[at[r]..][..nw]));
             for w in 0..nw {
                 let c = cubes.corners(w);
                 let mut active = mixed(&c, w, nz - 1);
@@ -926,9 +926,12 @@ impl Ctx<'_> {
     }
 }
 
+/// A row's crossing and cap-corner words and the first vertex indices of its words.
+type RowWords<'a> = (&'a [[u64; 4]], &'a [[u32; 2]]);
+
 /// The vertex in `slot` of point `k` of a row, given the row's crossing bits and first indices.
 #[inline(always)]
-fn vertex_at((edges, first): &(&[[u64; 4]], &[[u32; 2]]), k: usize, slot: usize) -> u32 {
+fn vertex_at((edges, first): &RowWords, k: usize, slot: usize) -> u32 {
     let (w, b) = (k / 64, k % 64);
     let ([x, y, z, c], [f0, f1]) = (edges[w], first[w]);
     let low = (1u64 << b) - 1;
@@ -952,7 +955,7 @@ fn vertex_at((edges, first): &(&[[u64; 4]], &[[u32; 2]]), k: usize, slot: usize)
 /// (every row, at k). A point's rank in its row at k + 1 is its rank at k plus the vertices
 /// of point k, so every edge comes from the four rows' ranks at k.
 #[inline(always)]
-fn cube_vertices(rows: &[(&[[u64; 4]], &[[u32; 2]]); 4], k: usize) -> [u32; 12] {
+fn cube_vertices(rows: &[RowWords; 4], k: usize) -> [u32; 12] {
     let (w, b) = (k / 64, k % 64);
     let low = (1u64 << b) - 1;
     // Per row: the index of point k's first in-plane vertex and of its x vertex, and the

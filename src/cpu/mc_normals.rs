@@ -249,7 +249,8 @@ mod tests {
     #[test]
     fn rotations_are_sin_cos() {
         for res in [1.0, 2.0, 5.0, 13.0, 64.0, 256.0, 4096.0] {
-            for m in [0.5, 1.0, 3.0, 6.283185307179586, 12.566370614359172, 18.84955592153876] {
+            use std::f64::consts::TAU;
+            for m in [0.5, 1.0, 3.0, TAU, 2.0 * TAU, 3.0 * TAU] {
                 let ax = Axis::new(&[[m, 0.0, 0.0]], 0, res);
                 for n in 0..=100 {
                     let x = m * n as f64 / 100.0 / res;
