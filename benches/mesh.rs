@@ -3,6 +3,8 @@
 //! * `extract`: marching cubes alone on precomputed samples (no normals, then with analytic
 //!   normals), the work the baselines do.
 //! * `indexed`: evaluation + marching cubes with normals into an indexed mesh in memory.
+//! * `indexed, one thread`: the same with rayon's work on one thread (the writer thread that
+//!   takes the slabs stays), to set beside the one-core baselines.
 //! * `stl`: the same streamed into a binary STL file.
 //! * `gpu indexed`, `gpu stl`: both with evaluation and marching cubes on the device
 //!   (`Mesher::on_gpu`), beside the CPU rows in the same run; skipped, and said so, when no
@@ -74,6 +76,13 @@ fn end_to_end(c: &mut Criterion) {
         let m = Mesher::new(&model, domain, MeshOptions::new(MeshKind::Surface)).expect("a mesher");
         group.bench_with_input(BenchmarkId::new("indexed", format!("{n}^3")), &n, |b, _| {
             b.iter(|| m.mesh().expect("a mesh"))
+        });
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .expect("a thread pool");
+        group.bench_with_input(BenchmarkId::new("indexed, one thread", format!("{n}^3")), &n, |b, _| {
+            b.iter(|| one.install(|| m.mesh().expect("a mesh")))
         });
         let path = dir.path().join("g.stl");
         let to_stl = |m: &Mesher| {
