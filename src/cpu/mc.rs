@@ -993,6 +993,8 @@ fn prefetch(v: &[f32], q: usize) {
         // SAFETY: a prefetch reads nothing the program sees, and the address is within `v`.
         unsafe { _mm_prefetch::<_MM_HINT_T0>((x as *const f32).cast()) }
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (v, q);
 }
 
 /// A lattice point holding a vertex: its plane in the slab, row and point in the row, and
