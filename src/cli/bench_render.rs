@@ -2,8 +2,7 @@
 //! per stage in this process and as a whole `cand-gpu render` process, beside the baselines.
 
 use cand_gpu::gpu::{Engine, EngineOptions};
-use cand_gpu::render::{bench_default, DEFAULT_MODEL};
-use cand_gpu::Model;
+use cand_gpu::render::bench_default;
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -19,7 +18,7 @@ pub struct Args {
     /// Cells along each axis (two atoms per cell).
     #[arg(long, default_value_t = cand_gpu::render::DEFAULT_CELLS)]
     pub cells: u32,
-    /// Samples per cell edge for the P surface's mesh (as `cand-gpu render --res`).
+    /// Passed on to `cand-gpu render --res` (the default scene traces its surface: no mesh).
     #[arg(long, default_value_t = 48)]
     pub res: u32,
     /// Pick the GPU adapter whose name contains this text (also: env CAND_ADAPTER).
@@ -71,7 +70,7 @@ fn report(args: &Args, runs: usize, out: &Path) -> anyhow::Result<()> {
         whole.push(spawned(args, out)?);
     }
     println!(
-        "default scene: {c}×{c}×{c} cells = {} atoms with one cell's P surface, {w}×{h}, median and min of {runs} \
+        "default scene: {c}×{c}×{c} cells = {} atoms, the P surface traced through the cut, {w}×{h}, median and min of {runs} \
          runs after one untimed run ({:.2} s); GPU adapter: {adapter}; load average before: {load}",
         2 * (args.cells as u64).pow(3),
         first.0.iter().map(|(_, t)| t.as_secs_f64()).sum::<f64>(),
@@ -133,11 +132,8 @@ fn in_process(
         )
     })?;
     stages.push(("device (adapter, device)", t.elapsed()));
-    let t = Instant::now();
-    let model = Model::from_toml(DEFAULT_MODEL, "the default scene")?;
-    let mesh = Some(super::render::surface(&model, [1; 3], args.res, None)?);
-    stages.push(("P surface mesh", t.elapsed()));
-    let timings = bench_default(&engine, args.size.0, args.size.1, args.cells, mesh, out)?;
+    // The scene `cand-gpu render` draws: the P surface traced through the cut, no mesh.
+    let timings = bench_default(&engine, args.size.0, args.size.1, args.cells, None, out)?;
     stages.extend(timings.stages.iter().copied());
     Ok((stages, timings.adapter))
 }

@@ -21,7 +21,8 @@ const SEARCH_RES: u32 = 32;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The model file (TOML). Without one: the CsCl-type lattice from the P surface's foci,
-    /// 80×80×80 cells (1,024,000 atoms), with one cell's P surface.
+    /// 80×80×80 cells (1,024,000 atoms), with the octant nearest the camera cut away and the P
+    /// surface traced through every cell of the cut.
     pub file: Option<PathBuf>,
     /// The image to write: .png, or .jpg/.jpeg (JPEG, which has no transparent background).
     #[arg(long, short, default_value = "cand.png")]
@@ -45,7 +46,8 @@ pub struct Args {
     /// Background: white, black, transparent or #rrggbb.
     #[arg(long, default_value = "white", value_parser = background)]
     pub background: Background,
-    /// Leave the surface out (for a model with an [atoms] section, or to draw --lines alone).
+    /// Leave the surface out (for a model with an [atoms] section, or to draw --lines alone;
+    /// without a model file, the whole lattice with nothing cut away).
     #[arg(long)]
     pub no_surface: bool,
     /// Cells of the model's surface drawn with the lattice of a model file's [atoms] section,
@@ -194,8 +196,8 @@ fn scene(
         None => {
             anyhow::ensure!(
                 args.surface_cells.is_none(),
-                "--surface-cells is for a model file with an [atoms] section; the default scene shows one cell \
-                 of the P surface at the lattice's corner (leave --surface-cells out)"
+                "--surface-cells is for a model file with an [atoms] section; the default scene traces the P \
+                 surface through the octant it cuts away (leave --surface-cells out)"
             );
             let cells = args.cells.map_or(DEFAULT_CELLS, |c| c[0]);
             if args.no_surface {

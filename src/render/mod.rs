@@ -1,7 +1,8 @@
 //! Headless rendering: lattices of atoms and two-sided surface meshes to PNG, offscreen on
 //! any wgpu adapter (Mesa's lavapipe included), with no window or display server.
 //!
-//! * [`Scene`]: a [`Lattice`] (a crystal repeated over cells, optional bonds),
+//! * [`Scene`]: a [`Lattice`] (a crystal repeated over cells, optional bonds, cells cut away
+//!   and a [`TracedSurface`] through some of them),
 //!   [`MeshItem`]s ([`SurfaceMesh`]es, placed, repeated, clipped, opaque or not) and
 //!   [`Polylines`] (tubes: a cylinder per segment, a ball per point), drawn in a [`Style`]
 //!   (Jmol colours and Cordero covalent radii, with per-element overrides).
@@ -13,8 +14,10 @@
 //!   [`Renderer::render_to`] draws the same image into an application's texture instead
 //!   ([`RenderTarget`]: its view and format, and its depth buffer or the renderer's own),
 //!   with nothing read back.
-//! * [`default_scene`]: the CsCl-type lattice from the P surface's foci with one cell's P
-//!   surface; [`bench_default`] times it from model file to PNG.
+//! * [`default_scene_cut`]: what `cand-gpu render` draws, the CsCl-type lattice from the P
+//!   surface's foci with the octant nearest the camera cut away and the P surface traced
+//!   through the cut; [`default_scene`] the whole lattice; [`bench_default`] times them from
+//!   model file to PNG.
 //! * [`bonds`]: the bonds to draw for a cutoff, refused before the search when the device
 //!   could not hold them.
 //! * [`lines`]: polylines from an OBJ file's `v` and `l` records (a tiling's edges, as
@@ -23,7 +26,19 @@
 //!   for the tests.
 //!
 //! # How it draws
-//! Atoms are ray-cast sphere impostors: one screen-facing quad per atom, in front of its
+//! A lattice is ray cast by the lattice walk ([`LatticeDraw`]): one triangle covers the
+//! target, and each pixel's ray walks the lattice's cells it crosses (a 3D DDA over the cell
+//! grid, clipped to the box the basis reaches), testing only the basis spheres and bonds that
+//! reach into each cell and stopping at the first cell whose far side lies beyond the nearest
+//! hit. Its cost grows with the cells a ray crosses before it hits, not with the atoms: 10⁹
+//! atoms cost about what 10⁶ do, in the same memory. The same walk traces a [`TracedSurface`]
+//! from its field (sphere tracing with the bound on |∇φ| its periodic vector gives; no mesh)
+//! and leaves out the cells of [`Lattice::cut`]. With 4× MSAA the central ray also finds the
+//! outlines within a pixel's sample spread; there each sample's ray walks, and each sphere or
+//! bond is shaded once per pixel as the impostors shade.
+//!
+//! Instanced drawing, for lattices with bonds (see [`LatticeDraw::Auto`]) or when asked:
+//! atoms are ray-cast sphere impostors: one screen-facing quad per atom, in front of its
 //! sphere, and per pixel the exact ray–sphere hit, its normal and its depth (`frag_depth`).
 //! Atom positions are computed on the device from the instance index (cell i, j, k and
 //! basis site), so a lattice of any size needs only its basis in memory; draws are split
