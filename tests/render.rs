@@ -475,21 +475,7 @@ fn the_lattice_walk_draws_what_the_instances_draw() {
                 ..Style::default()
             },
         };
-        let dir = loop {
-            let d = [0; 3].map(|_| rng.int(-4, 4));
-            if d != [0; 3] {
-                break d;
-            }
-        };
-        let view_text = format!("{} {} {}", dir[0], dir[1], dir[2]);
-        let projection = if rng.int(0, 1) == 0 {
-            Projection::Orthographic
-        } else {
-            Projection::Perspective {
-                fov_y: rng.range(20.0, 50.0),
-            }
-        };
-        let (w, h) = (rng.int(120, 260) as u32, rng.int(90, 200) as u32);
+        let (view_text, projection, w, h) = random_view(&mut rng);
         let camera = scene
             .camera(&View::parse(&view_text).unwrap(), projection, w, h)
             .unwrap();
@@ -509,7 +495,8 @@ fn the_lattice_walk_draws_what_the_instances_draw() {
         if bonded {
             let gpu_scene = r.upload(&plain).unwrap();
             let cpu = reference::ray_cast(&plain, &camera, &RenderSettings::new(w, h));
-            for draw in [LatticeDraw::Auto] {
+            {
+                let draw = LatticeDraw::Auto;
                 let settings = RenderSettings {
                     lattice: draw,
                     ..RenderSettings::new(w, h)
@@ -803,6 +790,25 @@ fn culling_does_not_change_the_picture() {
     }
 }
 
+/// A random view direction [uvw] (|u|, |v|, |w| ≤ 4, not all 0), projection and image size.
+fn random_view(rng: &mut common::Rng) -> (String, Projection, u32, u32) {
+    let dir = loop {
+        let d = [0; 3].map(|_| rng.int(-4, 4));
+        if d != [0; 3] {
+            break d;
+        }
+    };
+    let projection = if rng.int(0, 1) == 0 {
+        Projection::Orthographic
+    } else {
+        Projection::Perspective {
+            fov_y: rng.range(20.0, 50.0),
+        }
+    };
+    let (w, h) = (rng.int(120, 260) as u32, rng.int(90, 200) as u32);
+    (format!("{} {} {}", dir[0], dir[1], dir[2]), projection, w, h)
+}
+
 /// The renderer's engine in `form`, whatever the adapter's type.
 fn renderer_in(r: &Renderer, form: KernelForm) -> Renderer {
     Renderer::new(&r.engine().with_kernel_form(form)).expect("the renderer's pipelines compile")
@@ -825,21 +831,7 @@ fn both_culling_forms_draw_the_same_blocks_and_picture() {
         if case == 3 {
             scene.lines = lines_scene().lines;
         }
-        let dir = loop {
-            let d = [0; 3].map(|_| rng.int(-4, 4));
-            if d != [0; 3] {
-                break d;
-            }
-        };
-        let view_text = format!("{} {} {}", dir[0], dir[1], dir[2]);
-        let projection = if rng.int(0, 1) == 0 {
-            Projection::Orthographic
-        } else {
-            Projection::Perspective {
-                fov_y: rng.range(20.0, 50.0),
-            }
-        };
-        let (w, h) = (rng.int(120, 260) as u32, rng.int(90, 200) as u32);
+        let (view_text, projection, w, h) = random_view(&mut rng);
         let camera = scene
             .camera(&View::parse(&view_text).unwrap(), projection, w, h)
             .unwrap();

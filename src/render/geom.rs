@@ -39,6 +39,12 @@ pub(crate) fn reciprocal(cell: &[[f64; 3]; 3]) -> Option<[DVec3; 3]> {
     Some([b.cross(c) * s, c.cross(a) * s, a.cross(b) * s])
 }
 
+/// The world wave vector k = 2π Σ (h_i/λ) g_i of a periodic surface's term whose h is along
+/// the cell with reciprocal rows `recip`: its cosine is cos(k·(x − origin) + p).
+pub(crate) fn wave_vector(t: &crate::model::Term, recip: &[DVec3; 3]) -> DVec3 {
+    (0..3).map(|i| recip[i] * (t.h[i] / t.lambda)).sum::<DVec3>() * std::f64::consts::TAU
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

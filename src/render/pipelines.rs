@@ -188,15 +188,7 @@ impl Pipelines {
     pub fn new(engine: &Engine, layouts: &Layouts, variant: Variant) -> Result<Pipelines, GpuError> {
         let device = engine.device();
         let module = |stage: Stage| module(engine, stage.file(), shaders::source(stage, &variant), variant);
-        let [atoms_m, bonds_m, cull_m, lattice_m, mesh_m, post_m] = [
-            Stage::Atoms,
-            Stage::Bonds,
-            Stage::Cull,
-            Stage::Lattice,
-            Stage::Mesh,
-            Stage::Post,
-        ]
-        .map(module);
+        let [atoms_m, bonds_m, cull_m, lattice_m, mesh_m, post_m] = Stage::ALL.map(module);
         let (atoms_m, bonds_m, cull_m, lattice_m, mesh_m, post_m) =
             (atoms_m?, bonds_m?, cull_m?, lattice_m?, mesh_m?, post_m?);
         let color = |blend: Option<wgpu::BlendState>, write_mask| {

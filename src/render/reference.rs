@@ -294,7 +294,7 @@ impl Traced {
             .iter()
             .filter(|w| w.a != 0.0)
             .map(|w| {
-                let k = (0..3).map(|i| recip[i] * (w.h[i] / w.lambda)).sum::<DVec3>() * std::f64::consts::TAU;
+                let k = super::geom::wave_vector(w, &recip);
                 (w.a, k, w.p)
             })
             .collect();

@@ -38,8 +38,7 @@ pub enum Stage {
 }
 
 impl Stage {
-    /// Every stage (the shader tests validate each).
-    #[cfg(test)]
+    /// Every stage, in the order the pipelines compile them (the shader tests validate each).
     pub const ALL: [Stage; 6] = [
         Stage::Atoms,
         Stage::Bonds,

@@ -26,9 +26,8 @@ pub(crate) struct LatticeInfo {
     pub extent_hi: DVec3,
     /// Each basis site's fractional position and drawn radius, for the lattice walk.
     pub basis: Vec<(DVec3, f64)>,
-    /// Each basis bond's fractional ends (the far one shifted), the shift to its far atom's
-    /// cell, its radius and the drawn radii of its two atoms.
-    pub bond_ends: Vec<(DVec3, DVec3, [i32; 3], f64, [f64; 2])>,
+    /// Each basis bond's ends, for the lattice walk.
+    pub bond_ends: Vec<BondEnds>,
     /// The cells cut away.
     pub cut: Option<super::scene::CellBox>,
     /// The surface traced through the lattice's cells.
@@ -41,6 +40,19 @@ impl LatticeInfo {
     pub fn atoms(&self) -> u64 {
         self.sites as u64 * self.reps.iter().map(|&r| r as u64).product::<u64>()
     }
+}
+
+/// A basis bond as the lattice walk needs it.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BondEnds {
+    /// Fractional position of its near atom, and of its far atom (shifted into its cell).
+    pub a: DVec3,
+    pub b: DVec3,
+    /// The shift to the far atom's cell.
+    pub shift: [i32; 3],
+    pub radius: f64,
+    /// The drawn radii of its two atoms.
+    pub atom_radii: [f64; 2],
 }
 
 /// The scene's polylines on the device: a ball per point (drawn by the atoms' pipeline) and a
@@ -130,7 +142,13 @@ impl GpuScene {
                     grow(si.frac, style.bond_radius);
                     grow(fj, style.bond_radius);
                     let radius = |s: &crate::crystal::Site| style.radius(&c.kinds[s.kind]);
-                    bond_ends.push((v(si.frac), v(fj), b.shift, style.bond_radius, [radius(si), radius(sj)]));
+                    bond_ends.push(BondEnds {
+                        a: v(si.frac),
+                        b: v(fj),
+                        shift: b.shift,
+                        radius: style.bond_radius,
+                        atom_radii: [radius(si), radius(sj)],
+                    });
                     let color =
                         |kind: usize| linear4(style.bond_color.unwrap_or_else(|| style.color(&c.kinds[kind])).linear());
                     bond_data.push(uniforms::Bond {

@@ -54,9 +54,13 @@ pub(super) struct WalkPlan {
 /// The traced surface of `lattice` for the walk: its terms with world wave vectors (k =
 /// 2π Σ (h_i/λ) g_i over the reciprocal vectors g_i), the uniform's `trace` (level, the bound
 /// L = Σ |A|·|k| on |∇φ|, the stopping distance) and its cells; nothing without one.
-fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> (Vec<uniforms::TraceTerm>, [f32; 4], ([i32; 3], [i32; 3])) {
+fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> Traced {
     let Some(t) = &lattice.surface else {
-        return (Vec::new(), [0.0, 1.0, 1.0, 0.0], ([0; 3], [0; 3]));
+        return Traced {
+            terms: Vec::new(),
+            trace: [0.0, 1.0, 1.0, 0.0],
+            cells: ([0; 3], [0; 3]),
+        };
     };
     let mut bound = 0.0;
     let terms: Vec<_> = t
@@ -65,7 +69,7 @@ fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> (Vec<uniforms::TraceTerm
         .iter()
         .filter(|w| w.a != 0.0)
         .map(|w| {
-            let k = (0..3).map(|i| recip[i] * (w.h[i] / w.lambda)).sum::<DVec3>() * std::f64::consts::TAU;
+            let k = super::geom::wave_vector(w, recip);
             bound += w.a.abs() * k.length();
             uniforms::TraceTerm {
                 k: [k.x as f32, k.y as f32, k.z as f32, w.a as f32],
@@ -76,17 +80,25 @@ fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> (Vec<uniforms::TraceTerm
     // Steps end this close to the surface: far below a pixel at any size a cell is drawn.
     let volume = 1.0 / recip[0].dot(recip[1].cross(recip[2])).abs();
     let stop = 1e-4 * volume.cbrt();
-    let cells = (t.cells.lo.map(|x| x as i32), t.cells.hi.map(|x| x as i32));
-    (
+    Traced {
         terms,
-        [
+        trace: [
             t.surface.level as f32,
             bound.max(f64::MIN_POSITIVE) as f32,
             stop as f32,
             0.0,
         ],
-        cells,
-    )
+        cells: (t.cells.lo.map(|x| x as i32), t.cells.hi.map(|x| x as i32)),
+    }
+}
+
+/// What the walk's uniform and tables hold of a traced surface.
+struct Traced {
+    terms: Vec<uniforms::TraceTerm>,
+    /// Level, bound on |∇φ|, stopping distance.
+    trace: [f32; 4],
+    /// Its cells, [lo, hi).
+    cells: ([i32; 3], [i32; 3]),
 }
 
 /// The offsets o (from a cell to the cell holding an item) of an item whose fractional box,
@@ -137,7 +149,8 @@ pub(super) fn plan(
         }
     }
     let mut bonds = Vec::new();
-    for (i, &(a, b, shift, r, [ra, rb])) in lattice.bond_ends.iter().enumerate() {
+    for (i, e) in lattice.bond_ends.iter().enumerate() {
+        let (a, b, shift, r, [ra, rb]) = (e.a, e.b, e.shift, e.radius, e.atom_radii);
         // Only the part outside both atoms shows: the rest, caps included, lies inside a
         // sphere that is drawn (a bond is drawn only with both its atoms).
         let (pa, pb) = (
@@ -189,7 +202,11 @@ pub(super) fn plan(
         .map_or(([0; 3], [0; 3]), |c| (c.lo.map(|x| x as i32), c.hi.map(|x| x as i32)));
     let near_cut_lo = [0, 1, 2].map(|k| cut_lo[k] - o_hi[k]);
     let near_cut_hi = [0, 1, 2].map(|k| cut_hi[k] - o_lo[k]);
-    let (terms, trace, surface) = traced(lattice, &recip);
+    let Traced {
+        terms,
+        trace,
+        cells: surface,
+    } = traced(lattice, &recip);
     let to_world = DMat4::from_cols_array_2d(&camera.view_matrix(centre.to_array())).inverse();
     let v4 = |d: DVec3| d.as_vec3().extend(0.0).to_array();
     let i4 = |a: [i32; 3]| [a[0], a[1], a[2], 0];
