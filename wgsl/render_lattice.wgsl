@@ -7,11 +7,11 @@
 // with the number of atoms.
 //
 // Antialiasing: the central ray also tests every sphere and bond it meets widened and
-// narrowed by how far apart the pixel's sample rays can be. Where no outline comes that close
-// in front of the hit (most pixels), the hit covers every sample. On a sphere's outline each
-// sample is tested against the hit and the sphere in front whose outline it grazes, and the
-// samples that see neither walk on (one walk serves the later samples its sphere covers); on
-// a bond's or the traced surface's outline every sample walks. The fragment writes the mean of the samples' colours to those that hit.
+// narrowed by how far apart the pixel's sample rays can be, and notes where it passes close
+// to the traced surface or meets it edge on. Where no outline comes that close in front of
+// the hit (most pixels), the hit covers every sample. On an outline each sample's ray walks on
+// its own, each sphere or bond is shaded once per pixel (as the impostors shade), and the
+// fragment writes the mean of the samples' colours to those that hit.
 
 struct Walk {
     // View space to the scene's (centre-relative) world space.
@@ -98,29 +98,22 @@ fn vs_walk(@builtin(vertex_index) v: u32) -> WalkVary {
 }
 
 // The nearest hit of a ray (world space): distance, world normal, what it hit (a basis
-// site k ≥ 0, or −1 − (2·bond + half) for a half of a basis bond) and, for a sphere, its
-// world centre and radius (for a bond its start and −radius; 0 for the traced surface). With
-// `fat`: `edge`, the nearest distance at
-// which an outline passes within the sample spread of the ray (NONE if none); `front`, the
-// sphere nearest in front whose outline the ray grazes but misses (w = 0 if none), with what
-// it is and how far; `walk_samples`, whether a bond's or the traced surface's outline is
-// among them (then each sample walks). `t0`: where the
-// ray entered the walk's box.
+// site k ≥ 0, −1 − (2·bond + half) for a half of a basis bond, SURFACE_PLUS or SURFACE_MINUS)
+// and, for a sphere, its world centre and radius (for a bond its start and −radius; 0 for the
+// traced surface). With `fat`, `edge` is the nearest distance at which an outline passes
+// within the sample spread of the ray (NONE if none). `t0`: where the ray entered the walk's
+// box.
 struct Hit {
     t: f32,
     n: vec3<f32>,
     what: f32,
     sphere: vec4<f32>,
     edge: f32,
-    front: vec4<f32>,
-    front_what: f32,
-    front_t: f32,
-    walk_samples: bool,
     t0: f32,
 }
 
 fn no_hit() -> Hit {
-    return Hit(NONE, vec3<f32>(0.0), 0.0, vec4<f32>(0.0), NONE, vec4<f32>(0.0), 0.0, NONE, false, 0.0);
+    return Hit(NONE, vec3<f32>(0.0), 0.0, vec4<f32>(0.0), NONE, 0.0);
 }
 
 fn spread_at(t: f32) -> f32 {
@@ -174,17 +167,14 @@ fn trace_cell(u0: vec3<f32>, d: vec3<f32>, ta: f32, tb: f32, t0: f32) -> vec2<f3
     return vec2<f32>(NONE, nearest);
 }
 
-// Which spheres a walk found: the nearest hit and the nearest grazed outline in front, by
-// item and cell (−1: none); their normals and centres are made once, after the walk.
+// Which sphere a walk hit nearest, by item and cell (−1: none); its normal and centre are
+// made once, after the walk.
 struct Found {
     best: i32,
     best_cell: vec3<i32>,
-    front: i32,
-    front_cell: vec3<i32>,
 }
 
-// What the sphere tests carry from one to the next (by value: lavapipe's compiler does not
-// take pointers to structs as function arguments well).
+// What the sphere tests carry from one to the next, passed and returned by value.
 struct State {
     hit: Hit,
     found: Found,
@@ -226,13 +216,7 @@ fn test_sphere(
         let outer = r + sp;
         let inner_r = max(r - sp, 0.0);
         if (miss <= outer * outer && miss > inner_r * inner_r) {
-            let near = -b - outer;
-            s.hit.edge = min(s.hit.edge, near);
-            if (miss > r * r && near < s.hit.front_t) {
-                s.hit.front_t = near;
-                s.found.front = i;
-                s.found.front_cell = cell;
-            }
+            s.hit.edge = min(s.hit.edge, -b - outer);
         }
     }
     return s;
@@ -271,7 +255,6 @@ fn test_bond(
         }
         if (hit_cylinder(ray, pa, pb, max(r - sp, 0.0)).t <= 0.0) {
             hit.edge = min(hit.edge, wide.t);
-            hit.walk_samples = true;
         }
     }
     let h = hit_cylinder(ray, pa, pb, r);
@@ -338,9 +321,9 @@ fn walk_ray(rv: Ray, fat: bool) -> Hit {
     var cell = clamp(vec3<i32>(floor(first)), walk.lo.xyz, walk.hi.xyz - vec3<i32>(1));
     var next = (vec3<f32>(cell) + select(vec3<f32>(0.0), vec3<f32>(1.0), up) - first) * inv;
     let delta = abs(inv);
-    // The nearest hit and the nearest grazed outline in front, by item and cell; their
-    // normals and centres are made once, after the walk.
-    var found = Found(-1, cell, -1, cell);
+    // The nearest sphere hit, by item and cell; its normal and centre are made once, after
+    // the walk.
+    var found = Found(-1, cell);
     var enter = 0.0;
     for (var n = 0u; n < walk.counts.z; n = n + 1u) {
         let exit = min(next.x, min(next.y, next.z));
@@ -356,16 +339,14 @@ fn walk_ray(rv: Ray, fat: bool) -> Hit {
             let traced = trace_cell(oc0, d, max(enter, 0.0), min(min(exit, span), hit.t), t_in);
             let ts = traced.x;
             // Outlines of the surface: a ray that passed within the spread, or meets the
-            // surface nearly edge on, has its samples walk.
+            // surface nearly edge on, is an outline.
             if (fat && traced.y < sp) {
                 hit.edge = min(hit.edge, max(enter, 0.0));
-                hit.walk_samples = true;
             }
             if (ts < hit.t) {
                 let g = traced_grad(oc0 + ts * d);
                 if (fat && abs(dot(g, d)) < GRAZING * length(g)) {
                     hit.edge = min(hit.edge, ts);
-                    hit.walk_samples = true;
                 }
                 // The side that faces the ray.
                 let plus = dot(g, d) < 0.0;
@@ -402,14 +383,8 @@ fn walk_ray(rv: Ray, fat: bool) -> Hit {
         hit.what = f32(e.at.w);
         hit.sphere = vec4<f32>(c, e.centre.w);
     }
-    if (found.front >= 0) {
-        let e = spheres[u32(found.front)];
-        hit.front = vec4<f32>(lattice_point(vec3<f32>(found.front_cell)) + e.centre.xyz, e.centre.w);
-        hit.front_what = f32(e.at.w);
-    }
     hit.t = hit.t + t_in;
     hit.edge = hit.edge + t_in;
-    hit.front_t = hit.front_t + t_in;
     hit.t0 = t_in;
     return hit;
 }
