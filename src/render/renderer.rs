@@ -38,15 +38,18 @@ pub enum Antialias {
 /// How a [`Lattice`](super::Lattice) is drawn.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LatticeDraw {
-    /// The lattice walk, unless a cell would test over
-    /// [`MAX_WALK_ENTRIES`](super::MAX_WALK_ENTRIES) spheres and bonds (radii of many cells).
+    /// The lattice walk for a lattice without bonds; with bonds, instances (on outlines of
+    /// bonds a pixel or two thin the walk's 4× MSAA is not yet held to the reference as the
+    /// instances are). A lattice with a traced surface is always walked.
     #[default]
     Auto,
     /// The lattice walk: a ray per pixel walks the cells it crosses and tests only the basis
-    /// that reaches into them, so the cost follows the pixels, not the atoms (falls back to
-    /// instances where `Auto` does).
+    /// that reaches into them, so the cost follows the pixels, not the atoms. A basis that
+    /// reaches over more cells than the walk holds ([`MAX_WALK_ENTRIES`](super::MAX_WALK_ENTRIES)
+    /// spheres per cell: radii of many cells) is drawn as instances instead.
     Walk,
-    /// Instanced impostors, a quad per atom and a box per bond, with occlusion culling.
+    /// Instanced impostors, a quad per atom and a box per bond, with occlusion culling (a
+    /// lattice with a traced surface is walked all the same: the instances cannot draw it).
     Instanced,
 }
 
