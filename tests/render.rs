@@ -535,6 +535,10 @@ fn the_lattice_walk_draws_what_the_instances_draw() {
                 ..RenderSettings::new(w, h)
             };
             let (image, _) = r.render(&plain_gpu, &camera, &settings).unwrap();
+            save(
+                &difference(&image, &cpu),
+                &format!("walk_{case}_{draw:?}_reference_diff"),
+            );
             let d = diff(&image, &cpu);
             eprintln!(
                 "{what}, {draw:?}: rms {:.3}, {:.3}% over 8 levels",

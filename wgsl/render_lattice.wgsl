@@ -419,6 +419,9 @@ fn fs_walk(in: WalkVary) -> ImpostorOut {
     var sum = vec3<f32>(0.0);
     var depth = 1.0;
     mask = 0u;
+    // The central ray in world space from where it entered the walk's box, for f32's sake.
+    let cd = (walk.to_world * vec4<f32>(centre.d, 0.0)).xyz;
+    let centre_w = Ray((walk.to_world * vec4<f32>(centre.o, 1.0)).xyz + cd * h.t0, cd);
     var keys: array<vec4<f32>, SAMPLES>;
     var colors: array<vec3<f32>, SAMPLES>;
     var known = 0u;
@@ -444,6 +447,14 @@ fn fs_walk(in: WalkVary) -> ImpostorOut {
         }
         if (c.x < 0.0) {
             c = color_of(rs, hs.what, hs.n);
+            // A sphere the central ray meets too (behind the central hit) is shaded there.
+            if (hs.sphere.w > 0.0 && h.t < NONE) {
+                let oc = centre_w.o - hs.sphere.xyz;
+                let tc = hit_sphere(Ray(oc, centre_w.d), vec3<f32>(0.0), hs.sphere.w);
+                if (tc > 0.0) {
+                    c = color_of(centre, hs.what, (oc + tc * centre_w.d) / hs.sphere.w);
+                }
+            }
             if (hs.sphere.w != 0.0 && known < SAMPLES) {
                 keys[known] = hs.sphere;
                 colors[known] = c;
