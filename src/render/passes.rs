@@ -70,9 +70,7 @@ impl Renderer {
             },
             Background::Transparent => wgpu::Color::TRANSPARENT,
         };
-        // A lattice the walk draws needs no culling: it costs the pixels, not the atoms.
-        self.walk = self.walk_bind(scene, camera, settings, p)?;
-        t.lattice_walk = self.walk.is_some();
+        // A lattice the walk draws (planned in `Renderer::begin`) needs no culling.
         let instanced = scene.lattice.as_ref().filter(|_| self.walk.is_none());
         let cull = Culling::new(instanced, camera, settings.cull);
         t.add("plan", start.elapsed());

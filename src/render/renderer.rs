@@ -133,7 +133,7 @@ pub struct Renderer {
     pub(super) post_pipelines: Vec<(Variant, wgpu::TextureFormat, wgpu::RenderPipeline)>,
     /// The caller's target while [`Renderer::render_to`] draws.
     pub(super) output: Option<Output>,
-    /// The lattice walk's bind group and pipeline while a tile that walks its lattice draws.
+    /// The lattice walk's bind group and pipeline while a render that walks its lattice draws.
     pub(super) walk: Option<(wgpu::BindGroup, wgpu::RenderPipeline)>,
     /// Walk pipelines with a basis baked in: (variant, the bytes of its spheres and bonds,
     /// pipeline), the last few.
@@ -379,21 +379,7 @@ impl Renderer {
         camera: &Camera,
         settings: &RenderSettings,
     ) -> Result<(Image, Timings), RenderError> {
-        let mut t = Timings {
-            adapter: self.engine.adapter_info().name.clone(),
-            ..Timings::default()
-        };
-        t.atoms_total = scene.atoms();
-        let variant = self.variant(settings.antialias);
-        let p = t.time("pipelines", || self.pipelines_for(variant))?;
-        let start = Instant::now();
-        let guard = if matches!(scene.depth_cue, DepthCue::Ssao { .. }) {
-            AO_MAX_PIXELS
-        } else {
-            0
-        };
-        let limit = self.engine.limits().max_texture_dimension_2d;
-        let tiles = plan::tiles(settings.width, settings.height, limit, settings.tile, variant.ss, guard)?;
+        let (mut t, p, tiles, start) = self.begin(scene, camera, settings, settings.tile)?;
         let mut image = Image {
             width: settings.width,
             height: settings.height,
@@ -414,9 +400,42 @@ impl Renderer {
         }
         report.finish(n);
         self.progress = sink;
+        self.walk = None;
         result?;
         t.tiles = n as u32;
         Ok((image, t))
+    }
+
+    /// What every render starts with: the timings, the pipelines of the antialiasing asked
+    /// for (their index), the tiles (of at most `tile` pixels a side), and for a lattice the
+    /// walk drawing it (planned once for the camera, kept in `self.walk` for every tile); the
+    /// instant the planning began, for the "plan" stage.
+    fn begin(
+        &mut self,
+        scene: &GpuScene,
+        camera: &Camera,
+        settings: &RenderSettings,
+        tile: Option<u32>,
+    ) -> Result<(Timings, usize, plan::TilePlan, Instant), RenderError> {
+        let mut t = Timings {
+            adapter: self.engine.adapter_info().name.clone(),
+            ..Timings::default()
+        };
+        t.atoms_total = scene.atoms();
+        let variant = self.variant(settings.antialias);
+        let p = t.time("pipelines", || self.pipelines_for(variant))?;
+        let start = Instant::now();
+        let guard = if matches!(scene.depth_cue, DepthCue::Ssao { .. }) {
+            AO_MAX_PIXELS
+        } else {
+            0
+        };
+        let limit = self.engine.limits().max_texture_dimension_2d;
+        let tiles = plan::tiles(settings.width, settings.height, limit, tile, variant.ss, guard)?;
+        // A lattice the walk draws needs no culling: it costs the pixels, not the atoms.
+        self.walk = self.walk_bind(scene, camera, settings, p)?;
+        t.lattice_walk = self.walk.is_some();
+        Ok((t, p, tiles, start))
     }
 
     /// The format of a caller's depth buffer for [`Renderer::render_to`].
@@ -449,21 +468,9 @@ impl Renderer {
         settings: &RenderSettings,
         target: RenderTarget<'_>,
     ) -> Result<Timings, RenderError> {
-        let mut t = Timings {
-            adapter: self.engine.adapter_info().name.clone(),
-            ..Timings::default()
-        };
-        t.atoms_total = scene.atoms();
-        let variant = self.variant(settings.antialias);
-        let p = t.time("pipelines", || self.pipelines_for(variant))?;
-        let start = Instant::now();
-        let guard = if matches!(scene.depth_cue, DepthCue::Ssao { .. }) {
-            AO_MAX_PIXELS
-        } else {
-            0
-        };
+        let (mut t, p, tiles, start) = self.begin(scene, camera, settings, None)?;
+        let variant = self.pipelines[p].variant;
         let limit = self.engine.limits().max_texture_dimension_2d;
-        let tiles = plan::tiles(settings.width, settings.height, limit, None, variant.ss, guard)?;
         let [tile] = tiles.tiles[..] else {
             return Err(RenderError::Target(format!(
                 "a {}×{} image takes {} tiles on this device (largest texture {limit}); draw at most {}×{} \
@@ -485,6 +492,7 @@ impl Renderer {
         });
         let result = self.draw_tile(p, scene, camera, settings, &tile, &mut t);
         self.output = None;
+        self.walk = None;
         result?;
         t.tiles = 1;
         Ok(t)
