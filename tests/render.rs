@@ -272,21 +272,21 @@ fn diff(a: &Image, b: &Image) -> Diff {
 /// each against the CPU reference.
 fn assert_matches_reference(r: &mut Renderer, scene: &Scene, camera: &Camera, settings: &RenderSettings, name: &str) {
     let gpu_scene = r.upload(scene).unwrap();
-    // The reference takes the antialiasing the device gave (MSAA becomes supersampling on GL).
-    let cpu = reference::ray_cast(
-        scene,
-        camera,
-        &RenderSettings {
-            antialias: r.antialias(settings.antialias),
-            ..*settings
-        },
-    );
-    save(&cpu, &format!("{name}_cpu"));
     for (draw, path) in [(LatticeDraw::Walk, "walk"), (LatticeDraw::Instanced, "instanced")] {
         let settings = RenderSettings {
             lattice: draw,
             ..*settings
         };
+        // The reference takes the antialiasing the device gave (MSAA becomes supersampling on
+        // GL), and draws the lattice as asked (its samples' depths follow the path).
+        let cpu = reference::ray_cast(
+            scene,
+            camera,
+            &RenderSettings {
+                antialias: r.antialias(settings.antialias),
+                ..settings
+            },
+        );
         let (gpu, t) = r.render(&gpu_scene, camera, &settings).unwrap();
         // Only the walk draws a traced surface: such a lattice is walked however asked.
         let walked = scene
@@ -295,6 +295,7 @@ fn assert_matches_reference(r: &mut Renderer, scene: &Scene, camera: &Camera, se
             .is_some_and(|l| draw == LatticeDraw::Walk || l.surface.is_some());
         assert_eq!(t.lattice_walk, walked, "{name}: which path drew");
         let name = format!("{name}_{path}");
+        save(&cpu, &format!("{name}_cpu"));
         save(&gpu, &format!("{name}_gpu"));
         save(&difference(&gpu, &cpu), &format!("{name}_diff"));
         let d = diff(&gpu, &cpu);
@@ -471,7 +472,7 @@ fn the_lattice_walk_draws_what_the_instances_draw() {
                 } else {
                     DepthCue::None
                 },
-                bond_radius: 0.45,
+                bond_radius: rng.range(0.2, 0.45),
                 ..Style::default()
             },
         };
@@ -480,61 +481,29 @@ fn the_lattice_walk_draws_what_the_instances_draw() {
             .camera(&View::parse(&view_text).unwrap(), projection, w, h)
             .unwrap();
         let what = format!(
-            "case {case} (CAND_TEST_SEED={s}): {} sites, {} bonds, {reps:?} cells, view {view_text}, \
-             {projection:?}, {w}×{h}",
+            "case {case} (CAND_TEST_SEED={s}): {} sites, {} bonds of radius {:.2}, {reps:?} cells, view \
+             {view_text}, {projection:?}, {w}×{h}",
             crystal.sites.len(),
-            scene.lattice.as_ref().unwrap().bonds.len()
+            scene.lattice.as_ref().unwrap().bonds.len(),
+            scene.style.bond_radius
         );
         eprintln!("{what}");
-        // Both paths against the reference (the depth cue aside). With bonds, what Auto draws
-        // (the instances): bonds thinner than these (a pixel or two) differ in their outlines'
-        // 4× coverage between f32 on the device and f64 in the reference, and the walk's bond
-        // outlines are not yet held to it (see `LatticeDraw::Auto`; small_scene's are, above).
+        // Both paths against the reference (the depth cue aside).
         let mut plain = scene.clone();
         plain.style.depth_cue = DepthCue::None;
-        if bonded {
-            let gpu_scene = r.upload(&plain).unwrap();
-            let cpu = reference::ray_cast(&plain, &camera, &RenderSettings::new(w, h));
-            {
-                let draw = LatticeDraw::Auto;
-                let settings = RenderSettings {
-                    lattice: draw,
-                    ..RenderSettings::new(w, h)
-                };
-                let (image, t) = r.render(&gpu_scene, &camera, &settings).unwrap();
-                assert_eq!(
-                    t.lattice_walk,
-                    draw == LatticeDraw::Walk,
-                    "{what}: auto draws bonds as instances"
-                );
-                let d = diff(&image, &cpu);
-                eprintln!(
-                    "{what}, {draw:?}: rms {:.3}, {:.3}% over 8 levels",
-                    d.rms,
-                    100.0 * d.over8
-                );
-                assert!(
-                    d.rms <= 2.0 && d.over8 <= 0.01,
-                    "{what}, {draw:?}: against the reference: rms {:.3} (bound 2), {:.2}% over 8 levels (bound 1%), \
-                     first at {:?}",
-                    d.rms,
-                    100.0 * d.over8,
-                    d.first
-                );
-            }
-            continue;
-        }
-        // The walk to the reference's usual bound; the instances, whose impostors of spheres
-        // that overlap (random sites can nearly coincide) may order differently in f32, to a
-        // looser one.
+        // The walk (what Auto draws) to the reference's usual bound; the instances, whose
+        // impostors of spheres that overlap (random sites can nearly coincide) may order
+        // differently in f32, and whose 4× coverage of bonds a pixel or two thin differs
+        // between f32 and f64, to a looser one.
         let plain_gpu = r.upload(&plain).unwrap();
-        let cpu = reference::ray_cast(&plain, &camera, &RenderSettings::new(w, h));
-        for (draw, bound) in [(LatticeDraw::Walk, (2.0, 0.01)), (LatticeDraw::Instanced, (3.0, 0.03))] {
+        for (draw, bound) in [(LatticeDraw::Auto, (2.0, 0.01)), (LatticeDraw::Instanced, (3.0, 0.03))] {
             let settings = RenderSettings {
                 lattice: draw,
                 ..RenderSettings::new(w, h)
             };
-            let (image, _) = r.render(&plain_gpu, &camera, &settings).unwrap();
+            let cpu = reference::ray_cast(&plain, &camera, &settings);
+            let (image, t) = r.render(&plain_gpu, &camera, &settings).unwrap();
+            assert_eq!(t.lattice_walk, draw == LatticeDraw::Auto, "{what}: which path drew");
             save(
                 &difference(&image, &cpu),
                 &format!("walk_{case}_{draw:?}_reference_diff"),
@@ -556,7 +525,14 @@ fn the_lattice_walk_draws_what_the_instances_draw() {
                 d.first
             );
         }
-        // With the depth cue, the walk against the instances (to the instances' bound).
+        // With the depth cue, the walk against the instances (to the instances' bound), for
+        // lattices without bonds: where bonds meet atoms the two differ by design under 4×
+        // MSAA (each sample's own depth in the walk, the shaded point's for an impostor; each
+        // matches its own reference above), and even one sample per pixel picks between a
+        // bond and its atom by the depth buffer's precision in perspective.
+        if bonded {
+            continue;
+        }
         let gpu_scene = r.upload(&scene).unwrap();
         let mut images = Vec::new();
         for draw in [LatticeDraw::Walk, LatticeDraw::Instanced] {

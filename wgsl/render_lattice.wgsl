@@ -3,15 +3,18 @@
 // (3D DDA over the cell grid, in fractional coordinates, clipped to the walk's box) and tests
 // only the basis spheres and bonds that reach into each cell (src/render/walk.rs lists them,
 // as offsets to the cell that holds each). It stops at the first cell whose far side lies
-// beyond the nearest hit, so its cost grows with the cells a ray crosses before it hits, not
-// with the number of atoms.
+// beyond the nearest hit (at every sample of the pixel), so its cost grows with the cells a
+// ray crosses before it hits, not with the number of atoms.
 //
-// Antialiasing: the central ray also tests every sphere and bond it meets widened and
-// narrowed by how far apart the pixel's sample rays can be, and notes where it passes close
-// to the traced surface or meets it edge on. Where no outline comes that close in front of
-// the hit (most pixels), the hit covers every sample. On an outline each sample's ray walks on
-// its own, each sphere or bond is shaded once per pixel (as the impostors shade), and the
-// fragment writes the mean of the samples' colours to those that hit.
+// Antialiasing: each sample sees its own nearest hit. The central ray also tests every
+// sphere and bond it meets widened and narrowed by how far apart the pixel's sample rays can
+// be, notes where it passes close to the traced surface or meets it edge on, bounds how far
+// the depth of each surface it meets can move over the samples, and tests a ball round each
+// end of a bond (where it meets its atom). Where no outline comes that close in front of the
+// hit and nothing else it meets can come in front of the hit at another sample (most
+// pixels), the hit covers every sample. Elsewhere each sample's ray walks on its own, each
+// sphere or bond is shaded once per pixel (as the impostors shade), and the fragment writes
+// the mean of the samples' colours to those that hit.
 
 struct Walk {
     // View space to the scene's (centre-relative) world space.
@@ -43,7 +46,8 @@ struct Walk {
     // visits; w: the traced surface's terms (0: none).
     counts: vec4<u32>,
     // x: how far apart sample rays can be, per unit of distance (perspective) or outright
-    // (orthographic).
+    // (orthographic); y: 1 where spheres may meet each other or the traced surface (only
+    // then can a sphere come in front of another hit at another sample), else 0.
     spread: vec4<f32>,
 }
 
@@ -76,6 +80,8 @@ struct TraceTerm {
 }
 @group(0) @binding(8) var<uniform> trace_terms: array<TraceTerm, MAX_TRACED_TERMS>;
 
+// The `id` of a hit on the traced surface (see `Hit`).
+const SURFACE_ID: i32 = -2147483647;
 // What a hit on the traced surface's + and − sides is (see `Hit`).
 const SURFACE_PLUS: f32 = 1.0e30;
 const SURFACE_MINUS: f32 = -1.0e30;
@@ -98,22 +104,64 @@ fn vs_walk(@builtin(vertex_index) v: u32) -> WalkVary {
 }
 
 // The nearest hit of a ray (world space): distance, world normal, what it hit (a basis
-// site k ≥ 0, −1 − (2·bond + half) for a half of a basis bond, SURFACE_PLUS or SURFACE_MINUS)
-// and, for a sphere, its world centre and radius (for a bond its start and −radius; 0 for the
-// traced surface). With `fat`, `edge` is the nearest distance at which an outline passes
-// within the sample spread of the ray (NONE if none). `t0`: where the ray entered the walk's
-// box.
+// site k ≥ 0, −1 − (2·bond + half) for a half of a basis bond, SURFACE_PLUS or
+// SURFACE_MINUS) and, for a sphere, its world centre and radius (for a bond its start and
+// −radius, with its end and the fraction where its colours change in `end`; 0 for the
+// traced surface). With `fat`: `edge` is the nearest distance at which an outline passes
+// within the sample spread of the ray, or at which something other than the hit may lie at
+// another sample (NONE if none); the hit's own depth lies in [low, high] at every sample
+// that meets what it hit (low = high = t without `fat`); `id` tells the hit from the same
+// sphere or bond tested again in another cell (the cell holding it and its site, or
+// −1 − its bond). `t0`: where the ray entered the walk's box.
 struct Hit {
     t: f32,
     n: vec3<f32>,
     what: f32,
     sphere: vec4<f32>,
+    end: vec4<f32>,
     edge: f32,
+    low: f32,
+    high: f32,
+    id: vec4<i32>,
     t0: f32,
 }
 
 fn no_hit() -> Hit {
-    return Hit(NONE, vec3<f32>(0.0), 0.0, vec4<f32>(0.0), NONE, 0.0);
+    let none = vec4<f32>(0.0);
+    return Hit(NONE, vec3<f32>(0.0), 0.0, none, none, NONE, NONE, NONE, vec4<i32>(0, 0, 0, SURFACE_ID), 0.0);
+}
+
+// A hit at distance t on `id` whose depth lies within ±e over the samples: the nearest so
+// far, unless it is the same, becomes something that may lie in front at another sample.
+fn nearer(h0: Hit, t: f32, e: f32, id: vec4<i32>) -> Hit {
+    var h = h0;
+    if (any(id != h.id)) {
+        h.edge = min(h.edge, h.low);
+    }
+    h.id = id;
+    h.t = t;
+    h.low = t - e;
+    h.high = t + e;
+    return h;
+}
+
+// How far the depth of a round section of radius r, met by a ray that misses its centre by
+// m, moves for rays up to sp aside: t = b − √(r² − m²) changes by at most
+// sp·(m + sp)/√(r² − (m + sp)²). Rays that can leave the section (an outline, which the
+// widened and narrowed tests catch) give 0.
+fn round_spread(m: f32, r: f32, sp: f32) -> f32 {
+    let mm = m + sp;
+    if (mm >= r) {
+        return 0.0;
+    }
+    return sp * mm / sqrt(r * r - mm * mm);
+}
+
+// A hit at t whose depth moves by `e` over the samples, on a primitive of radius r: a spread
+// over r is as good as an outline, at t − r (x), and the hit then counts with no spread (y),
+// so that the central walk need not go on past it.
+fn spread_or_outline(t: f32, e: f32, r: f32) -> vec2<f32> {
+    return select(vec2<f32>(NONE, e), vec2<f32>(t - r, 0.0), e > r);
 }
 
 fn spread_at(t: f32) -> f32 {
@@ -182,7 +230,8 @@ struct State {
 
 // Tests item `i` of the walk's spheres, centre `c` (relative to the corner of `cell`, whose
 // offset from the ray's origin is `oc0`) and radius `c.w`, held by the cell at offset
-// `at.xyz`; `inner`: every item of the cell belongs to the lattice. Returns `st` updated.
+// `at.xyz`, of basis site `at.w`; `inner`: every item of the cell belongs to the lattice.
+// Returns `st` updated.
 fn test_sphere(
     cell: vec3<i32>,
     oc0: vec3<f32>,
@@ -191,12 +240,12 @@ fn test_sphere(
     fat: bool,
     inner: bool,
     c: vec4<f32>,
-    at: vec3<i32>,
+    at: vec4<i32>,
     i: i32,
     st: State,
 ) -> State {
     var s = st;
-    if (!inner && !in_lattice(cell + at)) {
+    if (!inner && !in_lattice(cell + at.xyz)) {
         return s;
     }
     let oc = oc0 - c.xyz;
@@ -205,11 +254,21 @@ fn test_sphere(
     let r = c.w;
     if (miss <= r * r) {
         let t = -b - sqrt(r * r - miss);
-        if (t > 0.0 && t < s.hit.t) {
-            s.hit.t = t;
-            s.hit.what = 0.0;
-            s.found.best = i;
-            s.found.best_cell = cell;
+        if (t > 0.0) {
+            let meets = fat && walk.spread.y > 0.0;
+            let round = select(0.0, round_spread(sqrt(max(miss, 0.0)), r, sp), meets);
+            let spread = spread_or_outline(t, round, r);
+            let e = spread.y;
+            s.hit.edge = min(s.hit.edge, spread.x);
+            let id = vec4<i32>(cell + at.xyz, at.w);
+            if (t < s.hit.t) {
+                s.hit = nearer(s.hit, t, e, id);
+                s.hit.what = 0.0;
+                s.found.best = i;
+                s.found.best_cell = cell;
+            } else if (any(id != s.hit.id)) {
+                s.hit.edge = min(s.hit.edge, t - e);
+            }
         }
     }
     if (fat) {
@@ -249,6 +308,15 @@ fn test_bond(
     let pb = corner + b.xyz;
     let r = a.w;
     if (fat) {
+        // Where the bond meets its atoms: a ball round each end holds the rim.
+        for (var end = 0; end < 2; end = end + 1) {
+            let oc = o - select(pa, pb, end == 1);
+            let q = dot(oc, d);
+            let miss = dot(oc, oc) - q * q;
+            if (miss <= (r + sp) * (r + sp)) {
+                hit.edge = min(hit.edge, -q - (r + sp));
+            }
+        }
         let wide = hit_cylinder(ray, pa, pb, r + sp);
         if (wide.t <= 0.0) {
             return hit;
@@ -258,18 +326,46 @@ fn test_bond(
         }
     }
     let h = hit_cylinder(ray, pa, pb, r);
-    if (h.t > 0.0 && h.t < hit.t) {
+    if (h.t <= 0.0) {
+        return hit;
+    }
+    // The depth's spread over the samples (see `round_spread`), in the section across the
+    // axis: there the ray runs sin θ per unit, misses the axis by m, and a sample ray sp aside
+    // starts up to sp·|cos θ|/sin θ further along.
+    var e = 0.0;
+    if (fat) {
+        let axis = normalize(pb - pa);
+        let cos_t = abs(dot(d, axis));
+        let sin_t = sqrt(max(1.0 - cos_t * cos_t, 0.0));
+        let across = dot(h.n, d - dot(d, axis) * axis) / max(sin_t, 1e-6);
+        let m = r * sqrt(max(1.0 - across * across, 0.0));
+        let sin_m = max(sin_t, 1e-6);
+        let spread = spread_or_outline(h.t, (sp * cos_t / sin_m + round_spread(m, r, sp)) / sin_m, r);
+        e = spread.y;
+        hit.edge = min(hit.edge, spread.x);
+    }
+    let id = vec4<i32>(cell + at.xyz, -1 - at.w);
+    if (h.t >= hit.t) {
+        if (any(id != hit.id)) {
+            hit.edge = min(hit.edge, h.t - e);
+        }
+    } else {
         let half = select(1u, 0u, h.s < b.w);
-        hit.t = h.t;
+        hit = nearer(hit, h.t, e, id);
         hit.n = h.n;
         hit.what = -1.0 - f32(2u * u32(at.w) + half);
         // A bond is known by its start (w < 0), so that a pixel shades it once.
         hit.sphere = vec4<f32>(pa, -r);
+        hit.end = vec4<f32>(pb, b.w);
     }
     return hit;
 }
 
 //@TEST_BONDS
+
+// Whether the walk may meet bonds (false where none are baked in: the fragment shader then
+// carries no code for them).
+//@HAS_BONDS
 
 //@TRACED
 
@@ -336,29 +432,43 @@ fn walk_ray(rv: Ray, fat: bool) -> Hit {
         hit = test_bonds(cell, corner, entry, d, sp, fat, inner, tested.hit);
         found = tested.found;
         if (walk.counts.w > 0u && in_box(cell, walk.surface_lo, walk.surface_hi)) {
-            let traced = trace_cell(oc0, d, max(enter, 0.0), min(min(exit, span), hit.t), t_in);
+            // Up to where the hit may lie at another sample: a crossing there may show in front.
+            let traced = trace_cell(oc0, d, max(enter, 0.0), min(min(exit, span), hit.high), t_in);
             let ts = traced.x;
             // Outlines of the surface: a ray that passed within the spread, or meets the
             // surface nearly edge on, is an outline.
             if (fat && traced.y < sp) {
                 hit.edge = min(hit.edge, max(enter, 0.0));
             }
-            if (ts < hit.t) {
+            if (ts < NONE) {
                 let g = traced_grad(oc0 + ts * d);
-                if (fat && abs(dot(g, d)) < GRAZING * length(g)) {
+                let cos_n = dot(g, d) / max(length(g), 1e-30);
+                // Over the samples the crossing moves by up to sp·tan of the angle between
+                // the ray and the normal (it matters only where spheres meet the surface:
+                // apart, they keep their order); nearly edge on, it is an outline.
+                var e = 0.0;
+                if (fat && abs(cos_n) < GRAZING) {
                     hit.edge = min(hit.edge, ts);
+                } else if (fat && walk.spread.y > 0.0) {
+                    e = sp * sqrt(1.0 - cos_n * cos_n) / abs(cos_n);
                 }
-                // The side that faces the ray.
-                let plus = dot(g, d) < 0.0;
-                hit.t = ts;
-                hit.n = select(-g, g, plus) / max(length(g), 1e-30);
-                hit.what = select(SURFACE_MINUS, SURFACE_PLUS, plus);
-                hit.sphere = vec4<f32>(0.0);
-                found.best = -1;
+                if (ts >= hit.t) {
+                    // Behind the hit, but it may lie in front at another sample.
+                    hit.edge = min(hit.edge, ts - e);
+                } else {
+                    // The side that faces the ray.
+                    let plus = cos_n < 0.0;
+                    hit = nearer(hit, ts, e, vec4<i32>(0, 0, 0, SURFACE_ID));
+                    hit.n = select(-g, g, plus) / max(length(g), 1e-30);
+                    hit.what = select(SURFACE_MINUS, SURFACE_PLUS, plus);
+                    hit.sphere = vec4<f32>(0.0);
+                    found.best = -1;
+                }
             }
         }
         enter = exit;
-        if (hit.t <= exit || exit >= span) {
+        // Past the cell, nothing can lie in front of the hit, at any sample.
+        if (hit.high <= exit || exit >= span) {
             break;
         }
         if (next.x <= next.y && next.x <= next.z) {
@@ -385,8 +495,17 @@ fn walk_ray(rv: Ray, fat: bool) -> Hit {
     }
     hit.t = hit.t + t_in;
     hit.edge = hit.edge + t_in;
+    hit.low = hit.low + t_in;
+    hit.high = hit.high + t_in;
     hit.t0 = t_in;
     return hit;
+}
+
+// What a hit is known by, so that a pixel shades each sphere or bond once: a sphere by its
+// centre and radius, a bond by its midpoint and −radius (bonds can share their start: a
+// thick bond from a small atom starts at the atom's centre); w = 0 for the traced surface.
+fn key_of(h: Hit) -> vec4<f32> {
+    return select(h.sphere, vec4<f32>(0.5 * (h.sphere.xyz + h.end.xyz), h.sphere.w), h.sphere.w < 0.0);
 }
 
 // The encoded colour of base colour `what` with world normal `n`, seen along the view-space
@@ -402,7 +521,7 @@ fn fs_walk(in: WalkVary) -> ImpostorOut {
     var out: ImpostorOut;
     var mask = (1u << SAMPLES) - 1u;
     let h = walk_ray(centre, SAMPLES > 1u);
-    if (h.edge > h.t || SAMPLES == 1u) {
+    if (h.edge > h.high || SAMPLES == 1u) {
         // Every sample sees the central hit.
         if (h.t >= NONE) {
             discard;
@@ -426,7 +545,7 @@ fn fs_walk(in: WalkVary) -> ImpostorOut {
     var colors: array<vec3<f32>, SAMPLES>;
     var known = 0u;
     if (h.t < NONE && h.sphere.w != 0.0) {
-        keys[0] = h.sphere;
+        keys[0] = key_of(h);
         colors[0] = color_of(centre, h.what, h.n);
         known = 1u;
     }
@@ -437,9 +556,10 @@ fn fs_walk(in: WalkVary) -> ImpostorOut {
             continue;
         }
         var c = vec3<f32>(-1.0);
-        if (hs.sphere.w != 0.0) {
+        let key = key_of(hs);
+        if (key.w != 0.0) {
             for (var k = 0u; k < known; k = k + 1u) {
-                let same = keys[k].w == hs.sphere.w && distance(keys[k].xyz, hs.sphere.xyz) < 1e-3 * abs(hs.sphere.w);
+                let same = keys[k].w == key.w && distance(keys[k].xyz, key.xyz) < 1e-3 * abs(key.w);
                 if (same) {
                     c = colors[k];
                 }
@@ -447,16 +567,29 @@ fn fs_walk(in: WalkVary) -> ImpostorOut {
         }
         if (c.x < 0.0) {
             c = color_of(rs, hs.what, hs.n);
-            // A sphere the central ray meets too (behind the central hit) is shaded there.
+            // A sphere or bond the central ray meets too (behind the central hit) is shaded
+            // there; a bond as the impostors draw it, from atom to atom (the parts hidden in
+            // its atoms follow from its length and where its colours change).
             if (hs.sphere.w > 0.0 && h.t < NONE) {
                 let oc = centre_w.o - hs.sphere.xyz;
                 let tc = hit_sphere(Ray(oc, centre_w.d), vec3<f32>(0.0), hs.sphere.w);
                 if (tc > 0.0) {
                     c = color_of(centre, hs.what, (oc + tc * centre_w.d) / hs.sphere.w);
                 }
+            } else if (HAS_BONDS && hs.sphere.w < 0.0 && h.t < NONE) {
+                let m = u32(-1.0 - hs.what) & ~1u;
+                let bond = bonds[m / 2u];
+                let full = length(bond.b - bond.a);
+                let shown = distance(hs.end.xyz, hs.sphere.xyz);
+                let e = (hs.end.xyz - hs.sphere.xyz) / shown;
+                let a = hs.sphere.xyz - e * (0.5 * full - hs.end.w * shown);
+                let hc = hit_cylinder(centre_w, a, a + e * full, -hs.sphere.w);
+                if (hc.t > 0.0) {
+                    c = color_of(centre, -1.0 - f32(m + select(1u, 0u, hc.s < 0.5)), hc.n);
+                }
             }
-            if (hs.sphere.w != 0.0 && known < SAMPLES) {
-                keys[known] = hs.sphere;
+            if (key.w != 0.0 && known < SAMPLES) {
+                keys[known] = key;
                 colors[known] = c;
                 known = known + 1u;
             }

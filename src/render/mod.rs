@@ -33,11 +33,14 @@
 //! hit. Its cost grows with the cells a ray crosses before it hits, not with the atoms: 10⁹
 //! atoms cost about what 10⁶ do, in the same memory. The same walk traces a [`TracedSurface`]
 //! from its field (sphere tracing with the bound on |∇φ| its periodic vector gives; no mesh)
-//! and leaves out the cells of [`Lattice::cut`]. With 4× MSAA the central ray also finds the
-//! outlines within a pixel's sample spread; there each sample's ray walks, and each sphere or
-//! bond is shaded once per pixel as the impostors shade.
+//! and leaves out the cells of [`Lattice::cut`]. With 4× MSAA each sample sees its own nearest
+//! hit: the central ray also finds the outlines within a pixel's sample spread and whatever
+//! may come in front of its hit at another sample (where spheres, bonds and the surface meet);
+//! there each sample's ray walks, and each sphere or bond is shaded once per pixel as the
+//! impostors shade.
 //!
-//! Instanced drawing, for lattices with bonds (see [`LatticeDraw::Auto`]) or when asked:
+//! Instanced drawing, when asked ([`LatticeDraw::Instanced`]) or for a basis that reaches over
+//! more cells than the walk holds:
 //! atoms are ray-cast sphere impostors: one screen-facing quad per atom, in front of its
 //! sphere, and per pixel the exact ray–sphere hit, its normal and its depth (`frag_depth`).
 //! Atom positions are computed on the device from the instance index (cell i, j, k and

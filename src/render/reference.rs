@@ -43,17 +43,24 @@ struct MeshInfo {
 }
 
 /// Renders `scene` as the GPU renderer would, without the depth cue: `settings` gives the
-/// size, background and antialiasing. With 4× MSAA each primitive is shaded once per pixel
-/// (at the centre, or the first sample it covers when it misses the centre; triangles at
-/// the centre, extrapolated) and that colour goes to the samples it covers, nearest first;
-/// supersampling shades every sample; without antialiasing the centre alone. Lighting is
-/// in linear light; blending and averaging act on sRGB-encoded values, as on the device.
+/// size, background, antialiasing and how the lattice is drawn. With 4× MSAA each primitive
+/// is shaded once per pixel (at the centre, or the first sample it covers when it misses the
+/// centre; triangles at the centre, extrapolated) and that colour goes to the samples it
+/// covers, nearest first: by each sample's own depth for triangles, the traced surface and
+/// the atoms and bonds of a lattice walk, by the one depth of the shaded point for impostors.
+/// Supersampling shades every sample; without antialiasing the centre alone. Lighting is in
+/// linear light; blending and averaging act on sRGB-encoded values, as on the device.
 pub fn ray_cast(scene: &Scene, camera: &Camera, settings: &RenderSettings) -> Image {
     let (w, h) = (settings.width, settings.height);
-    let (prims, meshes) = primitives(scene, camera);
+    let (prims, meshes, lattice_prims) = primitives(scene, camera);
+    let walked = scene
+        .lattice
+        .as_ref()
+        .is_some_and(|l| settings.lattice.walks(l.surface.is_some()));
     let bins = Bins::new(&prims, camera, w, h);
     let ctx = Context {
         prims: &prims,
+        walked: if walked { lattice_prims } else { 0 },
         traced: Traced::new(scene, camera),
         meshes: &meshes,
         camera,
@@ -112,6 +119,8 @@ pub fn ray_cast(scene: &Scene, camera: &Camera, settings: &RenderSettings) -> Im
 
 struct Context<'a> {
     prims: &'a [Prim],
+    /// The first `walked` primitives are the lattice's, drawn by the walk.
+    walked: usize,
     traced: Option<Traced>,
     meshes: &'a [MeshInfo],
     camera: &'a Camera,
@@ -147,14 +156,16 @@ impl Context<'_> {
             }
             let shaded = match prim {
                 // Impostors shade the centre's hit, or the first covered sample's; their one
-                // depth goes to every sample they cover.
+                // depth goes to every sample they cover. The walk shades them so too, but
+                // each sample keeps its own depth.
                 Prim::Sphere { .. } | Prim::Cylinder { .. } => {
                     let (o, d) = match coverage(prim, centre_ray.0, centre_ray.1) {
                         Some(_) => centre_ray,
                         None => rays[hits.iter().position(Option::is_some).unwrap_or(0)],
                     };
+                    let own = i < self.walked;
                     self.shade(prim, o, d)
-                        .map(|(t, c, a)| (Some(depth_along(o, d, t)), c, a))
+                        .map(|(t, c, a)| ((!own).then(|| depth_along(o, d, t)), c, a))
                 }
                 // Triangles shade at the centre, extrapolated, and keep per-sample depths.
                 Prim::Triangle { .. } => self
@@ -406,8 +417,9 @@ fn linear(c: super::style::Color) -> DVec3 {
     v(c.linear().map(f64::from))
 }
 
-/// Every atom, bond, line ball and segment, and triangle of `scene` in view space.
-fn primitives(scene: &Scene, camera: &Camera) -> (Vec<Prim>, Vec<MeshInfo>) {
+/// Every atom, bond, line ball and segment, and triangle of `scene` in view space, and how
+/// many of them (the first) are the lattice's.
+fn primitives(scene: &Scene, camera: &Camera) -> (Vec<Prim>, Vec<MeshInfo>, usize) {
     let style = &scene.style;
     let mut prims = Vec::new();
     let (right, up, forward) = (v(camera.right()), v(camera.up), v(camera.forward));
@@ -456,6 +468,7 @@ fn primitives(scene: &Scene, camera: &Camera) -> (Vec<Prim>, Vec<MeshInfo>) {
             }
         }
     }
+    let lattice_prims = prims.len();
     // The lines' tubes, as the renderer draws them: a ball at every point, a cylinder along
     // every segment.
     for l in &scene.lines {
@@ -494,7 +507,7 @@ fn primitives(scene: &Scene, camera: &Camera) -> (Vec<Prim>, Vec<MeshInfo>) {
             }
         }
     }
-    (prims, meshes)
+    (prims, meshes, lattice_prims)
 }
 
 fn mesh_info(item: &MeshItem, scene: &Scene, camera: &Camera) -> MeshInfo {

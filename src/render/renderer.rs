@@ -38,9 +38,7 @@ pub enum Antialias {
 /// How a [`Lattice`](super::Lattice) is drawn.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LatticeDraw {
-    /// The lattice walk for a lattice without bonds; with bonds, instances (on outlines of
-    /// bonds a pixel or two thin the walk's 4× MSAA is not yet held to the reference as the
-    /// instances are). A lattice with a traced surface is always walked.
+    /// The lattice walk wherever it can draw the lattice (as [`LatticeDraw::Walk`]).
     #[default]
     Auto,
     /// The lattice walk: a ray per pixel walks the cells it crosses and tests only the basis
@@ -51,6 +49,14 @@ pub enum LatticeDraw {
     /// Instanced impostors, a quad per atom and a box per bond, with occlusion culling (a
     /// lattice with a traced surface is walked all the same: the instances cannot draw it).
     Instanced,
+}
+
+impl LatticeDraw {
+    /// Whether a lattice, with a `traced` surface or not, is walked (unless its basis reaches
+    /// over more cells than the walk holds).
+    pub(crate) fn walks(self, traced: bool) -> bool {
+        traced || self != LatticeDraw::Instanced
+    }
 }
 
 /// What an image should be: size, background, antialiasing, tiling and culling.

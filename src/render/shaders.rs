@@ -155,6 +155,7 @@ pub fn source_for_output(stage: Stage, variant: &Variant, encode: bool) -> Strin
         s = s
             .replace("//@TEST_SPHERES", &walk_tests(None))
             .replace("//@TEST_BONDS", "")
+            .replace("//@HAS_BONDS", &has_bonds(true))
             .replace("//@TRACED", &traced(None));
     }
     // The sample-mask lines stay comments unless the variant has MSAA.
@@ -176,14 +177,14 @@ fn walk_tests(baked: Option<(&[WalkSphere], &[WalkBond])>) -> String {
     match baked {
         None => s.push_str(
             "    for (var i = 0u; i < walk.counts.x; i = i + 1u) {\n        let e = spheres[i];\n        \
-             s = test_sphere(cell, oc0, d, sp, fat, inner, e.centre, e.at.xyz, i32(i), s);\n    }\n",
+             s = test_sphere(cell, oc0, d, sp, fat, inner, e.centre, e.at, i32(i), s);\n    }\n",
         ),
         Some((spheres, _)) => {
             for (i, e) in spheres.iter().enumerate() {
-                let [a, b, c, _] = e.at;
+                let [a, b, c, site] = e.at;
                 let _ = writeln!(
                     s,
-                    "    s = test_sphere(cell, oc0, d, sp, fat, inner, {}, vec3<i32>({a}, {b}, {c}), {i}, s);",
+                    "    s = test_sphere(cell, oc0, d, sp, fat, inner, {}, vec4<i32>({a}, {b}, {c}, {site}), {i}, s);",
                     v4(e.centre)
                 );
             }
@@ -214,6 +215,11 @@ fn walk_tests(baked: Option<(&[WalkSphere], &[WalkBond])>) -> String {
     }
     s.push_str("    return hit;\n}\n");
     s
+}
+
+/// The walk's `HAS_BONDS`.
+fn has_bonds(any: bool) -> String {
+    format!("const HAS_BONDS: bool = {any};")
 }
 
 /// The traced surface's field and gradient at u (relative to a cell's corner): a loop over
@@ -252,6 +258,7 @@ fn traced(baked: Option<&[TraceTerm]>) -> String {
 pub fn baked_lattice(variant: &Variant, spheres: &[WalkSphere], bonds: &[WalkBond], terms: &[TraceTerm]) -> String {
     source(Stage::Lattice, variant)
         .replace(&walk_tests(None), &walk_tests(Some((spheres, bonds))))
+        .replace(&has_bonds(true), &has_bonds(!bonds.is_empty()))
         .replace(&traced(None), &traced(Some(terms)))
 }
 
@@ -288,7 +295,7 @@ mod tests {
             }];
             let src = baked_lattice(&v, &spheres, &bonds, &terms);
             assert!(src.contains("f = f + 1.0 * cos(dot(vec3<f32>(1.525, 0.0, -1e-8), u) + 0.5);"));
-            assert!(src.contains("vec4<f32>(2.06, 2.06, 2.06, 1.952), vec3<i32>(0, 0, 0), 1, s);"));
+            assert!(src.contains("vec4<f32>(2.06, 2.06, 2.06, 1.952), vec4<i32>(0, 0, 0, 1), 1, s);"));
             assert!(src.contains("vec4<i32>(0, -1, 0, 3), vec3<i32>(1, -1, 0), hit"));
             assert!(!src.contains("spheres[i]") && !src.contains("walk_bonds[i]") && !src.contains("trace_terms[i]"));
             crate::gpu::shaders::validate("baked walk", &src).unwrap();

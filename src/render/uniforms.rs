@@ -151,7 +151,8 @@ pub struct Walk {
     /// Spheres that reach into a cell (x), bond entries (y), the most cells a ray visits (z),
     /// the traced surface's terms (w).
     pub counts: [u32; 4],
-    /// How far apart a pixel's sample rays can be, per unit of distance or outright (x).
+    /// How far apart a pixel's sample rays can be, per unit of distance or outright (x);
+    /// 1 where spheres may meet each other or the traced surface, else 0 (y).
     pub spread: [f32; 4],
 }
 

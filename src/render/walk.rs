@@ -12,7 +12,7 @@ use glam::{DMat4, DVec3};
 
 use super::error::RenderError;
 use super::geom::{frac_to_cart, reciprocal};
-use super::renderer::{LatticeDraw, RenderSettings, Renderer};
+use super::renderer::{RenderSettings, Renderer};
 use super::scene::MAX_TRACED_TERMS;
 use super::uniforms;
 use super::upload::{GpuScene, LatticeInfo};
@@ -108,6 +108,31 @@ fn offsets(lo: DVec3, hi: DVec3) -> impl Iterator<Item = [i32; 3]> {
     let last = [0, 1, 2].map(|k| (1.0 - lo[k]).ceil() as i32 - 1);
     (first[0]..=last[0])
         .flat_map(move |x| (first[1]..=last[1]).flat_map(move |y| (first[2]..=last[2]).map(move |z| [x, y, z])))
+}
+
+/// Whether two of the spheres that reach into a cell meet, or one may meet the traced surface
+/// (`trace`: its level and bound L on |∇φ|; it may where |φ − level| at the centre is at most
+/// L·r). Spheres that meet do so in some cell, which lists both. Apart, two spheres keep their
+/// order along all of a pixel's rays, so only then need the walk bound how far their depths
+/// move over the samples.
+fn spheres_meet(spheres: &[uniforms::WalkSphere], terms: &[uniforms::TraceTerm], trace: [f32; 4]) -> bool {
+    let centre = |e: &uniforms::WalkSphere| DVec3::from_array([0, 1, 2].map(|k| e.centre[k] as f64));
+    let phi = |u: DVec3| -> f64 {
+        let waves = terms.iter().map(|t| {
+            let k = DVec3::from_array([0, 1, 2].map(|i| t.k[i] as f64));
+            t.k[3] as f64 * (k.dot(u) + t.p[0] as f64).cos()
+        });
+        waves.sum::<f64>() - trace[0] as f64
+    };
+    // The terms are f32: a little to spare.
+    let near_surface = |c: DVec3, r: f64| !terms.is_empty() && phi(c).abs() <= 1.001 * trace[1] as f64 * r + 1e-4;
+    spheres.iter().enumerate().any(|(i, a)| {
+        let (ca, ra) = (centre(a), a.centre[3] as f64);
+        near_surface(ca, ra)
+            || spheres[i + 1..]
+                .iter()
+                .any(|b| (centre(b) - ca).length() < ra + b.centre[3] as f64)
+    })
 }
 
 /// The plan for `lattice` seen by `camera` at `settings`' size with supersampling `ss`;
@@ -207,6 +232,7 @@ pub(super) fn plan(
         trace,
         cells: surface,
     } = traced(lattice, &recip);
+    let meet = spheres_meet(&spheres, &terms, trace);
     let to_world = DMat4::from_cols_array_2d(&camera.view_matrix(centre.to_array())).inverse();
     let v4 = |d: DVec3| d.as_vec3().extend(0.0).to_array();
     let i4 = |a: [i32; 3]| [a[0], a[1], a[2], 0];
@@ -234,7 +260,7 @@ pub(super) fn plan(
                 steps.min(u32::MAX as i64) as u32,
                 terms.len() as u32,
             ],
-            spread: [spread as f32, 0.0, 0.0, 0.0],
+            spread: [spread as f32, if meet { 1.0 } else { 0.0 }, 0.0, 0.0],
         },
         terms,
         spheres,
@@ -244,7 +270,7 @@ pub(super) fn plan(
 
 impl Renderer {
     /// The lattice walk's bind group for `scene` seen by `camera`, or `None` where the
-    /// lattice is drawn as instances (no lattice, [`LatticeDraw::Instanced`], or a basis that
+    /// lattice is drawn as instances (no lattice, [`LatticeDraw::Instanced`](super::LatticeDraw::Instanced), or a basis that
     /// reaches too far for the walk).
     pub(super) fn walk_bind(
         &mut self,
@@ -255,13 +281,7 @@ impl Renderer {
     ) -> Result<Option<(wgpu::BindGroup, wgpu::RenderPipeline)>, RenderError> {
         let variant = self.pipelines[p].variant;
         // A traced surface has no mesh for the instances to draw: its lattice is always walked.
-        // Auto leaves bonds to the instances (see `LatticeDraw::Auto`).
-        let walked = |l: &&LatticeInfo| match settings.lattice {
-            _ if l.surface.is_some() => true,
-            LatticeDraw::Walk => true,
-            LatticeDraw::Auto => l.bond_ends.is_empty(),
-            LatticeDraw::Instanced => false,
-        };
+        let walked = |l: &&LatticeInfo| settings.lattice.walks(l.surface.is_some());
         let Some(lattice) = scene.lattice.as_ref().filter(walked) else {
             return Ok(None);
         };
