@@ -45,9 +45,63 @@ pub(crate) fn wave_vector(t: &crate::model::Term, recip: &[DVec3; 3]) -> DVec3 {
     (0..3).map(|i| recip[i] * (t.h[i] / t.lambda)).sum::<DVec3>() * std::f64::consts::TAU
 }
 
+/// A bound on |∇φ| for φ = Σ A cos(k·u + p), from the terms' A·k: |∇φ| = |Σ A k sin(…)| is
+/// at most the largest |Σ ±A k| over the signs (a convex function of the sines peaks at a
+/// corner of their cube), found by trying every sign for up to 16 terms; Σ |A|·|k| beyond.
+/// For the P surface the corners give √3·|k| where the sum gives 3·|k|: sphere tracing
+/// steps that much further.
+pub(crate) fn gradient_bound(ak: &[DVec3]) -> f64 {
+    let sum = ak.iter().map(|v| v.length()).sum::<f64>();
+    if ak.is_empty() || ak.len() > 16 {
+        return sum;
+    }
+    // The first sign fixed: −s gives the same length as s.
+    let corners = 1u32 << (ak.len() - 1);
+    let corner = |signs: u32| {
+        ak.iter()
+            .enumerate()
+            .map(|(i, &v)| if i > 0 && signs >> (i - 1) & 1 == 1 { -v } else { v })
+            .sum::<DVec3>()
+            .length()
+    };
+    (0..corners).map(corner).fold(0.0, f64::max).min(sum)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_gradient_bound_is_tight_for_p_and_holds_on_random_sums() {
+        let k = 2.0;
+        let p = [DVec3::X * k, DVec3::Y * k, DVec3::Z * k];
+        assert!((gradient_bound(&p) - 3f64.sqrt() * k).abs() < 1e-12);
+        // Random sums: the bound holds at random points and is at most Σ |A||k|.
+        let mut seed = 0x9e3779b97f4a7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for n in [1, 3, 9, 20] {
+            let terms: Vec<(DVec3, f64)> = (0..n)
+                .map(|_| (DVec3::new(next(), next(), next()) * 3.0, next() * 3.0))
+                .collect();
+            let ak: Vec<DVec3> = terms.iter().map(|&(k, _)| k * 0.7).collect();
+            let bound = gradient_bound(&ak);
+            assert!(bound <= ak.iter().map(|v| v.length()).sum::<f64>() + 1e-12);
+            for _ in 0..200 {
+                let u = DVec3::new(next(), next(), next()) * 5.0;
+                let grad: DVec3 = terms.iter().map(|&(k, p)| -0.7 * (k.dot(u) + p).sin() * k).sum();
+                assert!(
+                    grad.length() <= bound + 1e-9,
+                    "{n} terms: |∇φ| {} over {bound}",
+                    grad.length()
+                );
+            }
+        }
+    }
 
     #[test]
     fn reciprocal_rows_invert_the_cell() {

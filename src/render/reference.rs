@@ -280,7 +280,7 @@ struct Traced {
     /// (A, k, p) of each term: A cos(k·(x − origin) + p).
     terms: Vec<(f64, DVec3, f64)>,
     level: f64,
-    /// The bound Σ |A|·|k| on |∇φ|.
+    /// The bound on |∇φ| (see `geom::gradient_bound`).
     bound: f64,
     origin: DVec3,
     /// Rows of the inverse cell matrix, and the box of cells drawn.
@@ -309,7 +309,7 @@ impl Traced {
                 (w.a, k, w.p)
             })
             .collect();
-        let bound = terms.iter().map(|(a, k, _)| a.abs() * k.length()).sum::<f64>();
+        let bound = super::geom::gradient_bound(&terms.iter().map(|&(a, k, _)| a * k).collect::<Vec<_>>());
         Some(Traced {
             bound: bound.max(f64::MIN_POSITIVE),
             terms,

@@ -149,8 +149,8 @@ impl CellBox {
 ///
 /// `surface` is in the lattice's cell: r is fractional along its cell vectors, and it must be
 /// periodic in that cell (every h/λ whole), so that every cell holds the same piece of it.
-/// Rays step by |φ|/L, with L the bound Σ|A|·|k| on |∇φ| the periodic vector gives, so no
-/// crossing is stepped over.
+/// Rays step by |φ|/L, with L a bound on |∇φ| from the periodic vector (the largest |Σ ±A k|
+/// over the signs of its terms), so no crossing is stepped over.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TracedSurface {
     /// The field, in the lattice's fractional coordinates; its level is the surface's.

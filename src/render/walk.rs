@@ -53,7 +53,8 @@ pub(super) struct WalkPlan {
 
 /// The traced surface of `lattice` for the walk: its terms with world wave vectors (k =
 /// 2π Σ (h_i/λ) g_i over the reciprocal vectors g_i), the uniform's `trace` (level, the bound
-/// L = Σ |A|·|k| on |∇φ|, the stopping distance) and its cells; nothing without one.
+/// L on |∇φ| of [`gradient_bound`](super::geom::gradient_bound), the stopping distance) and
+/// its cells; nothing without one.
 fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> Traced {
     let Some(t) = &lattice.surface else {
         return Traced {
@@ -62,7 +63,7 @@ fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> Traced {
             cells: ([0; 3], [0; 3]),
         };
     };
-    let mut bound = 0.0;
+    let mut ak = Vec::new();
     let terms: Vec<_> = t
         .surface
         .terms
@@ -70,7 +71,7 @@ fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> Traced {
         .filter(|w| w.a != 0.0)
         .map(|w| {
             let k = super::geom::wave_vector(w, recip);
-            bound += w.a.abs() * k.length();
+            ak.push(w.a * k);
             uniforms::TraceTerm {
                 k: [k.x as f32, k.y as f32, k.z as f32, w.a as f32],
                 p: [w.p as f32, 0.0, 0.0, 0.0],
@@ -84,7 +85,7 @@ fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> Traced {
         terms,
         trace: [
             t.surface.level as f32,
-            bound.max(f64::MIN_POSITIVE) as f32,
+            super::geom::gradient_bound(&ak).max(f64::MIN_POSITIVE) as f32,
             stop as f32,
             0.0,
         ],
