@@ -385,6 +385,7 @@ impl ZRow<'_> {
         let varying = |g: &usize| self.kz[*g] != 0.0;
         let last = (0..self.coeff.len()).rev().find(varying);
         let first = (0..self.coeff.len()).find(varying).unwrap_or(0);
+        let two = (0..self.coeff.len()).filter(varying).count() == 2;
         let mut acc = [0.0f64; CHUNK];
         let (ec, es) = (self.ez_cos, self.ez_sin);
         let (base, nz) = (self.base, out.len());
@@ -401,6 +402,17 @@ impl ZRow<'_> {
             if first == last {
                 for ((d, &c), &s) in dst.iter_mut().zip(c).zip(s) {
                     *d = T::from_f64(base + (ur * c - ui * s));
+                }
+                continue;
+            }
+            if two {
+                // Two varying groups (I-WP, D): one pass, no partial sums through memory, the
+                // same additions in the same order.
+                let (vr, vi) = self.coeff[first];
+                let at = first * nz + start;
+                let (c0, s0) = (&ec[at..at + len], &es[at..at + len]);
+                for ((((d, &c0), &s0), &c), &s) in dst.iter_mut().zip(c0).zip(s0).zip(c).zip(s) {
+                    *d = T::from_f64((base + (vr * c0 - vi * s0)) + (ur * c - ui * s));
                 }
                 continue;
             }
