@@ -1450,6 +1450,44 @@ fn lines_draw_as_tubes_like_the_reference() {
 }
 
 #[test]
+fn where_primitives_meet_within_a_pixel_each_sample_sees_its_own_nearest() {
+    // Overlapping spheres (Cs and Cl 1.2 Å apart, radii 1.22 and 0.51), and bonds thicker
+    // than their atoms (0.6 Å from Cl of 0.51), so that bonds from one atom share their start:
+    // intersection curves and bond ends run through most pixels at this size. The walk keeps
+    // each sample's own depth there, the instances their impostors' one depth; each is held to
+    // the reference's form of it.
+    let mut r = renderer_or_skip!();
+    let mut crystal = Crystal::orthorhombic([3.6, 3.9, 4.2]);
+    crystal.push("Cs", [0.1, 0.2, 0.3]);
+    crystal.push("Cl", [0.4, 0.2, 0.3]);
+    for bond_radius in [0.0, 0.6] {
+        let mut lattice = Lattice::new(crystal.clone(), [4, 3, 3]);
+        if bond_radius > 0.0 {
+            lattice.bonds = neighbours(&crystal, 3.0);
+            assert!(!lattice.bonds.is_empty());
+        }
+        let scene = Scene {
+            lattice: Some(lattice),
+            meshes: Vec::new(),
+            lines: Vec::new(),
+            style: Style {
+                depth_cue: DepthCue::None,
+                bond_radius,
+                ..Style::default()
+            },
+        };
+        for (view, projection) in [
+            ("3 -2 4", Projection::Orthographic),
+            ("-2 3 -3", Projection::Perspective { fov_y: 35.0 }),
+        ] {
+            let camera = scene.camera(&View::parse(view).unwrap(), projection, 180, 140).unwrap();
+            let name = format!("meeting_{bond_radius}_{}", view.replace(' ', "_"));
+            assert_matches_reference(&mut r, &scene, &camera, &RenderSettings::new(180, 140), &name);
+        }
+    }
+}
+
+#[test]
 fn bonds_from_a_cutoff_draw_cylinders_like_the_reference() {
     // Fig. 11's crystal (K and Cl on one P surface), bonds where K meets Cl at 2.47 Å, as
     // `cand-gpu render --bonds 2.6` finds them.
