@@ -54,7 +54,7 @@ mod pool;
 pub(crate) mod readback;
 mod scan;
 #[cfg(test)]
-mod shader_tests;
+pub(crate) mod shader_tests;
 pub(crate) mod shaders;
 pub mod supercell;
 mod tables;

@@ -1,6 +1,8 @@
 //! Every WGSL module the engine assembles, parsed and validated by naga in every variant the
 //! code can produce, and every struct it shares with Rust laid out by naga's layouter against
 //! the `#[repr(C)]` struct: size, and each member's name, offset and size. No device needed.
+//! The renderer's modules are checked the same way, with these helpers, in
+//! `render/shader_tests.rs`.
 //!
 //! Each module's uniform and storage bindings are walked, so a struct bound without a check
 //! here fails the test. The generated φ of every preset and operation is validated by
@@ -12,23 +14,24 @@ use std::mem::{offset_of, size_of};
 use naga::proc::Layouter;
 use naga::valid::{Capabilities, ValidationFlags, Validator};
 
-use crate::render::shaders::{self as render_shaders, Stage, Variant};
-use crate::render::uniforms as ru;
-
 /// The size of a field's type, through a projection (`field_size(|s: &T| &s.f)`).
-fn field_size<T, F>(_: fn(&T) -> &F) -> usize {
+pub(crate) fn field_size<T, F>(_: fn(&T) -> &F) -> usize {
     size_of::<F>()
 }
 
 /// `(offset, size)` of `$t.$f`.
 macro_rules! at {
     ($t:ty, $f:ident) => {
-        (offset_of!($t, $f), field_size(|s: &$t| &s.$f))
+        (
+            ::std::mem::offset_of!($t, $f),
+            $crate::gpu::shader_tests::field_size(|s: &$t| &s.$f),
+        )
     };
 }
+pub(crate) use at;
 
 /// A parsed, validated and laid-out module, and the structs checked against Rust so far.
-struct Checked {
+pub(crate) struct Checked {
     what: String,
     module: naga::Module,
     layouter: Layouter,
@@ -37,7 +40,7 @@ struct Checked {
 
 impl Checked {
     /// Parses and validates `source` with `caps`, and lays out its types.
-    fn new(what: &str, source: &str, caps: Capabilities) -> Checked {
+    pub(crate) fn new(what: &str, source: &str, caps: Capabilities) -> Checked {
         let module =
             naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{what}: {}", e.emit_to_string(source)));
         Validator::new(ValidationFlags::all(), caps)
@@ -56,13 +59,13 @@ impl Checked {
     }
 
     /// Validates with the default capabilities.
-    fn default(what: &str, source: &str) -> Checked {
+    pub(crate) fn default(what: &str, source: &str) -> Checked {
         Checked::new(what, source, Capabilities::default())
     }
 
     /// Holds WGSL `struct name` to `size` bytes and exactly `members` (name, offset, size), in
     /// order, as naga's layouter places them.
-    fn check(&mut self, name: &str, size: usize, members: &[(&str, (usize, usize))]) -> &mut Self {
+    pub(crate) fn check(&mut self, name: &str, size: usize, members: &[(&str, (usize, usize))]) -> &mut Self {
         let what = &self.what;
         let (handle, ty) = self
             .module
@@ -91,7 +94,7 @@ impl Checked {
 
     /// Every struct bound as a uniform or storage buffer (or as the element of a bound array)
     /// has been checked, besides `apart` (checked by hand).
-    fn all_bound_checked(&self, apart: &[&str]) {
+    pub(crate) fn all_bound_checked(&self, apart: &[&str]) {
         for (_, var) in self.module.global_variables.iter() {
             if !matches!(
                 var.space,
@@ -115,7 +118,7 @@ impl Checked {
     }
 
     /// The layout of struct `name`'s members: (name, offset, size of its type).
-    fn members(&self, name: &str) -> Vec<(String, usize, usize)> {
+    pub(crate) fn members(&self, name: &str) -> Vec<(String, usize, usize)> {
         let (_, ty) = self
             .module
             .types
@@ -419,174 +422,4 @@ fn the_scan_kernels_validate_and_match_level() {
             ],
         )
         .all_bound_checked(&[]);
-}
-
-/// Every variant of the renderer's constants.
-fn render_variants() -> Vec<Variant> {
-    let mut v = Vec::new();
-    for samples in [1, 4] {
-        for ss in [1, 2] {
-            for conservative_depth in [false, true] {
-                v.push(Variant {
-                    samples,
-                    ss,
-                    conservative_depth,
-                });
-            }
-        }
-    }
-    v
-}
-
-#[test]
-fn every_render_stage_validates_in_every_variant_and_matches_the_uniforms() {
-    for v in render_variants() {
-        let caps = if v.conservative_depth {
-            Capabilities::default() | Capabilities::EARLY_DEPTH_TEST
-        } else {
-            Capabilities::default()
-        };
-        for stage in Stage::ALL {
-            let src = render_shaders::source(stage, &v);
-            if matches!(stage, Stage::Atoms | Stage::Bonds | Stage::Lattice) {
-                assert_eq!(
-                    src.contains("@builtin(sample_mask)") && !src.contains("//@MASK"),
-                    v.samples > 1
-                );
-            }
-            let mut m = Checked::new(&format!("{stage:?} {v:?}"), &src, caps);
-            if stage == Stage::Post {
-                m.check(
-                    "Post",
-                    size_of::<ru::Post>(),
-                    &[
-                        ("viewport", at!(ru::Post, viewport)),
-                        ("lens", at!(ru::Post, lens)),
-                        ("depth", at!(ru::Post, depth)),
-                        ("cue", at!(ru::Post, cue)),
-                        ("background", at!(ru::Post, background)),
-                        ("flags", at!(ru::Post, flags)),
-                    ],
-                );
-            } else {
-                check_geometry(&mut m);
-            }
-            if stage == Stage::Lattice {
-                m.check(
-                    "Walk",
-                    size_of::<ru::Walk>(),
-                    &[
-                        ("to_world", at!(ru::Walk, to_world)),
-                        ("to_frac", at!(ru::Walk, to_frac)),
-                        ("lo", at!(ru::Walk, lo)),
-                        ("hi", at!(ru::Walk, hi)),
-                        ("inner_lo", at!(ru::Walk, inner_lo)),
-                        ("inner_hi", at!(ru::Walk, inner_hi)),
-                        ("near_cut_lo", at!(ru::Walk, near_cut_lo)),
-                        ("near_cut_hi", at!(ru::Walk, near_cut_hi)),
-                        ("cut_lo", at!(ru::Walk, cut_lo)),
-                        ("cut_hi", at!(ru::Walk, cut_hi)),
-                        ("surface_lo", at!(ru::Walk, surface_lo)),
-                        ("surface_hi", at!(ru::Walk, surface_hi)),
-                        ("trace", at!(ru::Walk, trace)),
-                        ("plus", at!(ru::Walk, plus)),
-                        ("minus", at!(ru::Walk, minus)),
-                        ("counts", at!(ru::Walk, counts)),
-                        ("spread", at!(ru::Walk, spread)),
-                    ],
-                )
-                .check(
-                    "WalkSphere",
-                    size_of::<ru::WalkSphere>(),
-                    &[("centre", at!(ru::WalkSphere, centre)), ("at", at!(ru::WalkSphere, at))],
-                )
-                .check(
-                    "WalkBond",
-                    size_of::<ru::WalkBond>(),
-                    &[
-                        ("a", at!(ru::WalkBond, a)),
-                        ("b", at!(ru::WalkBond, b)),
-                        ("at", at!(ru::WalkBond, at)),
-                        ("far", at!(ru::WalkBond, far)),
-                    ],
-                )
-                .check(
-                    "TraceTerm",
-                    size_of::<ru::TraceTerm>(),
-                    &[("k", at!(ru::TraceTerm, k)), ("p", at!(ru::TraceTerm, p))],
-                );
-            }
-            m.all_bound_checked(&[]);
-        }
-    }
-}
-
-/// The structs of `wgsl/render_common.wgsl`.
-fn check_geometry(m: &mut Checked) {
-    use ru::{Block, Bond, Frame, Mesh, Site};
-    m.check(
-        "Frame",
-        size_of::<Frame>(),
-        &[
-            ("view", at!(Frame, view)),
-            ("proj", at!(Frame, proj)),
-            ("viewport", at!(Frame, viewport)),
-            ("lens", at!(Frame, lens)),
-            ("depth", at!(Frame, depth)),
-            ("light", at!(Frame, light)),
-            ("material", at!(Frame, material)),
-            ("cell", at!(Frame, cell)),
-            ("origin", at!(Frame, origin)),
-            ("reps", at!(Frame, reps)),
-            ("counts", at!(Frame, counts)),
-            ("cut_lo", at!(Frame, cut_lo)),
-            ("cut_hi", at!(Frame, cut_hi)),
-        ],
-    )
-    .check(
-        "Block",
-        size_of::<Block>(),
-        &[
-            ("lo", at!(Block, lo)),
-            ("dims", at!(Block, dims)),
-            ("box_lo", at!(Block, box_lo)),
-            ("box_hi", at!(Block, box_hi)),
-        ],
-    )
-    .check(
-        "Site",
-        size_of::<Site>(),
-        &[
-            ("pos", at!(Site, pos)),
-            ("radius", at!(Site, radius)),
-            ("color", at!(Site, color)),
-        ],
-    )
-    .check(
-        "BondItem",
-        size_of::<Bond>(),
-        &[
-            ("a", at!(Bond, a)),
-            ("radius", at!(Bond, radius)),
-            ("b", at!(Bond, b)),
-            ("pad", at!(Bond, _pad)),
-            ("color_a", at!(Bond, color_a)),
-            ("color_b", at!(Bond, color_b)),
-            ("shift", at!(Bond, shift)),
-        ],
-    )
-    .check(
-        "MeshParams",
-        size_of::<Mesh>(),
-        &[
-            ("origin", at!(Mesh, origin)),
-            ("cell", at!(Mesh, cell)),
-            ("repeat", at!(Mesh, repeat)),
-            ("clip", at!(Mesh, clip)),
-            ("clip_origin", at!(Mesh, clip_origin)),
-            ("plus", at!(Mesh, plus)),
-            ("minus", at!(Mesh, minus)),
-            ("flags", at!(Mesh, flags)),
-        ],
-    );
 }

@@ -89,6 +89,8 @@ pub mod plan;
 pub mod reference;
 mod renderer;
 mod scene;
+#[cfg(test)]
+mod shader_tests;
 pub(crate) mod shaders;
 mod style;
 mod timings;
