@@ -17,6 +17,7 @@ use super::scene::MAX_TRACED_TERMS;
 use super::uniforms;
 use super::upload::{GpuScene, LatticeInfo};
 use super::view::Camera;
+use crate::model::PeriodicSurface;
 
 /// The most spheres one cell may test (they sit in a uniform array of this length); a lattice
 /// whose atoms reach further (radii of many cells) is drawn instanced.
@@ -59,6 +60,7 @@ fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> Traced {
     let Some(t) = &lattice.surface else {
         return Traced {
             terms: Vec::new(),
+            bound: 1.0,
             trace: [0.0, 1.0, 1.0, 0.0],
             cells: ([0; 3], [0; 3]),
         };
@@ -81,14 +83,11 @@ fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> Traced {
     // Steps end this close to the surface: far below a pixel at any size a cell is drawn.
     let volume = 1.0 / recip[0].dot(recip[1].cross(recip[2])).abs();
     let stop = 1e-4 * volume.cbrt();
+    let bound = super::geom::gradient_bound(&ak).max(f64::MIN_POSITIVE);
     Traced {
         terms,
-        trace: [
-            t.surface.level as f32,
-            super::geom::gradient_bound(&ak).max(f64::MIN_POSITIVE) as f32,
-            stop as f32,
-            0.0,
-        ],
+        bound,
+        trace: [t.surface.level as f32, bound as f32, stop as f32, 0.0],
         cells: (t.cells.lo.map(|x| x as i32), t.cells.hi.map(|x| x as i32)),
     }
 }
@@ -96,6 +95,8 @@ fn traced(lattice: &LatticeInfo, recip: &[DVec3; 3]) -> Traced {
 /// What the walk's uniform and tables hold of a traced surface.
 struct Traced {
     terms: Vec<uniforms::TraceTerm>,
+    /// The bound L on |∇φ| (world units).
+    bound: f64,
     /// Level, bound on |∇φ|, stopping distance.
     trace: [f32; 4],
     /// Its cells, [lo, hi).
@@ -112,21 +113,19 @@ fn offsets(lo: DVec3, hi: DVec3) -> impl Iterator<Item = [i32; 3]> {
 }
 
 /// Whether two of the spheres that reach into a cell meet, or one may meet the traced surface
-/// (`trace`: its level and bound L on |∇φ|; it may where |φ − level| at the centre is at most
-/// L·r). Spheres that meet do so in some cell, which lists both. Apart, two spheres keep their
-/// order along all of a pixel's rays, so only then need the walk bound how far their depths
-/// move over the samples.
-fn spheres_meet(spheres: &[uniforms::WalkSphere], terms: &[uniforms::TraceTerm], trace: [f32; 4]) -> bool {
+/// (it may where |φ − level| at the centre is at most L·r, L = `bound` the bound on |∇φ|).
+/// Spheres that meet do so in some cell, which lists both. Apart, two spheres keep their order
+/// along all of a pixel's rays, so only then need the walk bound how far their depths move
+/// over the samples. Centres are relative to a cell's corner; `recip` takes them to
+/// fractional coordinates, where the surface is given.
+fn spheres_meet(
+    spheres: &[uniforms::WalkSphere],
+    surface: Option<&PeriodicSurface>,
+    recip: &[DVec3; 3],
+    bound: f64,
+) -> bool {
     let centre = |e: &uniforms::WalkSphere| DVec3::from_array([0, 1, 2].map(|k| e.centre[k] as f64));
-    let phi = |u: DVec3| -> f64 {
-        let waves = terms.iter().map(|t| {
-            let k = DVec3::from_array([0, 1, 2].map(|i| t.k[i] as f64));
-            t.k[3] as f64 * (k.dot(u) + t.p[0] as f64).cos()
-        });
-        waves.sum::<f64>() - trace[0] as f64
-    };
-    // The terms are f32: a little to spare.
-    let near_surface = |c: DVec3, r: f64| !terms.is_empty() && phi(c).abs() <= 1.001 * trace[1] as f64 * r + 1e-4;
+    let near_surface = |c: DVec3, r: f64| surface.is_some_and(|s| s.eval(recip.map(|g| g.dot(c))).abs() <= bound * r);
     spheres.iter().enumerate().any(|(i, a)| {
         let (ca, ra) = (centre(a), a.centre[3] as f64);
         near_surface(ca, ra)
@@ -230,10 +229,11 @@ pub(super) fn plan(
     let near_cut_hi = [0, 1, 2].map(|k| cut_hi[k] - o_lo[k]);
     let Traced {
         terms,
+        bound,
         trace,
         cells: surface,
     } = traced(lattice, &recip);
-    let meet = spheres_meet(&spheres, &terms, trace);
+    let meet = spheres_meet(&spheres, lattice.surface.as_ref().map(|t| &t.surface), &recip, bound);
     let to_world = DMat4::from_cols_array_2d(&camera.view_matrix(centre.to_array())).inverse();
     let v4 = |d: DVec3| d.as_vec3().extend(0.0).to_array();
     let i4 = |a: [i32; 3]| [a[0], a[1], a[2], 0];
